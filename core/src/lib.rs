@@ -1,0 +1,1 @@
+//! gonio-core: the numerics and file formats of gonio.

@@ -1,0 +1,2 @@
+//! gonio-drivers: byte transports (serial port, pseudo-terminal, recording, replay) and the
+//! protocols of the lab's instruments, as pure codecs wrapped by async drivers.
