@@ -1,1 +1,8 @@
-//! gonio-core: the numerics and file formats of gonio.
+//! gonio-core: the numerics and file formats of gonio. No async, no I/O of its own: readers take
+//! text, writers take `impl Write`, the caller opens files.
+
+pub mod component;
+pub mod geom;
+pub mod klems;
+pub mod numbers;
+pub mod ttree;
