@@ -6,3 +6,4 @@ pub mod geom;
 pub mod klems;
 pub mod numbers;
 pub mod ttree;
+pub mod xml;
