@@ -4,6 +4,8 @@
 pub mod component;
 pub mod geom;
 pub mod klems;
+pub mod measure;
 pub mod numbers;
+pub mod pabopto;
 pub mod ttree;
 pub mod xml;
