@@ -49,11 +49,7 @@ pub enum FrameError {
 }
 
 impl FrameError {
-    pub fn field(
-        field: &'static str,
-        expected: &'static str,
-        found: impl Into<String>,
-    ) -> Self {
+    pub fn field(field: &'static str, expected: &'static str, found: impl Into<String>) -> Self {
         FrameError::Field {
             field,
             expected,

@@ -26,8 +26,9 @@ pub enum ReplayMode {
 }
 
 /// A fault injected at one exchange (counted from 0 over the requests the host completes). Each
-/// fires once; the exchange it hit is served again when the host repeats its request, as a device
-/// would answer a retried query.
+/// fires once; the exchange a lost, damaged or cut-off reply hit is served again when the host
+/// repeats its request, as a device would answer a retried query. A delayed reply completes its
+/// exchange.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ReplayFault {
     /// The device stays silent.
@@ -271,7 +272,8 @@ impl Replay {
                 for item in self.queue.iter_mut().skip(start) {
                     item.0 += by;
                 }
-                false
+                // A late reply is still the reply: the exchange is done.
+                true
             }
             Some(ReplayFault::StaleBefore { .. } | ReplayFault::Split { .. }) => true,
         };

@@ -1,0 +1,116 @@
+//! Async Keithley 6485 driver: setting commands are checked through the error queue after each
+//! group; `READ?` is an idempotent query (repeated after a lost reply); overflow is a typed fault.
+//! Before a command after a timeout the input is flushed, as for every device.
+
+use std::time::Duration;
+
+use super::codec::{self, Command, Reading};
+use crate::exchange::{ExchangeTiming, Link, ReplyError, Verdict, line_end};
+use crate::fault::{DeviceFault, DeviceName};
+use crate::photocurrent::CurrentReading;
+use crate::transport::Transport;
+
+/// NPLC 1 at 50 Hz is 20 ms; autorange may search several ranges.
+pub const DEFAULT_TIMING: ExchangeTiming = ExchangeTiming::new(Duration::from_millis(1500));
+
+#[derive(Debug)]
+pub struct Keithley6485<T> {
+    link: Link<T>,
+}
+
+impl<T: Transport> Keithley6485<T> {
+    pub fn new(transport: T, name: &str, timing: ExchangeTiming) -> Self {
+        Keithley6485 {
+            link: Link::new(
+                transport,
+                DeviceName(format!("Keithley 6485 {name}")),
+                timing,
+            ),
+        }
+    }
+
+    pub fn transport(&self) -> &T {
+        self.link.transport()
+    }
+
+    pub fn into_transport(self) -> T {
+        self.link.into_transport()
+    }
+
+    /// Sends setting commands (no replies), then reads the error queue once.
+    #[tracing::instrument(skip(self), fields(device = %self.link.device()), err)]
+    pub async fn set(&mut self, cmds: &[Command]) -> Result<(), DeviceFault> {
+        for c in cmds {
+            self.link.send_only(&codec::encode(c)).await?;
+        }
+        self.check_errors().await
+    }
+
+    /// `SYST:ERR?` until the queue is empty; the first error is the fault.
+    pub async fn check_errors(&mut self) -> Result<(), DeviceFault> {
+        let req = codec::encode(&Command::NextError);
+        let (code, message) = self
+            .link
+            .transact(&req, true, line_end(codec::REPLY_END), |line| {
+                Ok::<_, ReplyError>(Verdict::Done(codec::decode_error(line)?))
+            })
+            .await?;
+        if code == 0 {
+            return Ok(());
+        }
+        Err(DeviceFault::Device {
+            device: self.link.device().clone(),
+            command: "SYST:ERR?".into(),
+            code: codec::error_code(code, &message),
+        })
+    }
+
+    pub async fn identify(&mut self) -> Result<String, DeviceFault> {
+        let req = codec::encode(&Command::Identify);
+        self.link
+            .transact(&req, true, line_end(codec::REPLY_END), |line| {
+                Ok::<_, ReplyError>(Verdict::Done(codec::reply_text(line)?.to_owned()))
+            })
+            .await
+    }
+
+    /// The manual's zero-correction sequence, then autorange, NPLC and reading-only replies.
+    pub async fn zero_correct_and_configure(&mut self, nplc: f64) -> Result<(), DeviceFault> {
+        self.set(&[
+            Command::ZeroCheck(true),
+            Command::Range(2e-9),
+            Command::Init,
+            Command::ZeroCorrectAcquire,
+            Command::ZeroCorrect(true),
+            Command::AutoRange(true),
+            Command::Nplc(nplc),
+            Command::ReadingOnly,
+            Command::ZeroCheck(false),
+        ])
+        .await
+    }
+
+    /// One `READ?`; overflow is [`DeviceFault::OverRange`], invalid data a device error.
+    #[tracing::instrument(skip(self), fields(device = %self.link.device()), err)]
+    pub async fn read_current(&mut self) -> Result<CurrentReading, DeviceFault> {
+        let req = codec::encode(&Command::Read);
+        self.link
+            .transact(
+                &req,
+                true,
+                line_end(codec::REPLY_END),
+                |line| match codec::decode_reading(line)? {
+                    Reading::Current { current_a } => Ok(Verdict::Done(CurrentReading {
+                        current_a,
+                        range_full_scale_a: None,
+                    })),
+                    Reading::Overflow => Err(ReplyError::OverRange),
+                    Reading::Invalid => Err(ReplyError::Device(codec::error_code(
+                        991,
+                        "invalid reading +9.91E37",
+                    ))),
+                },
+            )
+            .await
+    }
+}
