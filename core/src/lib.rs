@@ -7,5 +7,6 @@ pub mod klems;
 pub mod measure;
 pub mod numbers;
 pub mod pabopto;
+pub mod qa;
 pub mod ttree;
 pub mod xml;
