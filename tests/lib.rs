@@ -1,1 +1,109 @@
-//! Helpers shared by the end-to-end tests.
+//! Helpers shared by gonio's end-to-end tests: where the fixtures are, and Radiance (from the
+//! `pyradiance` wheel, installed by `scripts/install-oracles.sh`) as an external oracle.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+/// `tests/fixtures` of the workspace.
+pub fn fixtures_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures")
+}
+
+/// The public BSDF XML fixtures, sorted by name.
+pub fn xml_fixtures() -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(fixtures_dir().join("xml"))
+        .expect("tests/fixtures/xml")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("xml")))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Radiance's BSDF library and checkBSDF, reached through `tests/oracle/radiance.py`.
+#[derive(Debug, Clone)]
+pub struct Radiance {
+    python: String,
+    script: PathBuf,
+}
+
+impl Radiance {
+    /// The oracle, or `None` (with a note on stderr) when the wheel is missing. With
+    /// `GONIO_REQUIRE_ORACLE=1` (set by `.ci/run`) a missing oracle fails the test instead.
+    pub fn find() -> Option<Radiance> {
+        let python = std::env::var("GONIO_PYTHON").unwrap_or_else(|_| "python3".into());
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("oracle/radiance.py");
+        let ok = Command::new(&python)
+            .arg(&script)
+            .arg("available")
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        if ok {
+            return Some(Radiance { python, script });
+        }
+        if std::env::var("GONIO_REQUIRE_ORACLE").is_ok_and(|v| v == "1") {
+            panic!("Radiance oracle required but not found: run scripts/install-oracles.sh");
+        }
+        eprintln!(
+            "note: Radiance oracle (pyradiance) not installed; run scripts/install-oracles.sh. Skipping the comparison."
+        );
+        None
+    }
+
+    /// checkBSDF's table as JSON: `components.<label>.max_total_pct`, `reciprocity`, `status`.
+    pub fn checkbsdf(&self, file: &Path) -> serde_json::Value {
+        let out = Command::new(&self.python)
+            .arg(&self.script)
+            .arg("checkbsdf")
+            .arg(file)
+            .output()
+            .expect("run the oracle");
+        assert!(
+            out.status.success(),
+            "oracle failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).expect("oracle JSON")
+    }
+
+    /// Radiance's directional-hemispherical totals: for (theta, phi, reflection?) queries.
+    pub fn totals(&self, file: &Path, queries: &[(f64, f64, bool)]) -> Vec<f64> {
+        let mut child = Command::new(&self.python)
+            .arg(&self.script)
+            .arg("totals")
+            .arg(file)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("run the oracle");
+        let mut input = String::new();
+        for (t, p, r) in queries {
+            input.push_str(&format!("{t} {p} {}\n", if *r { "R" } else { "T" }));
+        }
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(input.as_bytes())
+            .unwrap();
+        let out = child.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "oracle failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout)
+            .unwrap()
+            .lines()
+            .map(|l| l.trim().parse().expect("a number"))
+            .collect()
+    }
+}
+
+/// |a - b| <= rel * max(|a|, |b|) + abs.
+pub fn close(a: f64, b: f64, rel: f64, abs: f64) -> bool {
+    (a - b).abs() <= rel * a.abs().max(b.abs()) + abs
+}

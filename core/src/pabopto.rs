@@ -94,6 +94,8 @@ struct Header {
     up_phi: f64,
     declared_points: Option<usize>,
     metadata: Vec<(String, String)>,
+    /// Repairs an earlier reader made, carried in `#duplicates_merged` / `#grazing_dsf_dropped`.
+    earlier_repairs: Repairs,
 }
 
 fn number(field: &'static str, token: &str) -> Result<f64, PaboptoErrorKind> {
@@ -158,6 +160,12 @@ impl Header {
                 if key == "datapoints_in_file" {
                     // Derived from the data, so checked and not kept.
                     self.declared_points = Some(number("datapoints_in_file", rest)? as usize);
+                } else if key == "duplicates_merged" {
+                    self.earlier_repairs.duplicates_merged +=
+                        number("duplicates_merged", rest)? as usize;
+                } else if key == "grazing_dsf_dropped" {
+                    self.earlier_repairs.grazing_dsf_dropped +=
+                        number("grazing_dsf_dropped", rest)? as usize;
                 } else {
                     self.metadata.push((key, rest.to_string()));
                 }
@@ -183,6 +191,7 @@ pub fn read_pabopto(text: &str, path: &Path) -> Result<PaboptoFile, PaboptoError
         up_phi: 0.0,
         declared_points: None,
         metadata: Vec::new(),
+        earlier_repairs: Repairs::default(),
     };
     // (line, [theta, phi, Y, X, Z]); X and Z stay NaN for CIE-Y files.
     let mut raw: Vec<(usize, [f64; 5])> = Vec::new();
@@ -289,7 +298,7 @@ pub fn read_pabopto(text: &str, path: &Path) -> Result<PaboptoFile, PaboptoError
     }
     let exit_side = exit_side.ok_or_else(|| fail(0, PaboptoErrorKind::NoExitSide))?;
     let turn = 90.0 - h.up_phi;
-    let mut repairs = Repairs::default();
+    let mut repairs = h.earlier_repairs;
     let mut points: Vec<ScanPoint> = Vec::with_capacity(raw.len());
     let mut seen: HashMap<(u64, u64), (usize, usize)> = HashMap::new(); // key -> (index, count)
     for (_, v) in &raw {
@@ -388,6 +397,17 @@ pub fn write_pabopto(
     );
     for (k, v) in &scan.metadata {
         let _ = writeln!(s, "#{k} {v}");
+    }
+    // What a reader repaired stays on record through a round trip.
+    if scan.repairs.duplicates_merged > 0 {
+        let _ = writeln!(s, "#duplicates_merged {}", scan.repairs.duplicates_merged);
+    }
+    if scan.repairs.grazing_dsf_dropped > 0 {
+        let _ = writeln!(
+            s,
+            "#grazing_dsf_dropped {}",
+            scan.repairs.grazing_dsf_dropped
+        );
     }
     let _ = writeln!(s, "#datapoints_in_file {}", scan.points.len());
     for p in &scan.points {

@@ -1,1 +1,3 @@
-//! End-to-end tests.
+//! End-to-end tests across gonio's crates, the fixtures and external oracles.
+
+mod interop;

@@ -1,0 +1,295 @@
+//! gonio against Radiance's own BSDF library and checkBSDF: hemispherical totals of every
+//! fixture, of files gonio writes, and of tensor trees and half/quarter Klems files made here.
+
+use gonio_core::component::Component;
+use gonio_core::klems::{KlemsBasis, KlemsMatrix};
+use gonio_core::qa::{QaReport, QaSettings, check_document};
+use gonio_core::ttree::{Node, Rank, TensorTree};
+use gonio_core::xml::{
+    Band, BsdfData, BsdfDocument, DataBlock, Material, ScatteringData, WavelengthData,
+    read_bsdf_xml, write_bsdf_xml,
+};
+use gonio_tests::{Radiance, close, xml_fixtures};
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gonio-interop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn write(doc: &BsdfDocument, path: &Path) {
+    let mut f = std::fs::File::create(path).unwrap();
+    write_bsdf_xml(doc, &mut f).unwrap();
+}
+
+/// Compares every Visible per-direction total of the report with Radiance's SDdirectHemi on
+/// `file`; returns how many directions were compared.
+fn totals_agree(radiance: &Radiance, file: &Path, rep: &QaReport) -> usize {
+    let mut queries = Vec::new();
+    let mut ours = Vec::new();
+    for c in rep.components.iter().filter(|c| c.band == "Visible") {
+        for t in &c.totals {
+            queries.push((t.theta_deg, t.phi_deg, !c.component.is_transmission()));
+            ours.push((c.component, *t));
+        }
+    }
+    let theirs = radiance.totals(file, &queries);
+    assert_eq!(theirs.len(), ours.len());
+    for ((component, t), r) in ours.iter().zip(&theirs) {
+        assert!(
+            close(t.value, *r, 0.005, 1e-7),
+            "{}: {component} at theta {:.2} phi {:.2}: gonio {} Radiance {}",
+            file.display(),
+            t.theta_deg,
+            t.phi_deg,
+            t.value,
+            r
+        );
+    }
+    ours.len()
+}
+
+/// gonio's largest total per component against checkBSDF's "Max. Tot. Dir" (printed to 0.1 %).
+fn max_totals_agree(radiance: &Radiance, file: &Path, rep: &QaReport) {
+    let cb = radiance.checkbsdf(file);
+    assert_eq!(
+        cb["status"],
+        0,
+        "checkBSDF refused {}: {}",
+        file.display(),
+        cb["stderr"]
+    );
+    for c in rep.components.iter().filter(|c| c.band == "Visible") {
+        let theirs = cb["components"][c.component.checkbsdf_label()]["max_total_pct"]
+            .as_f64()
+            .expect("checkBSDF row");
+        let ours = 100.0 * c.max_total.unwrap().value;
+        assert!(
+            close(ours, theirs, 0.005, 0.05),
+            "{}: {}: gonio {ours:.3} % checkBSDF {theirs} %",
+            file.display(),
+            c.component
+        );
+    }
+}
+
+#[test]
+fn every_fixture_agrees_with_radiance_on_its_totals() {
+    let Some(radiance) = Radiance::find() else {
+        return;
+    };
+    let mut compared = 0;
+    for file in xml_fixtures() {
+        let doc = read_bsdf_xml(&std::fs::read_to_string(&file).unwrap())
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let rep = check_document(&doc, &QaSettings::default());
+        let cb = radiance.checkbsdf(&file);
+        if cb["status"] != 0 {
+            // Radiance refuses LBNL's truncated parser test files; gonio reads them and fails them.
+            assert!(
+                !rep.passed && rep.defects.iter().any(|d| d.contains("unusable")),
+                "{}",
+                file.display()
+            );
+            continue;
+        }
+        max_totals_agree(&radiance, &file, &rep);
+        compared += totals_agree(&radiance, &file, &rep);
+    }
+    assert!(compared > 600, "only {compared} directions compared");
+}
+
+#[test]
+fn files_gonio_writes_load_in_radiance_with_the_same_totals() {
+    let Some(radiance) = Radiance::find() else {
+        return;
+    };
+    for file in xml_fixtures() {
+        let doc = read_bsdf_xml(&std::fs::read_to_string(&file).unwrap()).unwrap();
+        let rep = check_document(&doc, &QaSettings::default());
+        if rep.components.is_empty() {
+            continue;
+        }
+        let out = scratch(&format!(
+            "rewritten-{}",
+            file.file_name().unwrap().to_string_lossy()
+        ));
+        write(&doc, &out);
+        max_totals_agree(&radiance, &out, &rep);
+        totals_agree(&radiance, &out, &rep);
+    }
+}
+
+fn document(data: BsdfData) -> BsdfDocument {
+    BsdfDocument {
+        comments: vec!["made by the gonio interoperability test".into()],
+        window_element_type: "System".into(),
+        material: Material {
+            name: "synthetic".into(),
+            manufacturer: Some("gonio".into()),
+            device_type: Some("Other".into()),
+            ..Material::default()
+        },
+        geometry: None,
+        data,
+        extra: vec![],
+    }
+}
+
+fn spectrum(blocks: Vec<DataBlock>) -> WavelengthData {
+    WavelengthData {
+        layer_number: Some("System".into()),
+        band: Band::visible(),
+        source_spectrum: Some("CIE Illuminant D65 1nm.ssp".into()),
+        detector_spectrum: Some("ASTM E308 1931 Y.dsp".into()),
+        blocks,
+        other_blocks: vec![],
+    }
+}
+
+/// An anisotropic BSDF on tree coordinates: a Lambertian floor, a peak on the diagonal
+/// (through or mirror direction) and an azimuthal modulation of the incident square.
+fn analytic(pos: &[f64; 4], rho: f64, peak: f64) -> f64 {
+    let d2 = (pos[2] - pos[0]).powi(2) + (pos[3] - pos[1]).powi(2);
+    rho / PI * (1.0 + 0.5 * (2.0 * PI * pos[0]).cos() * (PI * pos[1]).sin())
+        + peak * (-d2 / 0.004).exp()
+}
+
+/// A rank-4 tree of 8 cells per dimension: a root branch of 16 leaves of 4^4 values each.
+fn rank4_tree(rho: f64, peak: f64) -> TensorTree {
+    let children = (0..16)
+        .map(|child| {
+            let mut values = Vec::with_capacity(256);
+            for idx in 0..256usize {
+                let mut pos = [0.0; 4];
+                for (d, p) in pos.iter_mut().enumerate() {
+                    let upper = (child >> d) & 1;
+                    let k = (idx >> (2 * (3 - d))) & 3; // C order: dimension 0 slowest
+                    *p = 0.5 * upper as f64 + (k as f64 + 0.5) / 8.0;
+                }
+                values.push(analytic(&pos, rho, peak));
+            }
+            Node::Leaf {
+                log2_res: 2,
+                values,
+            }
+        })
+        .collect();
+    TensorTree::new(Rank::Four, Node::Branch(children)).unwrap()
+}
+
+#[test]
+fn an_anisotropic_tensor_tree_written_by_gonio_has_radiances_totals() {
+    let Some(radiance) = Radiance::find() else {
+        return;
+    };
+    let blocks = vec![
+        DataBlock {
+            component: Component::ExteriorToInterior,
+            scattering_type: "BTDF".into(),
+            data: ScatteringData::Tree(rank4_tree(0.2, 3.0)),
+        },
+        DataBlock {
+            component: Component::InteriorToExterior,
+            scattering_type: "BTDF".into(),
+            data: ScatteringData::Tree(rank4_tree(0.15, 2.0)),
+        },
+        DataBlock {
+            component: Component::InteriorReflection,
+            scattering_type: "BTDF".into(),
+            data: ScatteringData::Tree(rank4_tree(0.3, 1.0)),
+        },
+        DataBlock {
+            component: Component::ExteriorReflection,
+            scattering_type: "BTDF".into(),
+            data: ScatteringData::Tree(rank4_tree(0.4, 0.5)),
+        },
+    ];
+    let doc = document(BsdfData::TensorTree {
+        rank: Rank::Four,
+        spectra: vec![spectrum(blocks)],
+    });
+    let file = scratch("anisotropic.xml");
+    write(&doc, &file);
+    let rep = check_document(
+        &read_bsdf_xml(&std::fs::read_to_string(&file).unwrap()).unwrap(),
+        &QaSettings::default(),
+    );
+    assert_eq!(radiance.checkbsdf(&file)["type"], "Anisotropic_Tensor_Tree");
+    max_totals_agree(&radiance, &file, &rep);
+    assert_eq!(totals_agree(&radiance, &file, &rep), 4 * 64);
+}
+
+#[test]
+fn half_and_quarter_klems_files_written_by_gonio_have_radiances_totals() {
+    let Some(radiance) = Radiance::find() else {
+        return;
+    };
+    for basis in [
+        KlemsBasis::half(),
+        KlemsBasis::quarter(),
+        KlemsBasis::full(),
+    ] {
+        let b = basis.clone();
+        // A Lambertian part, a through peak on the diagonal and an azimuth-dependent lobe.
+        let t = KlemsMatrix::from_fn(b.clone(), b.clone(), |o, i| {
+            let (ri, ji) = b.ring_of(i);
+            let diag = if o == i {
+                0.3 / b.lambda_sr(o) * (1.0 - ri as f64 / 10.0)
+            } else {
+                0.0
+            };
+            0.1 / PI * (1.0 + 0.3 * (ji as f64).cos()) + diag
+        });
+        let r = KlemsMatrix::from_fn(b.clone(), b.clone(), |o, i| {
+            0.25 / PI + 0.05 * ((o.0 + 2 * i.0) % 7) as f64 / 7.0
+        });
+        let blocks = vec![
+            DataBlock {
+                component: Component::ExteriorToInterior,
+                scattering_type: "BTDF".into(),
+                data: ScatteringData::Klems(t.clone()),
+            },
+            DataBlock {
+                component: Component::InteriorToExterior,
+                scattering_type: "BTDF".into(),
+                data: ScatteringData::Klems(t),
+            },
+            DataBlock {
+                component: Component::ExteriorReflection,
+                scattering_type: "BTDF".into(),
+                data: ScatteringData::Klems(r),
+            },
+        ];
+        let doc = document(BsdfData::Klems {
+            bases: vec![basis.clone()],
+            spectra: vec![spectrum(blocks)],
+        });
+        let file = scratch(&format!(
+            "{}.xml",
+            basis.name().replace(['/', ' '], "_")
+        ));
+        write(&doc, &file);
+        let rep = check_document(&doc, &QaSettings::default());
+        let cb = radiance.checkbsdf(&file);
+        // Known divergence: checkBSDF labels the 77-patch half basis "Unknown_Matrix" (its type
+        // test still expects the pre-2022 73-patch count) though its loader reads the file with
+        // the 77-patch table, as the matching totals below show.
+        let label = basis.name().replace("LBNL/Klems ", "Klems_");
+        let known = if basis.kind() == gonio_core::klems::KlemsKind::Half {
+            "Unknown_Matrix"
+        } else {
+            label.as_str()
+        };
+        assert!(
+            cb["type"] == label.as_str() || cb["type"] == known,
+            "{}: {}",
+            basis.name(),
+            cb["type"]
+        );
+        max_totals_agree(&radiance, &file, &rep);
+        assert_eq!(totals_agree(&radiance, &file, &rep), 3 * basis.len());
+    }
+}
