@@ -7,6 +7,8 @@
 
 pub mod exchange;
 pub mod fault;
+pub mod gonio;
+pub mod instrument;
 pub mod keithley6485;
 pub mod ls100;
 pub mod p9710;

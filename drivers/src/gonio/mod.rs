@@ -1,0 +1,391 @@
+//! The goniophotometer as a composition: kinematics (sample and detector axes <-> incident and exit
+//! directions), motion axes, a photocurrent detector, an optional lamp-monitor photometer, and the
+//! unobstructed-beam reference that turns detector currents into BSDF values:
+//!
+//!   BSDF(i, o) = I(i, o) / (I_ref * Omega_det * |cos theta_o|) * (E_ref / E_now)
+//!
+//! with I_ref the current of the unobstructed beam (sample slid out, detector in the beam),
+//! Omega_det the detector's solid angle seen from the sample, and E the lamp monitor's reading
+//! (lamp drift). Source: DESIGN.md section 5; Ward et al. 2021 section 2 and Fig. 2.
+
+pub mod kinematics;
+pub mod scan;
+
+use std::time::{Duration, Instant};
+
+use kinematics::{
+    DetectorPose, Kinematics, SamplePose, THROUGH_BEAM, Unreachable, Vec3, to_angles_deg,
+};
+use scan::{Measured, Refinement, Sample, ScanPlan};
+
+use crate::fault::DeviceFault;
+use crate::instrument::{Detector, MotionAxis, Photometer};
+
+/// The goniophotometer's axes.
+#[derive(Debug)]
+pub struct Axes<A> {
+    pub sample_tilt: A,
+    pub sample_rotation: A,
+    pub detector_azimuth: A,
+    pub detector_elevation: A,
+    /// Slides the sample out of the beam for the reference (millimetres); without it the operator
+    /// removes the sample by hand and calls [`Goniophotometer::set_reference`].
+    pub sample_slide: Option<SampleSlide<A>>,
+}
+
+#[derive(Debug)]
+pub struct SampleSlide<A> {
+    pub axis: A,
+    pub in_beam_mm: f64,
+    pub out_of_beam_mm: f64,
+}
+
+/// The unobstructed-beam reference.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BeamReference {
+    pub current_a: f64,
+    pub monitor_lx: Option<f64>,
+}
+
+/// One measured point, streamed as it is read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScanPoint {
+    pub incident_index: usize,
+    pub theta_in_deg: f64,
+    pub phi_in_deg: f64,
+    pub theta_out_deg: f64,
+    pub phi_out_deg: f64,
+    pub exit: Vec3,
+    pub current_a: f64,
+    pub range_full_scale_a: Option<f64>,
+    pub bsdf_per_sr: f64,
+    pub solid_angle_sr: f64,
+    /// `None`: first pass; `Some(k)`: refinement of peak k.
+    pub peak: Option<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScanEvent {
+    Point(ScanPoint),
+    /// Peaks found in the first pass of one incident direction, as (theta_out, phi_out) degrees.
+    Peaks {
+        incident_index: usize,
+        peaks_deg: Vec<(f64, f64)>,
+    },
+    Progress {
+        incident_index: usize,
+        done: usize,
+        planned: usize,
+    },
+}
+
+/// What one incident direction gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IncidentResult {
+    pub theta_in_deg: f64,
+    pub phi_in_deg: f64,
+    pub points: Vec<Measured>,
+    pub peaks: Vec<Vec3>,
+    /// Exit directions the detector could not reach (lamp shadow, limits).
+    pub unreachable: usize,
+    /// Points dropped because the detector reported over or under range.
+    pub out_of_range: usize,
+    /// Points dropped at grazing exit, where |cos theta_out| < 1e-3 and no BSDF follows.
+    pub grazing: usize,
+}
+
+impl IncidentResult {
+    /// Hemispherical transmittance or reflectance, by the first-pass cells and the refined regions.
+    pub fn hemispherical_total(&self, front: bool, refinement: Option<&Refinement>) -> f64 {
+        scan::hemispherical_total(&self.points, front, &self.peaks, refinement)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScanError {
+    #[error("no unobstructed-beam reference: measure or set it before scanning")]
+    NoReference,
+    #[error("the reference current {0} A is not positive")]
+    BadReference(f64),
+    #[error("incident direction {theta_in_deg}/{phi_in_deg} deg: {source}")]
+    Incident {
+        theta_in_deg: f64,
+        phi_in_deg: f64,
+        #[source]
+        source: Unreachable,
+    },
+    #[error(transparent)]
+    Device(#[from] DeviceFault),
+}
+
+/// How long to let the detector settle after a move (amplifier and mechanics).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GonioOptions {
+    pub settle: Duration,
+    pub detector_solid_angle_sr: f64,
+}
+
+#[derive(Debug)]
+pub struct Goniophotometer<A, D, P> {
+    pub kinematics: Kinematics,
+    pub axes: Axes<A>,
+    pub detector: D,
+    pub monitor: Option<P>,
+    pub options: GonioOptions,
+    reference: Option<BeamReference>,
+}
+
+impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
+    pub fn new(
+        kinematics: Kinematics,
+        axes: Axes<A>,
+        detector: D,
+        monitor: Option<P>,
+        options: GonioOptions,
+    ) -> Self {
+        Goniophotometer {
+            kinematics,
+            axes,
+            detector,
+            monitor,
+            options,
+            reference: None,
+        }
+    }
+
+    pub fn reference(&self) -> Option<BeamReference> {
+        self.reference
+    }
+
+    pub fn set_reference(&mut self, r: BeamReference) {
+        self.reference = Some(r);
+    }
+
+    /// Homes every axis.
+    pub async fn home(&mut self) -> Result<(), DeviceFault> {
+        for a in [
+            &self.axes.sample_tilt,
+            &self.axes.sample_rotation,
+            &self.axes.detector_azimuth,
+            &self.axes.detector_elevation,
+        ] {
+            a.home().await?;
+        }
+        if let Some(s) = &self.axes.sample_slide {
+            s.axis.home().await?;
+        }
+        Ok(())
+    }
+
+    async fn move_sample(&self, pose: SamplePose) -> Result<(), DeviceFault> {
+        self.axes.sample_tilt.start_move(pose.tilt_deg).await?;
+        self.axes
+            .sample_rotation
+            .start_move(pose.rotation_deg)
+            .await?;
+        self.axes.sample_tilt.wait().await?;
+        self.axes.sample_rotation.wait().await
+    }
+
+    async fn move_detector(&self, det: DetectorPose) -> Result<(), DeviceFault> {
+        self.axes
+            .detector_azimuth
+            .start_move(det.azimuth_deg)
+            .await?;
+        self.axes
+            .detector_elevation
+            .start_move(det.elevation_deg)
+            .await?;
+        self.axes.detector_azimuth.wait().await?;
+        self.axes.detector_elevation.wait().await
+    }
+
+    async fn monitor_lx(&mut self) -> Result<Option<f64>, DeviceFault> {
+        match &mut self.monitor {
+            Some(m) => Ok(Some(m.illuminance_lx().await?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Slides the sample out, puts the detector in the beam and reads the reference current.
+    pub async fn measure_reference(&mut self) -> Result<BeamReference, ScanError> {
+        if let Some(s) = &self.axes.sample_slide {
+            s.axis.start_move(s.out_of_beam_mm).await?;
+            s.axis.wait().await?;
+        }
+        self.move_detector(THROUGH_BEAM).await?;
+        tokio::time::sleep(self.options.settle).await;
+        let current = self.detector.read_current().await?;
+        let monitor_lx = self.monitor_lx().await?;
+        if let Some(s) = &self.axes.sample_slide {
+            s.axis.start_move(s.in_beam_mm).await?;
+            s.axis.wait().await?;
+        }
+        if current.current_a <= 0.0 || !current.current_a.is_finite() {
+            return Err(ScanError::BadReference(current.current_a));
+        }
+        let r = BeamReference {
+            current_a: current.current_a,
+            monitor_lx,
+        };
+        tracing::info!(current_a = r.current_a, monitor_lx = ?r.monitor_lx, "unobstructed-beam reference");
+        self.reference = Some(r);
+        Ok(r)
+    }
+
+    /// Runs a plan: per incident direction a first pass, then refinement of its peaks. Every point
+    /// goes to `sink` as soon as it is read, with progress after each.
+    #[tracing::instrument(skip_all, fields(incident = plan.incident.len(), step_deg = plan.step_deg))]
+    pub async fn scan(
+        &mut self,
+        plan: &ScanPlan,
+        mut sink: impl FnMut(ScanEvent) + Send,
+    ) -> Result<Vec<IncidentResult>, ScanError> {
+        let reference = self.reference.ok_or(ScanError::NoReference)?;
+        let first = scan::first_pass(plan.coverage, plan.step_deg);
+        let mut results = Vec::new();
+        for (index, &(theta_in, phi_in)) in plan.incident.iter().enumerate() {
+            let started = Instant::now();
+            let pose = self
+                .kinematics
+                .sample_pose(theta_in, phi_in)
+                .map_err(|source| ScanError::Incident {
+                    theta_in_deg: theta_in,
+                    phi_in_deg: phi_in,
+                    source,
+                })?;
+            self.move_sample(pose).await?;
+            let monitor_now = self.monitor_lx().await?;
+            let drift = match (reference.monitor_lx, monitor_now) {
+                (Some(r), Some(n)) if n > 0.0 => r / n,
+                _ => 1.0,
+            };
+            let mut samples: Vec<Sample> = first.clone();
+            samples.extend(scan::probes(Kinematics::incident(pose)));
+            let mut result = IncidentResult {
+                theta_in_deg: theta_in,
+                phi_in_deg: phi_in,
+                points: Vec::new(),
+                peaks: Vec::new(),
+                unreachable: 0,
+                out_of_range: 0,
+                grazing: 0,
+            };
+            let planned = samples.len();
+            let norm = 1.0 / (reference.current_a * self.options.detector_solid_angle_sr) * drift;
+            let mut ctx = PassContext {
+                index,
+                theta_in,
+                phi_in,
+                pose,
+                norm,
+                planned,
+                done: 0,
+            };
+            for s in &samples {
+                self.measure_sample(&mut ctx, s, None, &mut result, &mut sink)
+                    .await?;
+            }
+            if let Some(r) = &plan.refinement {
+                let values: Vec<(Vec3, f64)> = result
+                    .points
+                    .iter()
+                    .map(|p| (p.exit, p.bsdf_per_sr))
+                    .collect();
+                result.peaks = scan::find_peaks(&values, plan.step_deg, r);
+                sink(ScanEvent::Peaks {
+                    incident_index: index,
+                    peaks_deg: result.peaks.iter().map(|p| to_angles_deg(*p)).collect(),
+                });
+                let patches: Vec<Vec<Sample>> = result
+                    .peaks
+                    .iter()
+                    .map(|p| scan::refinement(*p, r).0)
+                    .collect();
+                ctx.planned += patches.iter().map(Vec::len).sum::<usize>();
+                for (k, patch) in patches.iter().enumerate() {
+                    for s in patch {
+                        self.measure_sample(&mut ctx, s, Some(k), &mut result, &mut sink)
+                            .await?;
+                    }
+                }
+            }
+            tracing::info!(index, theta_in, phi_in, points = result.points.len(), peaks = result.peaks.len(), unreachable = result.unreachable, elapsed = ?started.elapsed(), "incident direction done");
+            results.push(result);
+        }
+        Ok(results)
+    }
+
+    async fn measure_sample(
+        &mut self,
+        ctx: &mut PassContext,
+        s: &Sample,
+        peak: Option<usize>,
+        result: &mut IncidentResult,
+        sink: &mut (impl FnMut(ScanEvent) + Send),
+    ) -> Result<(), ScanError> {
+        ctx.done += 1;
+        let det = match self.kinematics.detector_pose(ctx.pose, s.exit) {
+            Ok(d) => d,
+            Err(_) => {
+                result.unreachable += 1;
+                return Ok(());
+            }
+        };
+        let cos_out = s.exit[2].abs();
+        if cos_out < 1e-3 {
+            result.grazing += 1;
+            return Ok(());
+        }
+        self.move_detector(det).await?;
+        if !self.options.settle.is_zero() {
+            tokio::time::sleep(self.options.settle).await;
+        }
+        let reading = match self.detector.read_current().await {
+            Ok(r) => r,
+            Err(DeviceFault::OverRange { .. } | DeviceFault::UnderRange { .. }) => {
+                result.out_of_range += 1;
+                return Ok(());
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let bsdf = reading.current_a * ctx.norm / cos_out;
+        let (theta_out, phi_out) = to_angles_deg(s.exit);
+        let point = ScanPoint {
+            incident_index: ctx.index,
+            theta_in_deg: ctx.theta_in,
+            phi_in_deg: ctx.phi_in,
+            theta_out_deg: theta_out,
+            phi_out_deg: phi_out,
+            exit: s.exit,
+            current_a: reading.current_a,
+            range_full_scale_a: reading.range_full_scale_a,
+            bsdf_per_sr: bsdf,
+            solid_angle_sr: s.solid_angle_sr,
+            peak,
+        };
+        result.points.push(Measured {
+            exit: s.exit,
+            bsdf_per_sr: bsdf,
+            solid_angle_sr: s.solid_angle_sr,
+            peak,
+        });
+        sink(ScanEvent::Point(point));
+        sink(ScanEvent::Progress {
+            incident_index: ctx.index,
+            done: ctx.done,
+            planned: ctx.planned,
+        });
+        Ok(())
+    }
+}
+
+struct PassContext {
+    index: usize,
+    theta_in: f64,
+    phi_in: f64,
+    pose: SamplePose,
+    norm: f64,
+    planned: usize,
+    done: usize,
+}
