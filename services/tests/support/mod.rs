@@ -1,0 +1,90 @@
+//! What the service's tests share: a store per database (SQLite always; PostgreSQL when
+//! GONIO_TEST_POSTGRES_URL is set, each test in its own database), and bounded waits.
+#![allow(dead_code)]
+
+use gonio_service::store::{Store, StoreOptions};
+use std::path::PathBuf;
+use std::time::Duration;
+
+pub const POSTGRES_VAR: &str = "GONIO_TEST_POSTGRES_URL";
+
+/// A fresh scratch directory for one test.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gonio-svc-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+pub fn sqlite_url(name: &str) -> String {
+    format!("sqlite://{}", scratch(name).join("gonio.db").display())
+}
+
+/// A fresh PostgreSQL database named after the test, or None (with a note) when no server is set.
+pub async fn postgres_url(name: &str) -> Option<String> {
+    let Ok(base) = std::env::var(POSTGRES_VAR) else {
+        eprintln!("note: {POSTGRES_VAR} is unset; the PostgreSQL half of {name} is skipped");
+        return None;
+    };
+    use sqlx::Executor;
+    sqlx::any::install_default_drivers();
+    let db = format!("gonio_t_{}_{}", name.replace('-', "_"), std::process::id());
+    let mut admin = sqlx::AnyConnection::connect_with_url(&base).await;
+    let conn = admin.as_mut().expect("connect to the test PostgreSQL");
+    conn.execute(format!("DROP DATABASE IF EXISTS {db}").as_str())
+        .await
+        .unwrap();
+    conn.execute(format!("CREATE DATABASE {db}").as_str())
+        .await
+        .unwrap();
+    let (head, _) = base.rsplit_once('/').expect("a database in the URL");
+    Some(format!("{head}/{db}"))
+}
+
+trait ConnectUrl: Sized {
+    async fn connect_with_url(url: &str) -> Result<Self, sqlx::Error>;
+}
+
+impl ConnectUrl for sqlx::AnyConnection {
+    async fn connect_with_url(url: &str) -> Result<Self, sqlx::Error> {
+        use sqlx::Connection;
+        sqlx::AnyConnection::connect(url).await
+    }
+}
+
+/// The stores a store test runs against: ("sqlite", ...) and, when set up, ("postgres", ...).
+pub async fn stores(name: &str) -> Vec<(&'static str, Store)> {
+    let mut out = vec![(
+        "sqlite",
+        Store::connect(&sqlite_url(name), &StoreOptions::default())
+            .await
+            .expect("open sqlite"),
+    )];
+    if let Some(url) = postgres_url(name).await {
+        out.push((
+            "postgres",
+            Store::connect(&url, &StoreOptions::default())
+                .await
+                .expect("open postgres"),
+        ));
+    }
+    out
+}
+
+pub const BOUND: Duration = Duration::from_secs(120);
+
+/// Polls `f` until it yields Some, at most BOUND.
+pub async fn eventually<T, F, Fut>(what: &str, mut f: F) -> T
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Option<T>>,
+{
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(v) = f().await {
+            return v;
+        }
+        assert!(start.elapsed() < BOUND, "waited too long for {what}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
