@@ -219,8 +219,10 @@ async fn serve<D: SimDevice>(
                     tracing::debug!(?other, "fault not applicable to this device; ignored")
                 }
             }
-            if !delay.is_zero() {
-                tokio::time::sleep(clock.to_wall(delay)).await;
+            // Waits shorter than the timer's millisecond tick would each cost a whole tick.
+            let wall = clock.to_wall(delay);
+            if wall >= Duration::from_micros(500) {
+                tokio::time::sleep(wall).await;
             }
             if pty.write_all(&bytes).await.is_err() {
                 continue;

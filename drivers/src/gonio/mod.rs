@@ -88,6 +88,8 @@ pub struct IncidentResult {
     pub peaks: Vec<Vec3>,
     /// Exit directions the detector could not reach (lamp shadow, limits).
     pub unreachable: usize,
+    /// First-pass cells left without a value (unreachable, grazing or out of range).
+    pub unmeasured: Vec<Sample>,
     /// Points dropped because the detector reported over or under range.
     pub out_of_range: usize,
     /// Points dropped at grazing exit, where |cos theta_out| < 1e-3 and no BSDF follows.
@@ -96,8 +98,34 @@ pub struct IncidentResult {
 
 impl IncidentResult {
     /// Hemispherical transmittance or reflectance, by the first-pass cells and the refined regions.
+    /// Cells without a value (the lamp's shadow, grazing exits) are filled with the value of the
+    /// nearest measured first-pass point: a documented repair, counted in `unmeasured`.
     pub fn hemispherical_total(&self, front: bool, refinement: Option<&Refinement>) -> f64 {
-        scan::hemispherical_total(&self.points, front, &self.peaks, refinement)
+        let measured = scan::hemispherical_total(&self.points, front, &self.peaks, refinement);
+        let first: Vec<&Measured> = self
+            .points
+            .iter()
+            .filter(|p| p.peak.is_none() && p.solid_angle_sr > 0.0)
+            .collect();
+        let fill: f64 = self
+            .unmeasured
+            .iter()
+            .filter(|c| {
+                if front {
+                    c.exit[2] > 0.0
+                } else {
+                    c.exit[2] < 0.0
+                }
+            })
+            .filter_map(|c| {
+                let nearest = first.iter().min_by(|a, b| {
+                    kinematics::angle_between(a.exit, c.exit)
+                        .total_cmp(&kinematics::angle_between(b.exit, c.exit))
+                })?;
+                Some(nearest.bsdf_per_sr * c.exit[2].abs() * c.solid_angle_sr)
+            })
+            .sum();
+        measured + fill
     }
 }
 
@@ -268,6 +296,7 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
                 points: Vec::new(),
                 peaks: Vec::new(),
                 unreachable: 0,
+                unmeasured: Vec::new(),
                 out_of_range: 0,
                 grazing: 0,
             };
@@ -329,12 +358,18 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
             Ok(d) => d,
             Err(_) => {
                 result.unreachable += 1;
+                if peak.is_none() && s.solid_angle_sr > 0.0 {
+                    result.unmeasured.push(*s);
+                }
                 return Ok(());
             }
         };
         let cos_out = s.exit[2].abs();
         if cos_out < 1e-3 {
             result.grazing += 1;
+            if peak.is_none() && s.solid_angle_sr > 0.0 {
+                result.unmeasured.push(*s);
+            }
             return Ok(());
         }
         self.move_detector(det).await?;
@@ -345,6 +380,9 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
             Ok(r) => r,
             Err(DeviceFault::OverRange { .. } | DeviceFault::UnderRange { .. }) => {
                 result.out_of_range += 1;
+                if peak.is_none() && s.solid_angle_sr > 0.0 {
+                    result.unmeasured.push(*s);
+                }
                 return Ok(());
             }
             Err(e) => return Err(e.into()),

@@ -110,17 +110,31 @@ impl TtyIo {
             if let Some(kind) = self.closed {
                 return closed_result(kind);
             }
-            match tokio::time::timeout(timeout, self.rx.recv()).await {
-                Err(_) => return Err(io::ErrorKind::TimedOut.into()),
-                Ok(None) => {
+            // Try first without a timer: tokio's timers tick in milliseconds, so even a zero
+            // timeout would cost up to a tick.
+            let next = match self.rx.try_recv() {
+                Ok(msg) => Some(msg),
+                Err(mpsc::error::TryRecvError::Disconnected) => None,
+                Err(mpsc::error::TryRecvError::Empty) if timeout.is_zero() => {
+                    return Err(io::ErrorKind::TimedOut.into());
+                }
+                Err(mpsc::error::TryRecvError::Empty) => {
+                    match tokio::time::timeout(timeout, self.rx.recv()).await {
+                        Err(_) => return Err(io::ErrorKind::TimedOut.into()),
+                        Ok(m) => m,
+                    }
+                }
+            };
+            match next {
+                None => {
                     self.closed = Some(io::ErrorKind::BrokenPipe);
                     return Ok(0);
                 }
-                Ok(Some(ChunkMsg(Chunk::Closed(e)))) => {
+                Some(ChunkMsg(Chunk::Closed(e))) => {
                     self.closed = Some(normalise(&e));
                     return Ok(0);
                 }
-                Ok(Some(ChunkMsg(Chunk::Bytes(b)))) => self.pending = b,
+                Some(ChunkMsg(Chunk::Bytes(b))) => self.pending = b,
             }
         }
         let n = buf.len().min(self.pending.len());

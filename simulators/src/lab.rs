@@ -1,0 +1,420 @@
+//! A whole simulated lab on pseudo-terminals: the goniophotometer's Zaber chain (sample tilt,
+//! sample rotation, detector azimuth, detector elevation, sample slide), its photocurrent
+//! detector (P-9710 or Keithley 6485) reading a virtual sample through the axes' live positions,
+//! a T-10A lamp monitor, and an LS-100 looking at the lamp. Every device is reached through a
+//! stable link path in one directory, as `/dev/serial/by-id/...` would be.
+//!
+//! The detector current is I = I_beam * lamp(t) * Omega_det * BSDF(i, o) * |cos theta_o|, with
+//! seeded noise (relative and a floor); with the sample slid out it is the beam profile itself,
+//! I_beam * lamp(t) * Omega_det * vmf(angle to the beam axis), which is I_beam * lamp(t) on axis.
+
+use std::io;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use gonio_drivers::exchange::ExchangeTiming;
+use gonio_drivers::gonio::kinematics::{DetectorPose, Kinematics, SamplePose};
+use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer, SampleSlide};
+use gonio_drivers::p9710::P9710;
+use gonio_drivers::t10a::T10a;
+use gonio_drivers::t10a::driver::T10aTiming;
+use gonio_drivers::transport::SerialTransport;
+use gonio_drivers::zaber::{Zaber, ZaberAxis};
+
+use crate::clock::SimClock;
+use crate::keithley6485::Keithley6485Sim;
+use crate::ls100::Ls100Sim;
+use crate::noise::SplitMix64;
+use crate::p9710::P9710Sim;
+use crate::port::SimPort;
+use crate::sample::{VirtualSample, beam_solid_angle_sr, kappa_for_fwhm, vmf};
+use crate::t10a::T10aSim;
+use crate::zaber::{AxisState, ChainState, ZaberSim};
+
+/// Zaber device numbers of the goniophotometer's axes.
+pub const TILT: u8 = 1;
+pub const ROTATION: u8 = 2;
+pub const AZIMUTH: u8 = 3;
+pub const ELEVATION: u8 = 4;
+pub const SLIDE: u8 = 5;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DetectorKind {
+    P9710,
+    Keithley6485,
+}
+
+#[derive(Debug, Clone)]
+pub struct LabConfig {
+    /// Sim time runs this many times faster than the wall clock.
+    pub speed: f64,
+    pub kinematics: Kinematics,
+    pub detector: DetectorKind,
+    pub steps_per_deg: f64,
+    pub steps_per_mm: f64,
+    pub axis_speed_deg_per_s: f64,
+    pub slide_out_mm: f64,
+    /// Current of the unobstructed beam on the detector's axis.
+    pub beam_current_a: f64,
+    pub beam_fwhm_deg: f64,
+    pub noise_relative: f64,
+    pub noise_floor_a: f64,
+    pub seed: u64,
+    /// Relative amplitude of the lamp's slow drift (one hour period, sim time). Off by default: a
+    /// drift ties the readings to wall-clock timing, and a scan should reproduce bit for bit.
+    pub lamp_drift: f64,
+    pub monitor_lx: f64,
+    pub lamp_luminance_cd_m2: f64,
+}
+
+impl Default for LabConfig {
+    fn default() -> Self {
+        LabConfig {
+            speed: 1.0,
+            kinematics: Kinematics::default(),
+            detector: DetectorKind::P9710,
+            steps_per_deg: 1000.0,
+            steps_per_mm: 2000.0,
+            axis_speed_deg_per_s: 60.0,
+            slide_out_mm: 100.0,
+            beam_current_a: 1e-5,
+            beam_fwhm_deg: 1.0,
+            noise_relative: 1e-3,
+            noise_floor_a: 2e-14,
+            seed: 1,
+            lamp_drift: 0.0,
+            monitor_lx: 1200.0,
+            lamp_luminance_cd_m2: 15_000.0,
+        }
+    }
+}
+
+impl LabConfig {
+    /// The detector's effective solid angle, which the scan must normalise with.
+    pub fn detector_solid_angle_sr(&self) -> f64 {
+        beam_solid_angle_sr(self.beam_fwhm_deg)
+    }
+}
+
+/// Optics: what the detector sees given the axes' positions at a sim time.
+pub struct Scene {
+    axes: ChainState,
+    config: LabConfig,
+    sample: Arc<dyn VirtualSample>,
+    rng: Mutex<SplitMix64>,
+}
+
+impl std::fmt::Debug for Scene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scene").finish_non_exhaustive()
+    }
+}
+
+impl Scene {
+    fn lamp(&self, now: Duration) -> f64 {
+        1.0 + self.config.lamp_drift * (std::f64::consts::TAU * now.as_secs_f64() / 3600.0).sin()
+    }
+
+    fn position(&self, device: u8, now: Duration) -> f64 {
+        let axes = self.axes.lock().map(|a| {
+            a.iter()
+                .find(|x| x.device == device)
+                .map(|x| x.position(now))
+                .unwrap_or(0.0)
+        });
+        axes.unwrap_or(0.0)
+    }
+
+    /// The noiseless detector current, in amperes.
+    pub fn ideal_current_a(&self, now: Duration) -> f64 {
+        let deg = |d| self.position(d, now) / self.config.steps_per_deg;
+        let pose = SamplePose {
+            tilt_deg: deg(TILT),
+            rotation_deg: deg(ROTATION),
+        };
+        let det = DetectorPose {
+            azimuth_deg: deg(AZIMUTH),
+            elevation_deg: deg(ELEVATION),
+        };
+        let scale =
+            self.config.beam_current_a * self.lamp(now) * self.config.detector_solid_angle_sr();
+        let slide_mm = self.position(SLIDE, now) / self.config.steps_per_mm;
+        if slide_mm > 0.5 * self.config.slide_out_mm {
+            let d = Kinematics::detector_lab(det);
+            return scale * vmf(-d[2], kappa_for_fwhm(self.config.beam_fwhm_deg));
+        }
+        let i = Kinematics::incident(pose);
+        let o = Kinematics::exit(pose, det);
+        scale * self.sample.bsdf_per_sr(i, o) * o[2].abs()
+    }
+
+    /// A reading: ideal current with seeded noise.
+    pub fn current_a(&self, now: Duration) -> f64 {
+        let ideal = self.ideal_current_a(now);
+        let Ok(mut rng) = self.rng.lock() else {
+            return ideal;
+        };
+        let noisy = ideal * (1.0 + self.config.noise_relative * rng.normal())
+            + self.config.noise_floor_a * rng.normal();
+        noisy.max(0.0)
+    }
+
+    pub fn monitor_lx(&self, now: Duration) -> f64 {
+        self.config.monitor_lx * self.lamp(now)
+    }
+}
+
+/// A running simulated lab.
+#[derive(Debug)]
+pub struct Lab {
+    pub dir: PathBuf,
+    pub config: LabConfig,
+    pub clock: SimClock,
+    pub scene: Arc<Scene>,
+    pub zaber: SimPort,
+    pub detector: SimPort,
+    pub monitor: SimPort,
+    pub luminance: SimPort,
+}
+
+impl Lab {
+    /// Starts every device; links appear in `dir` as `zaber`, `detector`, `monitor`, `luminance`.
+    pub async fn start(
+        dir: &Path,
+        config: LabConfig,
+        sample: Arc<dyn VirtualSample>,
+    ) -> io::Result<Lab> {
+        std::fs::create_dir_all(dir)?;
+        let clock = SimClock::new(config.speed);
+        let k = &config.kinematics;
+        let steps = |lim: gonio_drivers::gonio::kinematics::Limits| {
+            (
+                (lim.min * config.steps_per_deg).floor() as i64,
+                (lim.max * config.steps_per_deg).ceil() as i64,
+            )
+        };
+        let v = config.axis_speed_deg_per_s * config.steps_per_deg;
+        let mk = |device, (lo, hi): (i64, i64), speed| AxisState::new(device, lo, hi, speed);
+        let axes: ChainState = Arc::new(Mutex::new(vec![
+            mk(TILT, steps(k.tilt), v),
+            mk(ROTATION, steps(k.rotation), v),
+            mk(AZIMUTH, steps(k.azimuth), v),
+            mk(ELEVATION, steps(k.elevation), v),
+            mk(
+                SLIDE,
+                (0, (config.slide_out_mm * config.steps_per_mm).ceil() as i64),
+                50.0 * config.steps_per_mm,
+            ),
+        ]));
+        let scene = Arc::new(Scene {
+            axes: Arc::clone(&axes),
+            config: config.clone(),
+            sample,
+            rng: Mutex::new(SplitMix64::new(config.seed)),
+        });
+        let zaber = SimPort::spawn(ZaberSim::new(axes), clock, dir.join("zaber")).await?;
+        let s = Arc::clone(&scene);
+        let detector = match config.detector {
+            DetectorKind::P9710 => {
+                SimPort::spawn(
+                    P9710Sim::new(Box::new(move |t| s.current_a(t))),
+                    clock,
+                    dir.join("detector"),
+                )
+                .await?
+            }
+            DetectorKind::Keithley6485 => {
+                SimPort::spawn(
+                    Keithley6485Sim::new(Box::new(move |t| s.current_a(t))),
+                    clock,
+                    dir.join("detector"),
+                )
+                .await?
+            }
+        };
+        let s = Arc::clone(&scene);
+        let monitor = SimPort::spawn(
+            T10aSim::new(&[0], Box::new(move |_, t| s.monitor_lx(t))),
+            clock,
+            dir.join("monitor"),
+        )
+        .await?;
+        let s = Arc::clone(&scene);
+        let l = config.lamp_luminance_cd_m2;
+        let luminance = SimPort::spawn(
+            Ls100Sim::new(Box::new(move |t| l * s.lamp(t))),
+            clock,
+            dir.join("luminance"),
+        )
+        .await?;
+        Ok(Lab {
+            dir: dir.to_owned(),
+            config,
+            clock,
+            scene,
+            zaber,
+            detector,
+            monitor,
+            luminance,
+        })
+    }
+
+    /// Every port: (role, model, path).
+    pub fn ports(&self) -> Vec<(&'static str, &'static str, &Path)> {
+        vec![
+            ("motion", self.zaber.model(), self.zaber.path()),
+            ("detector", self.detector.model(), self.detector.path()),
+            ("lamp monitor", self.monitor.model(), self.monitor.path()),
+            ("luminance", self.luminance.model(), self.luminance.path()),
+        ]
+    }
+}
+
+/// The drivers' goniophotometer for a simulated lab with a P-9710 detector: real drivers on the
+/// pty paths, timing scaled to the lab's clock.
+pub type SimGonio =
+    Goniophotometer<ZaberAxis<SerialTransport>, P9710<SerialTransport>, T10a<SerialTransport>>;
+
+pub async fn connect_goniophotometer(
+    lab: &Lab,
+    timing: ExchangeTiming,
+) -> Result<SimGonio, gonio_drivers::DeviceFault> {
+    let open = |p: &Path, s| {
+        SerialTransport::open(p, s).map_err(|source| gonio_drivers::DeviceFault::Disconnected {
+            device: gonio_drivers::DeviceName(p.display().to_string()),
+            source,
+        })
+    };
+    let mut bus = Zaber::new(
+        open(lab.zaber.path(), gonio_drivers::zaber::codec::PORT)?,
+        "gonio",
+        timing.clone(),
+    );
+    bus.poll_interval = lab
+        .clock
+        .to_wall(Duration::from_millis(20))
+        .max(Duration::from_micros(500));
+    let bus = Arc::new(tokio::sync::Mutex::new(bus));
+    let c = &lab.config;
+    let axis = |device, lim: gonio_drivers::gonio::kinematics::Limits, per| ZaberAxis {
+        bus: Arc::clone(&bus),
+        device,
+        axis: 1,
+        steps_per_unit: per,
+        min: lim.min,
+        max: lim.max,
+    };
+    let k = &c.kinematics;
+    let axes = Axes {
+        sample_tilt: axis(TILT, k.tilt, c.steps_per_deg),
+        sample_rotation: axis(ROTATION, k.rotation, c.steps_per_deg),
+        detector_azimuth: axis(AZIMUTH, k.azimuth, c.steps_per_deg),
+        detector_elevation: axis(ELEVATION, k.elevation, c.steps_per_deg),
+        sample_slide: Some(SampleSlide {
+            axis: axis(
+                SLIDE,
+                gonio_drivers::gonio::kinematics::Limits {
+                    min: 0.0,
+                    max: c.slide_out_mm,
+                },
+                c.steps_per_mm,
+            ),
+            in_beam_mm: 0.0,
+            out_of_beam_mm: c.slide_out_mm,
+        }),
+    };
+    let mut detector = P9710::new(
+        open(lab.detector.path(), gonio_drivers::p9710::codec::PORT)?,
+        "gonio",
+        timing.clone(),
+    );
+    detector.configure(true, 10.0).await?;
+    let mut monitor = T10a::new(
+        open(lab.monitor.path(), gonio_drivers::t10a::codec::PORT)?,
+        "monitor",
+        T10aTiming {
+            exchange: timing,
+            ..T10aTiming::SPEC.scaled(lab.clock.speed())
+        },
+    );
+    monitor.enter_pc_mode().await?;
+    let options = GonioOptions {
+        settle: Duration::ZERO,
+        detector_solid_angle_sr: c.detector_solid_angle_sr(),
+    };
+    let mut g = Goniophotometer::new(c.kinematics.clone(), axes, detector, Some(monitor), options);
+    g.home().await?;
+    Ok(g)
+}
+
+/// Measured against true hemispherical totals for one incident direction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IncidentReport {
+    pub theta_in_deg: f64,
+    pub phi_in_deg: f64,
+    pub points: usize,
+    pub peaks_deg: Vec<(f64, f64)>,
+    pub unreachable: usize,
+    pub transmission_measured: f64,
+    pub transmission_true: f64,
+    pub reflection_measured: f64,
+    pub reflection_true: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanReport {
+    pub points: usize,
+    pub elapsed: Duration,
+    pub incident: Vec<IncidentReport>,
+}
+
+/// Measures the reference, scans `plan` through the real drivers and compares the hemispherical
+/// totals with the virtual sample's truth.
+pub async fn scan_and_compare(
+    gonio: &mut SimGonio,
+    plan: &gonio_drivers::gonio::scan::ScanPlan,
+    sample: &dyn VirtualSample,
+    mut on_event: impl FnMut(&gonio_drivers::gonio::ScanEvent) + Send,
+) -> Result<ScanReport, gonio_drivers::gonio::ScanError> {
+    let started = std::time::Instant::now();
+    gonio.measure_reference().await?;
+    let mut points = 0usize;
+    let results = gonio
+        .scan(plan, |e| {
+            if matches!(e, gonio_drivers::gonio::ScanEvent::Point(_)) {
+                points += 1;
+            }
+            on_event(&e);
+        })
+        .await?;
+    let elapsed = started.elapsed();
+    let incident = results
+        .iter()
+        .map(|r| {
+            let i = gonio_drivers::gonio::kinematics::from_angles_deg(r.theta_in_deg, r.phi_in_deg);
+            let truth = sample.totals(i);
+            let front = i[2] > 0.0;
+            IncidentReport {
+                theta_in_deg: r.theta_in_deg,
+                phi_in_deg: r.phi_in_deg,
+                points: r.points.len(),
+                peaks_deg: r
+                    .peaks
+                    .iter()
+                    .map(|p| gonio_drivers::gonio::kinematics::to_angles_deg(*p))
+                    .collect(),
+                unreachable: r.unreachable,
+                transmission_measured: r.hemispherical_total(!front, plan.refinement.as_ref()),
+                transmission_true: truth.transmission,
+                reflection_measured: r.hemispherical_total(front, plan.refinement.as_ref()),
+                reflection_true: truth.reflection,
+            }
+        })
+        .collect();
+    Ok(ScanReport {
+        points,
+        elapsed,
+        incident,
+    })
+}
