@@ -323,3 +323,78 @@ async fn zaber_homes_moves_polls_and_reopens_after_a_disconnect() {
     })
     .await;
 }
+
+#[tokio::test]
+async fn a_reply_later_than_the_deadline_is_a_timeout_and_never_read_as_the_next_answer() {
+    bounded(async {
+        let sim = SimPort::spawn(
+            Ls100Sim::new(Box::new(|_| 100.0)),
+            SimClock::new(SPEED),
+            link("ls100"),
+        )
+        .await
+        .unwrap();
+        let port = SerialTransport::open(sim.path(), ls100::codec::PORT).unwrap();
+        let mut m = Ls100::new(
+            port,
+            "sim",
+            ExchangeTiming {
+                retries: 0,
+                ..timing()
+            },
+        );
+        m.set_mode(Mode::Absolute).await.unwrap();
+        m.measure().await.unwrap();
+        // 30 s of sim time = 600 ms wall, past the 400 ms deadline.
+        sim.inject(Fault::Delay(Duration::from_secs(30)));
+        let started = std::time::Instant::now();
+        let e = m.read_displayed().await.unwrap_err();
+        assert!(matches!(e, DeviceFault::Timeout { .. }), "{e}");
+        assert!(
+            started.elapsed() < Duration::from_secs(2),
+            "one attempt of 400 ms, not more: {:?}",
+            started.elapsed()
+        );
+        // The late reply arrives after the deadline; the next command flushes it and reads its own.
+        tokio::time::sleep(Duration::from_millis(700)).await;
+        m.set_mode(Mode::Relative).await.unwrap();
+        let r = m.measure().await.unwrap();
+        assert!(
+            matches!(r.value, gonio_drivers::ls100::codec::Value::Relative { .. }),
+            "{r:?}"
+        );
+    })
+    .await;
+}
+
+#[tokio::test]
+async fn a_t10a_that_lost_pc_mode_times_out_and_recovers_after_re_entry() {
+    bounded(async {
+        let sim = SimPort::spawn(
+            T10aSim::new(&[0], Box::new(|_, _| 621.0)),
+            SimClock::new(SPEED),
+            link("t10a"),
+        )
+        .await
+        .unwrap();
+        let port = SerialTransport::open(sim.path(), t10a::codec::PORT).unwrap();
+        let mut m = T10a::new(
+            port,
+            "sim",
+            T10aTiming {
+                exchange: timing(),
+                ..T10aTiming::SPEC.scaled(SPEED)
+            },
+        );
+        m.enter_pc_mode().await.unwrap();
+        assert_eq!(m.illuminance_lx(0).await.unwrap(), 621.0);
+        sim.inject(Fault::DropOutOfRemote);
+        assert!(matches!(
+            m.illuminance_lx(0).await,
+            Err(DeviceFault::Timeout { .. })
+        ));
+        m.enter_pc_mode().await.unwrap();
+        assert_eq!(m.illuminance_lx(0).await.unwrap(), 621.0);
+    })
+    .await;
+}
