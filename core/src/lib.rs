@@ -2,6 +2,7 @@
 //! text, writers take `impl Write`, the caller opens files.
 
 pub mod component;
+pub mod fit;
 pub mod geom;
 pub mod klems;
 pub mod measure;

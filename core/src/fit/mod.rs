@@ -1,0 +1,681 @@
+//! The scattering interpolant: from measured scans to a BSDF defined for every pair of
+//! directions, with the specular peak carried as its own component.
+//!
+//! Per incident direction, the peak is fitted (its flux is the direct-direct fraction) and
+//! the rest is rasterised on an equal-area grid in an asinh scale ([`scan`]). Across incident
+//! directions the interpolant blends the nearest scans (a line in theta for isotropic samples,
+//! a Delaunay triangulation of the incident disk otherwise) in a frame that moves with the
+//! specular direction, so a lobe travels with the peak instead of fading out in one place and
+//! in at another. Totals and peak fractions interpolate linearly; the blended shape is scaled
+//! to the interpolated total, so interpolation never makes energy. Beyond the last measured
+//! incidence the nearest scans give the shape and the totals follow their trend in theta
+//! (clamped at zero); such directions are flagged.
+
+pub mod frame;
+pub mod grid;
+mod model_file;
+pub mod peak;
+pub mod scan;
+pub mod symmetry;
+
+pub use model_file::{ModelFileError, read_model, write_model};
+
+use crate::component::Component;
+use crate::geom::{Direction, Side};
+use crate::measure::MeasurementSet;
+use frame::{Map3, Transform};
+use grid::to_disk;
+use peak::PeakSettings;
+use rayon::prelude::*;
+use scan::{Scale, ScanModel, build_scan, specular};
+use serde::Serialize;
+use symmetry::{Symmetry, SymmetryReport};
+
+/// Accuracy settings of a fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitSettings {
+    /// Cells per side of each scan's exit raster.
+    pub grid_n: usize,
+    pub peak: PeakSettings,
+    /// Use this symmetry instead of the detected one.
+    pub symmetry: Option<Symmetry>,
+    /// Instrument beam width, to take out of fitted peak widths. Read from the scans'
+    /// `beam_fwhm_deg` metadata when not given.
+    pub beam_fwhm_deg: Option<f64>,
+    /// Every n-th reading of each scan is held out to measure the interpolation error (0: none).
+    pub holdout_every: usize,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        FitSettings {
+            grid_n: 128,
+            peak: PeakSettings::default(),
+            symmetry: None,
+            beam_fwhm_deg: None,
+            holdout_every: 10,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error("the measurement set holds no scans")]
+    Empty,
+    #[error("scan {scan} ({theta_deg} deg, {phi_deg} deg): {message}")]
+    BadScan {
+        scan: usize,
+        theta_deg: f64,
+        phi_deg: f64,
+        message: String,
+    },
+    #[error("scans of {component} lie on both incident sides")]
+    MixedSides { component: Component },
+}
+
+/// A node of the incident mesh: a scan seen through a symmetry transform.
+#[derive(Debug, Clone)]
+struct Node {
+    scan: usize,
+    transform: Transform,
+    incident: Direction,
+}
+
+#[derive(Debug, Clone)]
+enum Mesh {
+    /// Isotropic: nodes by signed theta from the normal (mirror images at negative theta).
+    Line(Vec<(f64, usize)>),
+    /// Barycentric blending over the incident disk; vertex k is node k.
+    Triangles(spade::DelaunayTriangulation<spade::Point2<f64>>),
+}
+
+/// The interpolant of one component.
+#[derive(Debug, Clone)]
+pub struct Interpolant {
+    pub component: Component,
+    pub symmetry: Symmetry,
+    pub scale: Scale,
+    /// Gaussian sigma of the instrument beam (rad), if known.
+    pub beam_sigma_rad: Option<f64>,
+    pub scans: Vec<ScanModel>,
+    nodes: Vec<Node>,
+    mesh: Mesh,
+    /// (theta from the normal, residual total, peak fraction), averaged per theta, ascending.
+    trend: Vec<(f64, f64, f64)>,
+}
+
+/// How one incident direction is made from the scans.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Blend {
+    /// (scan, weight, map from the query's exit directions to the scan's).
+    pub parts: Vec<(usize, f64, Map3)>,
+    /// Direct-direct (or specular) fraction at this incidence.
+    pub peak_fraction: f64,
+    /// Intrinsic peak width (sigma, rad) after the beam is taken out; 0 for a delta.
+    pub peak_sigma_rad: f64,
+    /// Total of everything but the peak.
+    pub residual_total: f64,
+    /// The specular direction of this incidence.
+    pub specular: Direction,
+    /// Outside the measured incident directions.
+    pub extrapolated: bool,
+}
+
+fn theta_from_normal(d: &Direction) -> f64 {
+    d.abs_cos_theta().min(1.0).acos()
+}
+
+impl Interpolant {
+    /// Builds the interpolant from canonical (folded) scans.
+    pub fn new(
+        component: Component,
+        symmetry: Symmetry,
+        scale: Scale,
+        beam_sigma_rad: Option<f64>,
+        scans: Vec<ScanModel>,
+    ) -> Interpolant {
+        let mut nodes = Vec::new();
+        let mesh = if symmetry == Symmetry::Isotropic {
+            let mut line = Vec::new();
+            for (k, s) in scans.iter().enumerate() {
+                let t = theta_from_normal(&s.incident);
+                nodes.push(Node {
+                    scan: k,
+                    transform: Transform::Identity,
+                    incident: s.incident,
+                });
+                line.push((t, nodes.len() - 1));
+                if t > 1e-9 {
+                    nodes.push(Node {
+                        scan: k,
+                        transform: Transform::Rot180,
+                        incident: Transform::Rot180.apply(&s.incident),
+                    });
+                    line.push((-t, nodes.len() - 1));
+                }
+            }
+            line.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Mesh::Line(line)
+        } else {
+            use spade::Triangulation;
+            let mut tri = spade::DelaunayTriangulation::<spade::Point2<f64>>::new();
+            for (k, s) in scans.iter().enumerate() {
+                for &g in symmetry.group() {
+                    let d = g.apply(&s.incident);
+                    if nodes
+                        .iter()
+                        .any(|n: &Node| n.incident.angle_to_deg(&d) < 1e-3)
+                    {
+                        continue;
+                    }
+                    let (u, v) = to_disk(&d);
+                    let before = tri.num_vertices();
+                    if tri.insert(spade::Point2::new(u, v)).is_ok() && tri.num_vertices() > before {
+                        nodes.push(Node {
+                            scan: k,
+                            transform: g,
+                            incident: d,
+                        });
+                    }
+                }
+            }
+            Mesh::Triangles(tri)
+        };
+        let mut trend: Vec<(f64, f64, f64, usize)> = Vec::new();
+        for s in &scans {
+            let t = theta_from_normal(&s.incident);
+            let f = s.peak.map_or(0.0, |p| p.fraction);
+            match trend
+                .iter_mut()
+                .find(|e| (e.0 - t).abs() < 0.5f64.to_radians())
+            {
+                Some(e) => {
+                    e.1 += s.residual_total;
+                    e.2 += f;
+                    e.3 += 1;
+                }
+                None => trend.push((t, s.residual_total, f, 1)),
+            }
+        }
+        let mut trend: Vec<(f64, f64, f64)> = trend
+            .into_iter()
+            .map(|(t, r, f, n)| (t, r / n as f64, f / n as f64))
+            .collect();
+        trend.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Interpolant {
+            component,
+            symmetry,
+            scale,
+            beam_sigma_rad,
+            scans,
+            nodes,
+            mesh,
+            trend,
+        }
+    }
+
+    pub fn incident_side(&self) -> Side {
+        self.component.incident_side()
+    }
+
+    /// Largest measured incident theta, from the normal of the incident side (rad).
+    pub fn max_measured_theta_rad(&self) -> f64 {
+        self.trend.last().map_or(0.0, |t| t.0)
+    }
+
+    /// Linear trend in theta through the last two trend points, for extrapolation.
+    fn trend_at(&self, theta: f64) -> (f64, f64) {
+        match self.trend.len() {
+            0 => (0.0, 0.0),
+            1 => (self.trend[0].1, self.trend[0].2),
+            n => {
+                let (a, b) = (self.trend[n - 2], self.trend[n - 1]);
+                let t = (theta - b.0) / (b.0 - a.0);
+                (
+                    (b.1 + t * (b.1 - a.1)).max(0.0),
+                    (b.2 + t * (b.2 - a.2)).max(0.0),
+                )
+            }
+        }
+    }
+
+    fn part(&self, node: usize, weight: f64, query: &Direction, pre: Map3) -> (usize, f64, Map3) {
+        let n = &self.nodes[node];
+        let q = pre.apply(query);
+        let r = Map3::rotation_between(
+            &specular(self.component, &q),
+            &specular(self.component, &n.incident),
+        );
+        (
+            n.scan,
+            weight,
+            n.transform.map().then_after(&r.then_after(&pre)),
+        )
+    }
+
+    /// The blend for an incident direction (towards the source, on the incident side).
+    pub fn blend(&self, incident: &Direction) -> Blend {
+        let theta = theta_from_normal(incident);
+        let mut parts = Vec::new();
+        let mut extrapolated = false;
+        match &self.mesh {
+            Mesh::Line(line) => {
+                let pos = line.partition_point(|(t, _)| *t <= theta);
+                let align = |node: usize| {
+                    let s = &self.scans[self.nodes[node].scan];
+                    Map3::about_normal((s.incident.phi_deg() - incident.phi_deg()).to_radians())
+                };
+                if pos == 0 || pos >= line.len() {
+                    let node = if pos == 0 {
+                        line[0].1
+                    } else {
+                        line[line.len() - 1].1
+                    };
+                    extrapolated = theta > self.max_measured_theta_rad() + 1e-9;
+                    parts.push(self.part(node, 1.0, incident, align(node)));
+                } else {
+                    let (ta, na) = line[pos - 1];
+                    let (tb, nb) = line[pos];
+                    let w = if tb > ta {
+                        (theta - ta) / (tb - ta)
+                    } else {
+                        0.0
+                    };
+                    parts.push(self.part(na, 1.0 - w, incident, align(na)));
+                    if w > 0.0 {
+                        parts.push(self.part(nb, w, incident, align(nb)));
+                    }
+                }
+            }
+            Mesh::Triangles(tri) => {
+                use spade::FloatTriangulation;
+                let (u, v) = to_disk(incident);
+                let p = spade::Point2::new(u, v);
+                let mut weights = Vec::new();
+                tri.barycentric().get_weights(p, &mut weights);
+                if weights.is_empty() {
+                    extrapolated = true;
+                    weights = nearest_on_hull(tri, p);
+                }
+                for (h, w) in weights {
+                    if w > 1e-12 {
+                        parts.push(self.part(h.index(), w, incident, Map3::IDENTITY));
+                    }
+                }
+            }
+        }
+        let mut residual_total: f64 = parts
+            .iter()
+            .map(|(k, w, _)| w * self.scans[*k].residual_total)
+            .sum();
+        let mut peak_fraction: f64 = parts
+            .iter()
+            .map(|(k, w, _)| w * self.scans[*k].peak.map_or(0.0, |p| p.fraction))
+            .sum();
+        let with_peak: Vec<(f64, f64)> = parts
+            .iter()
+            .filter_map(|(k, w, _)| self.scans[*k].peak.map(|p| (*w, p.sigma_rad)))
+            .collect();
+        let wsum: f64 = with_peak.iter().map(|p| p.0).sum();
+        let sigma = if wsum > 0.0 {
+            with_peak.iter().map(|(w, s)| w * s).sum::<f64>() / wsum
+        } else {
+            0.0
+        };
+        if extrapolated {
+            // Shape from the hull, totals along the measured trend in theta.
+            let hull_theta = parts
+                .iter()
+                .map(|(k, w, _)| w * theta_from_normal(&self.scans[*k].incident))
+                .sum::<f64>();
+            let (r0, f0) = self.trend_at(hull_theta);
+            let (r1, f1) = self.trend_at(theta);
+            if r0 > 0.0 {
+                residual_total *= r1 / r0;
+            }
+            peak_fraction = if f0 > 0.0 {
+                peak_fraction * f1 / f0
+            } else {
+                0.0
+            };
+        }
+        let intrinsic = match self.beam_sigma_rad {
+            Some(b) => (sigma * sigma - b * b).max(0.0).sqrt(),
+            None => sigma,
+        };
+        Blend {
+            parts,
+            peak_fraction: peak_fraction.max(0.0),
+            peak_sigma_rad: intrinsic,
+            residual_total: residual_total.max(0.0),
+            specular: specular(self.component, incident),
+            extrapolated,
+        }
+    }
+
+    /// The blended residual (no peak, before scaling to the blend's total) at an exit direction.
+    pub fn residual_raw(&self, blend: &Blend, exit: &Direction) -> f64 {
+        blend
+            .parts
+            .iter()
+            .map(|(k, w, m)| w * self.scans[*k].residual_at(self.scale, &m.apply(exit)))
+            .sum()
+    }
+
+    /// The BSDF (1/sr) for a pair of directions, peak included (as measured, beam and all).
+    pub fn evaluate(&self, incident: &Direction, exit: &Direction) -> f64 {
+        let b = self.blend(incident);
+        let raw_total: f64 = b
+            .parts
+            .iter()
+            .map(|(k, w, _)| w * self.scans[*k].residual_total)
+            .sum();
+        let scale = if raw_total > 0.0 {
+            b.residual_total / raw_total
+        } else {
+            1.0
+        };
+        let residual = self.residual_raw(&b, exit) * scale;
+        let measured_sigma: f64 = {
+            let ws: Vec<(f64, f64)> = b
+                .parts
+                .iter()
+                .filter_map(|(k, w, _)| self.scans[*k].peak.map(|p| (*w, p.sigma_rad)))
+                .collect();
+            let t: f64 = ws.iter().map(|p| p.0).sum();
+            if t > 0.0 {
+                ws.iter().map(|(w, s)| w * s).sum::<f64>() / t
+            } else {
+                0.0
+            }
+        };
+        let peak = if b.peak_fraction > 0.0 && measured_sigma > 0.0 {
+            let p = peak::Peak {
+                fraction: b.peak_fraction,
+                sigma_rad: measured_sigma,
+                background_per_sr: 0.0,
+                points_used: 0,
+            };
+            p.value_per_sr(&b.specular, b.specular.angle_to_deg(exit).to_radians())
+        } else {
+            0.0
+        };
+        residual + peak
+    }
+}
+
+/// Barycentric weights of the point of the hull boundary nearest to `p`.
+fn nearest_on_hull(
+    tri: &spade::DelaunayTriangulation<spade::Point2<f64>>,
+    p: spade::Point2<f64>,
+) -> Vec<(spade::handles::FixedVertexHandle, f64)> {
+    use spade::Triangulation;
+    let mut best: Option<(f64, Vec<(spade::handles::FixedVertexHandle, f64)>)> = None;
+    for e in tri.convex_hull() {
+        let [a, b] = e.vertices();
+        let (pa, pb) = (a.position(), b.position());
+        let (dx, dy) = (pb.x - pa.x, pb.y - pa.y);
+        let len2 = dx * dx + dy * dy;
+        let t = if len2 > 0.0 {
+            (((p.x - pa.x) * dx + (p.y - pa.y) * dy) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (qx, qy) = (pa.x + t * dx, pa.y + t * dy);
+        let d2 = (p.x - qx).powi(2) + (p.y - qy).powi(2);
+        if best.as_ref().is_none_or(|(b, _)| d2 < *b) {
+            best = Some((d2, vec![(a.fix(), 1.0 - t), (b.fix(), t)]));
+        }
+    }
+    match best {
+        Some((_, w)) => w,
+        // A single vertex (or none): it is the nearest.
+        None => tri
+            .vertices()
+            .next()
+            .map(|v| vec![(v.fix(), 1.0)])
+            .unwrap_or_default(),
+    }
+}
+
+/// Held-out interpolation error of a component's scans.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HoldoutError {
+    pub points: usize,
+    /// Median and 95th percentile of |model - reading| / (|reading| + 2 f0), in percent.
+    pub median_pct: f64,
+    pub p95_pct: f64,
+}
+
+/// One scan in the fit report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScanReport {
+    pub theta_in_deg: f64,
+    pub phi_in_deg: f64,
+    pub points: usize,
+    pub peak_fraction: Option<f64>,
+    pub peak_fwhm_deg: Option<f64>,
+    /// The model's total at this incidence against the readings integrated directly.
+    pub model_total: f64,
+    pub measured_total: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FitReport {
+    pub component: Component,
+    pub symmetry: SymmetryReport,
+    pub floor_per_sr: f64,
+    pub holdout: Option<HoldoutError>,
+    pub scans: Vec<ScanReport>,
+    pub negative_readings: usize,
+}
+
+/// A fitted sample: one interpolant per measured component.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub sample_name: Option<String>,
+    pub interpolants: Vec<Interpolant>,
+}
+
+impl Model {
+    pub fn interpolant(&self, c: Component) -> Option<&Interpolant> {
+        self.interpolants.iter().find(|i| i.component == c)
+    }
+}
+
+/// The noise floor of a component's readings: the spread of its negative readings, or a tiny
+/// fraction of its largest reading when none are negative.
+fn noise_floor(values: impl Iterator<Item = f64> + Clone) -> f64 {
+    let max = values.clone().fold(0.0f64, |a, v| a.max(v.abs()));
+    let neg: Vec<f64> = values.filter(|v| *v < 0.0).collect();
+    let rms = if neg.len() >= 5 {
+        (neg.iter().map(|v| v * v).sum::<f64>() / neg.len() as f64).sqrt()
+    } else {
+        0.0
+    };
+    rms.max(1e-9 * max).max(1e-12)
+}
+
+/// Fits every component of a measurement set.
+pub fn fit(
+    set: &MeasurementSet,
+    settings: &FitSettings,
+) -> Result<(Model, Vec<FitReport>), FitError> {
+    if set.scans.is_empty() {
+        return Err(FitError::Empty);
+    }
+    let mut interpolants = Vec::new();
+    let mut reports = Vec::new();
+    for component in set.components() {
+        let mut readings: Vec<(Direction, Vec<(Direction, f64)>)> = Vec::new();
+        for (k, s) in set
+            .scans
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.component == component)
+        {
+            let bad = |m: String| FitError::BadScan {
+                scan: k,
+                theta_deg: s.theta_in_deg,
+                phi_deg: s.phi_in_deg,
+                message: m,
+            };
+            let inc = s.incident().map_err(|e| bad(e.to_string()))?;
+            if inc.side() != Some(component.incident_side()) {
+                return Err(FitError::MixedSides { component });
+            }
+            let pts: Vec<(Direction, f64)> = s
+                .points
+                .iter()
+                .filter(|p| p.bsdf_per_sr.is_finite())
+                .filter_map(|p| p.exit().ok().map(|d| (d, p.bsdf_per_sr)))
+                .collect();
+            if pts.is_empty() {
+                return Err(bad("no usable readings".into()));
+            }
+            readings.push((inc, pts));
+        }
+        let floor = noise_floor(
+            readings
+                .iter()
+                .flat_map(|(_, p)| p.iter().map(|x| x.1))
+                .collect::<Vec<_>>()
+                .into_iter(),
+        );
+        let scale = Scale(floor);
+        let beam_fwhm = settings.beam_fwhm_deg.or_else(|| {
+            set.scans
+                .iter()
+                .find(|s| s.component == component)
+                .and_then(|s| s.metadata.iter().find(|(k, _)| k == "beam_fwhm_deg"))
+                .and_then(|(_, v)| v.parse().ok())
+        });
+        let beam_sigma_rad = beam_fwhm.map(|f: f64| (f / 2.354_820_045).to_radians());
+        let built: Vec<ScanModel> = readings
+            .par_iter()
+            .map(|(inc, pts)| {
+                build_scan(component, *inc, pts, scale, settings.grid_n, &settings.peak)
+            })
+            .collect();
+        let holdout = (settings.holdout_every >= 2)
+            .then(|| holdout_error(component, &readings, scale, settings))
+            .flatten();
+        // Readings outside the peak cores, for the symmetry tests.
+        let off_peak: Vec<Vec<(Direction, f64)>> = readings
+            .iter()
+            .zip(&built)
+            .map(|((inc, pts), m)| {
+                let s = specular(component, inc);
+                let core = m
+                    .peak
+                    .map_or(0.0, |p| 5.0 * p.sigma_rad.to_degrees())
+                    .max(if m.peak.is_some() { 2.0 } else { 0.0 });
+                pts.iter()
+                    .filter(|(d, _)| d.angle_to_deg(&s) > core)
+                    .copied()
+                    .collect()
+            })
+            .collect();
+        let mut sym = symmetry::detect(
+            &built,
+            &off_peak,
+            scale,
+            holdout.map_or(2.0, |h| h.median_pct),
+        );
+        let wanted = settings.symmetry.unwrap_or(sym.detected);
+        let (used, note) = symmetry::usable(wanted, &sym);
+        sym.used = used;
+        sym.forced = settings.symmetry.is_some();
+        sym.note = note;
+        let scan_reports = built
+            .iter()
+            .map(|m| ScanReport {
+                theta_in_deg: m.incident.theta_deg(),
+                phi_in_deg: m.incident.phi_deg(),
+                points: m.points,
+                peak_fraction: m.peak.map(|p| p.fraction),
+                peak_fwhm_deg: m.peak.map(|p| p.sigma_rad.to_degrees() * 2.354_820_045),
+                model_total: m.total(),
+                measured_total: m.measured_total,
+            })
+            .collect();
+        let negative_readings = readings
+            .iter()
+            .flat_map(|(_, p)| p)
+            .filter(|p| p.1 < 0.0)
+            .count();
+        let canonical = symmetry::fold(built, used, scale, component.exit_side());
+        interpolants.push(Interpolant::new(
+            component,
+            used,
+            scale,
+            beam_sigma_rad,
+            canonical,
+        ));
+        reports.push(FitReport {
+            component,
+            symmetry: sym,
+            floor_per_sr: floor,
+            holdout,
+            scans: scan_reports,
+            negative_readings,
+        });
+    }
+    Ok((
+        Model {
+            sample_name: set.sample_name.clone(),
+            interpolants,
+        },
+        reports,
+    ))
+}
+
+/// Fits each scan without every n-th reading and predicts those.
+fn holdout_error(
+    component: Component,
+    readings: &[(Direction, Vec<(Direction, f64)>)],
+    scale: Scale,
+    settings: &FitSettings,
+) -> Option<HoldoutError> {
+    let n = settings.holdout_every;
+    let mut errors: Vec<f64> = readings
+        .par_iter()
+        .flat_map_iter(|(inc, pts)| {
+            let kept: Vec<(Direction, f64)> = pts
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| k % n != n / 2)
+                .map(|(_, p)| *p)
+                .collect();
+            let model = build_scan(
+                component,
+                *inc,
+                &kept,
+                scale,
+                settings.grid_n,
+                &settings.peak,
+            );
+            pts.iter()
+                .enumerate()
+                .filter(|(k, _)| k % n == n / 2)
+                .map(|(_, (d, v))| {
+                    100.0 * (model.value_at(component, scale, d) - v).abs()
+                        / (v.abs() + 2.0 * scale.0)
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    if errors.is_empty() {
+        return None;
+    }
+    errors.sort_by(f64::total_cmp);
+    let q = |f: f64| errors[((errors.len() - 1) as f64 * f).round() as usize];
+    Some(HoldoutError {
+        points: errors.len(),
+        median_pct: q(0.5),
+        p95_pct: q(0.95),
+    })
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,184 @@
+//! The fitted model on disk (`.gmod`): a small versioned little-endian binary format.
+//!
+//! ```text
+//! "GMOD" u16 version  str sample_name  u32 n_interpolants
+//!   per interpolant: u8 component  u8 symmetry  f64 scale  f64 beam_sigma_rad (NaN: none)
+//!                    u32 n_scans, per scan: f64 x3 incident, u8 has_peak [f64 fraction, f64 sigma,
+//!                    f64 background, u32 points_used], f64 residual_total, f64 measured_total,
+//!                    u32 points, u32 grid_n, f32 x grid_n^2 values
+//! ```
+//! The incident mesh is rebuilt on reading, so a file holds only what was fitted.
+
+use super::grid::DiskGrid;
+use super::peak::Peak;
+use super::scan::{Scale, ScanModel};
+use super::symmetry::Symmetry;
+use super::{Interpolant, Model};
+use crate::component::Component;
+use crate::geom::Direction;
+use std::io::{self, Read, Write};
+
+const MAGIC: &[u8; 4] = b"GMOD";
+pub const VERSION: u16 = 1;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ModelFileError {
+    #[error("not a gonio model file (no GMOD signature)")]
+    NotAModel,
+    #[error("model file version {0}; this gonio reads version {VERSION}")]
+    Version(u16),
+    #[error("corrupt model file: {0}")]
+    Corrupt(&'static str),
+    #[error(transparent)]
+    Io(#[from] io::Error),
+}
+
+const COMPONENT_CODES: [Component; 4] = Component::ALL;
+
+pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
+    let mut b: Vec<u8> = Vec::new();
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&VERSION.to_le_bytes());
+    let name = model.sample_name.as_deref().unwrap_or("");
+    b.extend_from_slice(&(name.len() as u32).to_le_bytes());
+    b.extend_from_slice(name.as_bytes());
+    b.extend_from_slice(&(model.interpolants.len() as u32).to_le_bytes());
+    for it in &model.interpolants {
+        b.push(
+            COMPONENT_CODES
+                .iter()
+                .position(|c| *c == it.component)
+                .unwrap_or(0) as u8,
+        );
+        b.push(it.symmetry.code());
+        b.extend_from_slice(&it.scale.0.to_le_bytes());
+        b.extend_from_slice(&it.beam_sigma_rad.unwrap_or(f64::NAN).to_le_bytes());
+        b.extend_from_slice(&(it.scans.len() as u32).to_le_bytes());
+        for s in &it.scans {
+            for c in s.incident.xyz() {
+                b.extend_from_slice(&c.to_le_bytes());
+            }
+            match s.peak {
+                Some(p) => {
+                    b.push(1);
+                    for v in [p.fraction, p.sigma_rad, p.background_per_sr] {
+                        b.extend_from_slice(&v.to_le_bytes());
+                    }
+                    b.extend_from_slice(&(p.points_used as u32).to_le_bytes());
+                }
+                None => b.push(0),
+            }
+            b.extend_from_slice(&s.residual_total.to_le_bytes());
+            b.extend_from_slice(&s.measured_total.to_le_bytes());
+            b.extend_from_slice(&(s.points as u32).to_le_bytes());
+            b.extend_from_slice(&(s.residual.n as u32).to_le_bytes());
+            for v in &s.residual.values {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    w.write_all(&b)
+}
+
+struct Cursor<'a> {
+    b: &'a [u8],
+    pos: usize,
+}
+
+impl Cursor<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8], ModelFileError> {
+        let s = self
+            .b
+            .get(self.pos..self.pos + n)
+            .ok_or(ModelFileError::Corrupt("truncated"))?;
+        self.pos += n;
+        Ok(s)
+    }
+    fn u8(&mut self) -> Result<u8, ModelFileError> {
+        Ok(self.take(1)?[0])
+    }
+    fn u32(&mut self) -> Result<u32, ModelFileError> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+    fn f64(&mut self) -> Result<f64, ModelFileError> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+}
+
+pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
+    let mut bytes = Vec::new();
+    r.read_to_end(&mut bytes)?;
+    if bytes.len() < 6 || &bytes[..4] != MAGIC {
+        return Err(ModelFileError::NotAModel);
+    }
+    let version = u16::from_le_bytes([bytes[4], bytes[5]]);
+    if version != VERSION {
+        return Err(ModelFileError::Version(version));
+    }
+    let mut c = Cursor { b: &bytes, pos: 6 };
+    let len = c.u32()? as usize;
+    let name = String::from_utf8(c.take(len)?.to_vec())
+        .map_err(|_| ModelFileError::Corrupt("sample name is not UTF-8"))?;
+    let n_it = c.u32()?;
+    let mut interpolants = Vec::new();
+    for _ in 0..n_it {
+        let component = *COMPONENT_CODES
+            .get(c.u8()? as usize)
+            .ok_or(ModelFileError::Corrupt("component code"))?;
+        let symmetry =
+            Symmetry::from_code(c.u8()?).ok_or(ModelFileError::Corrupt("symmetry code"))?;
+        let scale = Scale(c.f64()?);
+        let beam = c.f64()?;
+        let n_scans = c.u32()?;
+        let mut scans = Vec::new();
+        for _ in 0..n_scans {
+            let (x, y, z) = (c.f64()?, c.f64()?, c.f64()?);
+            let incident = Direction::from_xyz(x, y, z)
+                .ok_or(ModelFileError::Corrupt("incident direction"))?;
+            let peak = match c.u8()? {
+                0 => None,
+                1 => Some(Peak {
+                    fraction: c.f64()?,
+                    sigma_rad: c.f64()?,
+                    background_per_sr: c.f64()?,
+                    points_used: c.u32()? as usize,
+                }),
+                _ => return Err(ModelFileError::Corrupt("peak flag")),
+            };
+            let residual_total = c.f64()?;
+            let measured_total = c.f64()?;
+            let points = c.u32()? as usize;
+            let n = c.u32()? as usize;
+            if n == 0 || n > 4096 {
+                return Err(ModelFileError::Corrupt("grid size"));
+            }
+            let raw = c.take(n * n * 4)?;
+            let values = raw
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+                .collect();
+            scans.push(ScanModel {
+                incident,
+                peak,
+                residual: DiskGrid { n, values },
+                residual_total,
+                measured_total,
+                points,
+            });
+        }
+        interpolants.push(Interpolant::new(
+            component,
+            symmetry,
+            scale,
+            (!beam.is_nan()).then_some(beam),
+            scans,
+        ));
+    }
+    if c.pos != bytes.len() {
+        return Err(ModelFileError::Corrupt("bytes after the last interpolant"));
+    }
+    Ok(Model {
+        sample_name: (!name.is_empty()).then_some(name),
+        interpolants,
+    })
+}

@@ -1,0 +1,253 @@
+//! The specular peak of one scan: the through peak of a transmission scan (the light that
+//! passes the openings unscattered) or the mirror peak of a reflection scan. It is carried as
+//! its own component, a Gaussian in the angle from the specular direction, because it can be
+//! narrower than a degree and 10^4 times brighter than what surrounds it: no scattered-data
+//! interpolant on the scan grid keeps that.
+//!
+//! Measured, the peak is the sample's own peak convolved with the instrument beam; its flux
+//! (the direct-direct fraction) is amplitude x 2 pi sigma^2 x |cos theta| for sigma << 1 rad.
+
+use crate::geom::Direction;
+
+/// A fitted peak.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Peak {
+    /// Flux fraction in the peak: the direct-direct transmittance (or specular reflectance).
+    pub fraction: f64,
+    /// Gaussian width (sigma) of the peak as measured, in radians.
+    pub sigma_rad: f64,
+    /// Local background under the peak, 1/sr.
+    pub background_per_sr: f64,
+    /// Points that took part in the fit.
+    pub points_used: usize,
+}
+
+impl Peak {
+    /// Peak amplitude (1/sr) at the specular direction `s`.
+    pub fn amplitude_per_sr(&self, s: &Direction) -> f64 {
+        self.fraction
+            / (2.0
+                * std::f64::consts::PI
+                * self.sigma_rad
+                * self.sigma_rad
+                * s.abs_cos_theta().max(1e-3))
+    }
+
+    /// The peak's BSDF at angle `alpha_rad` from the specular direction.
+    pub fn value_per_sr(&self, s: &Direction, alpha_rad: f64) -> f64 {
+        self.amplitude_per_sr(s) * (-0.5 * (alpha_rad / self.sigma_rad).powi(2)).exp()
+    }
+}
+
+/// How peaks are looked for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeakSettings {
+    /// Points farther than this from the specular direction are not part of a peak.
+    pub search_radius_deg: f64,
+    /// A peak must stand this many times above its surround.
+    pub min_contrast: f64,
+    /// Smaller flux fractions are not worth carrying.
+    pub min_fraction: f64,
+    /// Width assumed when a peak is seen by a single reading (sigma, degrees).
+    pub unresolved_sigma_deg: f64,
+}
+
+impl Default for PeakSettings {
+    fn default() -> Self {
+        PeakSettings {
+            search_radius_deg: 10.0,
+            min_contrast: 20.0,
+            min_fraction: 1e-4,
+            unresolved_sigma_deg: 0.85,
+        }
+    }
+}
+
+/// Looks for a peak around `s` among (exit direction, BSDF) readings, and fits it.
+/// `floor_per_sr` is the noise floor, which keeps the relative weights finite.
+pub fn fit_peak(
+    s: &Direction,
+    points: &[(Direction, f64)],
+    floor_per_sr: f64,
+    settings: &PeakSettings,
+) -> Option<Peak> {
+    let radius = settings.search_radius_deg.to_radians();
+    let near: Vec<(f64, f64)> = points
+        .iter()
+        .filter_map(|(d, v)| {
+            let a = d.angle_to_deg(s).to_radians();
+            (a < radius && v.is_finite()).then_some((a, *v))
+        })
+        .collect();
+    if near.is_empty() {
+        return None;
+    }
+    // Surround: the readings in the outer half of the window.
+    let mut outer: Vec<f64> = near
+        .iter()
+        .filter(|(a, _)| *a > 0.5 * radius)
+        .map(|p| p.1)
+        .collect();
+    outer.sort_by(f64::total_cmp);
+    let surround = if outer.is_empty() {
+        0.0
+    } else {
+        outer[outer.len() / 2]
+    };
+    let (_, top) = near.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1))?;
+    if top <= settings.min_contrast * surround.max(floor_per_sr).max(1e-300) {
+        return None;
+    }
+    // First guess of the width: the largest angle that still reads above half the peak.
+    let half = 0.5 * (top + surround);
+    let above: Vec<&(f64, f64)> = near.iter().filter(|p| p.1 > half).collect();
+    let hm = above.iter().map(|p| p.0).fold(0.0, f64::max);
+    let unresolved = above.len() < 2;
+    let guess = if unresolved {
+        settings.unresolved_sigma_deg.to_radians()
+    } else {
+        (hm / 1.1774).max(1e-4)
+    };
+    let window = (6.0 * guess).clamp(guess, radius);
+    let used: Vec<(f64, f64)> = near.iter().copied().filter(|(a, _)| *a <= window).collect();
+    let weight = |v: f64| 1.0 / (v.abs() + floor_per_sr.max(1e-12 * top)).powi(2);
+    // For a given sigma, amplitude and background follow by weighted linear least squares.
+    let solve = |sigma: f64| -> (f64, f64, f64) {
+        let (mut sgg, mut sg1, mut s11, mut sgv, mut s1v) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(a, v) in &used {
+            let g = (-0.5 * (a / sigma).powi(2)).exp();
+            let w = weight(v);
+            sgg += w * g * g;
+            sg1 += w * g;
+            s11 += w;
+            sgv += w * g * v;
+            s1v += w * v;
+        }
+        let det = sgg * s11 - sg1 * sg1;
+        let (mut amp, mut bg) = if det.abs() > 1e-300 * sgg * s11 {
+            ((sgv * s11 - sg1 * s1v) / det, (sgg * s1v - sg1 * sgv) / det)
+        } else {
+            (sgv / sgg.max(1e-300), 0.0)
+        };
+        if bg < 0.0 {
+            bg = 0.0;
+            amp = sgv / sgg.max(1e-300);
+        }
+        amp = amp.max(0.0);
+        let cost: f64 = used
+            .iter()
+            .map(|&(a, v)| weight(v) * (v - bg - amp * (-0.5 * (a / sigma).powi(2)).exp()).powi(2))
+            .sum();
+        (amp, bg, cost)
+    };
+    let sigma = if unresolved {
+        guess
+    } else {
+        // Golden-section search of sigma on a log scale around the guess.
+        let (mut lo, mut hi) = ((guess / 4.0).ln(), (guess * 4.0).min(radius).ln());
+        let g = 0.618_033_988_749_895;
+        let (mut x1, mut x2) = (hi - g * (hi - lo), lo + g * (hi - lo));
+        let (mut f1, mut f2) = (solve(x1.exp()).2, solve(x2.exp()).2);
+        for _ in 0..60 {
+            if f1 < f2 {
+                hi = x2;
+                x2 = x1;
+                f2 = f1;
+                x1 = hi - g * (hi - lo);
+                f1 = solve(x1.exp()).2;
+            } else {
+                lo = x1;
+                x1 = x2;
+                f1 = f2;
+                x2 = lo + g * (hi - lo);
+                f2 = solve(x2.exp()).2;
+            }
+            if hi - lo < 1e-6 {
+                break;
+            }
+        }
+        (0.5 * (lo + hi)).exp()
+    };
+    let (amp, bg, _) = solve(sigma);
+    let fraction = amp * 2.0 * std::f64::consts::PI * sigma * sigma * s.abs_cos_theta().max(1e-3);
+    (fraction >= settings.min_fraction).then_some(Peak {
+        fraction,
+        sigma_rad: sigma,
+        background_per_sr: bg,
+        points_used: used.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn patch(
+        s: &Direction,
+        peak: &Peak,
+        bg: f64,
+        step_deg: f64,
+        half_width_deg: f64,
+    ) -> Vec<(Direction, f64)> {
+        let (t0, p0) = s.to_angles_deg();
+        let mut pts = Vec::new();
+        let n = (half_width_deg / step_deg) as i32;
+        for a in -n..=n {
+            for b in -n..=n {
+                let t = t0 + a as f64 * step_deg;
+                let p = p0 + b as f64 * step_deg / t0.to_radians().sin().max(0.05);
+                if let Ok(d) = Direction::from_angles_deg(t.clamp(0.0, 180.0), p) {
+                    let alpha = d.angle_to_deg(s).to_radians();
+                    pts.push((d, bg + peak.value_per_sr(s, alpha)));
+                }
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn a_beam_wide_through_peak_is_recovered() {
+        let s = Direction::from_angles_deg(150.0, 180.0).unwrap();
+        let truth = Peak {
+            fraction: 0.04,
+            sigma_rad: 0.85f64.to_radians(),
+            background_per_sr: 0.01,
+            points_used: 0,
+        };
+        let pts = patch(&s, &truth, 0.01, 0.25, 6.0);
+        let p = fit_peak(&s, &pts, 1e-5, &PeakSettings::default()).unwrap();
+        assert!((p.fraction / 0.04 - 1.0).abs() < 0.01, "{p:?}");
+        assert!((p.sigma_rad / truth.sigma_rad - 1.0).abs() < 0.01);
+        assert!((p.background_per_sr / 0.01 - 1.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn a_sub_degree_peak_over_a_million_times_weaker_background_is_recovered() {
+        let s = Direction::from_angles_deg(180.0, 0.0).unwrap();
+        let truth = Peak {
+            fraction: 0.85,
+            sigma_rad: (0.5f64 / 2.3548).to_radians(),
+            background_per_sr: 0.0,
+            points_used: 0,
+        };
+        let amp = truth.amplitude_per_sr(&s);
+        let pts = patch(&s, &truth, amp * 1e-6, 0.05, 1.5);
+        let p = fit_peak(&s, &pts, amp * 1e-8, &PeakSettings::default()).unwrap();
+        assert!((p.fraction / 0.85 - 1.0).abs() < 0.01, "{p:?}");
+    }
+
+    #[test]
+    fn no_peak_where_nothing_stands_out() {
+        let s = Direction::from_angles_deg(160.0, 0.0).unwrap();
+        let flat: Vec<(Direction, f64)> = (0..50)
+            .map(|k| {
+                (
+                    Direction::from_angles_deg(150.0 + k as f64 * 0.5, 0.0).unwrap(),
+                    0.1,
+                )
+            })
+            .collect();
+        assert!(fit_peak(&s, &flat, 1e-4, &PeakSettings::default()).is_none());
+        assert!(fit_peak(&s, &[], 1e-4, &PeakSettings::default()).is_none());
+    }
+}

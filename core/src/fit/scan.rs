@@ -1,0 +1,149 @@
+//! The model of one incident direction's scan: its specular peak, and everything else (the
+//! residual) on the equal-area raster in an asinh scale.
+//!
+//! asinh(f / 2 f0) is linear near zero, where the noise floor f0 makes readings scatter around
+//! zero and even go negative, and logarithmic far above it, so interpolation keeps a 1:10^7
+//! range. Interpolating in it never exceeds linear interpolation of positive values (sinh is
+//! convex there), so it does not create energy.
+
+use super::grid::{DiskGrid, rasterise, to_disk};
+use super::peak::{Peak, PeakSettings, fit_peak};
+use crate::component::Component;
+use crate::geom::Direction;
+
+/// The scale of the asinh transform, 1/sr.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scale(pub f64);
+
+impl Scale {
+    pub fn forward(&self, f: f64) -> f64 {
+        (f / (2.0 * self.0)).asinh()
+    }
+    pub fn back(&self, h: f64) -> f64 {
+        2.0 * self.0 * h.sinh()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanModel {
+    pub incident: Direction,
+    pub peak: Option<Peak>,
+    /// asinh-scaled residual BSDF on the scan's exit side.
+    pub residual: DiskGrid,
+    /// Integral of the residual x |cos theta| over the exit hemisphere.
+    pub residual_total: f64,
+    /// The scan's total integrated straight from its readings (trapezoids over their Delaunay
+    /// triangles), for comparison with the model.
+    pub measured_total: f64,
+    pub points: usize,
+}
+
+/// The specular direction of an incident direction for a component.
+pub fn specular(component: Component, incident: &Direction) -> Direction {
+    if component.is_transmission() {
+        incident.through()
+    } else {
+        incident.mirror()
+    }
+}
+
+impl ScanModel {
+    /// Residual BSDF at an exit direction (1/sr).
+    pub fn residual_at(&self, scale: Scale, exit: &Direction) -> f64 {
+        let (u, v) = to_disk(exit);
+        scale.back(self.residual.sample(u, v))
+    }
+
+    /// Peak plus residual at an exit direction.
+    pub fn value_at(&self, component: Component, scale: Scale, exit: &Direction) -> f64 {
+        let peak = self.peak.map_or(0.0, |p| {
+            let s = specular(component, &self.incident);
+            p.value_per_sr(&s, s.angle_to_deg(exit).to_radians())
+        });
+        peak + self.residual_at(scale, exit)
+    }
+
+    pub fn total(&self) -> f64 {
+        self.residual_total + self.peak.map_or(0.0, |p| p.fraction)
+    }
+}
+
+/// Integral of (back-transformed grid) x |cos theta| over the hemisphere.
+pub fn grid_total(grid: &DiskGrid, scale: Scale) -> f64 {
+    let n = grid.n;
+    let mut sum = 0.0;
+    for j in 0..n {
+        for i in 0..n {
+            let (u, v) = grid.centre(i, j);
+            let r2 = u * u + v * v;
+            if r2 <= 1.0 {
+                sum += scale.back(grid.values[j * n + i] as f64) * (1.0 - r2);
+            }
+        }
+    }
+    sum * grid.cell_solid_angle_sr()
+}
+
+/// Builds the model of one scan from its readings (exit direction, BSDF).
+pub fn build_scan(
+    component: Component,
+    incident: Direction,
+    readings: &[(Direction, f64)],
+    scale: Scale,
+    grid_n: usize,
+    peak: &PeakSettings,
+) -> ScanModel {
+    let s = specular(component, &incident);
+    let fitted = fit_peak(&s, readings, scale.0, peak);
+    let core_rad = fitted.map_or(0.0, |p| 3.0 * p.sigma_rad);
+    let mut pts = Vec::with_capacity(readings.len());
+    for (d, v) in readings {
+        let (u, w) = to_disk(d);
+        let residual = match fitted {
+            // Inside the peak's core the difference is the noise of a huge value: the local
+            // background stands in for it.
+            Some(p) if d.angle_to_deg(&s).to_radians() < core_rad => p.background_per_sr,
+            Some(p) => v - p.value_per_sr(&s, d.angle_to_deg(&s).to_radians()),
+            None => *v,
+        };
+        pts.push((u, w, scale.forward(residual)));
+    }
+    let residual = rasterise(&pts, grid_n);
+    let residual_total = grid_total(&residual, scale);
+    ScanModel {
+        incident,
+        peak: fitted,
+        residual,
+        residual_total,
+        measured_total: trapezoid_total(readings),
+        points: readings.len(),
+    }
+}
+
+/// Integral of BSDF x |cos theta| over the readings' Delaunay triangles in the equal-area disk
+/// (piecewise linear between readings; nothing beyond their hull).
+pub fn trapezoid_total(readings: &[(Direction, f64)]) -> f64 {
+    use spade::{DelaunayTriangulation, Point2, Triangulation};
+    let mut tri: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
+    let mut val: Vec<(f64, usize)> = Vec::new();
+    for (d, v) in readings {
+        let (u, w) = to_disk(d);
+        if let Ok(h) = tri.insert(Point2::new(u, w)) {
+            if h.index() >= val.len() {
+                val.resize(h.index() + 1, (0.0, 0));
+            }
+            val[h.index()].0 += v * d.abs_cos_theta();
+            val[h.index()].1 += 1;
+        }
+    }
+    let g = |k: usize| val[k].0 / val[k].1.max(1) as f64;
+    tri.inner_faces()
+        .map(|f| {
+            let [a, b, c] = f.vertices();
+            let (pa, pb, pc) = (a.position(), b.position(), c.position());
+            let area = 0.5 * ((pb.x - pa.x) * (pc.y - pa.y) - (pc.x - pa.x) * (pb.y - pa.y)).abs();
+            // dOmega = 2 dA on the equal-area disk.
+            2.0 * area * (g(a.index()) + g(b.index()) + g(c.index())) / 3.0
+        })
+        .sum()
+}

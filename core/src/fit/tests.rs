@@ -1,0 +1,315 @@
+//! The fit against analytic BSDFs whose answers are known.
+
+use super::*;
+use crate::klems::{KlemsBasis, KlemsSettings, PatchIndex, generate_klems};
+use crate::measure::{Colorimetry, IncidentScan, Repairs, ScanPoint};
+use std::f64::consts::PI;
+
+/// A goniophotometer-like path: 5 degree rings (and 89), about 5 degrees apart in azimuth,
+/// plus a 0.25 degree square patch of +-3 degrees around `refine`.
+fn scan(
+    component: Component,
+    theta_in: f64,
+    phi_in: f64,
+    f: &dyn Fn(&Direction, &Direction) -> f64,
+    refine: Option<Direction>,
+) -> IncidentScan {
+    let inc = Direction::from_angles_deg(theta_in, phi_in).unwrap();
+    let back = component.exit_side() == Side::Back;
+    let mut points = Vec::new();
+    let mut push = |t: f64, p: f64| {
+        let theta = if back { 180.0 - t } else { t };
+        let d = Direction::from_angles_deg(theta, p).unwrap();
+        points.push(ScanPoint {
+            theta_out_deg: theta,
+            phi_out_deg: crate::geom::wrap_phi_deg(p),
+            bsdf_per_sr: f(&inc, &d),
+            xz_per_sr: None,
+        });
+    };
+    let mut rings: Vec<f64> = (0..18).map(|k| k as f64 * 5.0).collect();
+    rings.push(89.0);
+    for t in rings {
+        let n = if t == 0.0 {
+            1
+        } else {
+            ((360.0 * t.to_radians().sin() / 5.0).round() as usize).max(4)
+        };
+        for k in 0..n {
+            push(t, k as f64 * 360.0 / n as f64);
+        }
+    }
+    if let Some(s) = refine {
+        let (ts, ps) = s.to_angles_deg();
+        let t0 = if back { 180.0 - ts } else { ts };
+        for a in -12..=12 {
+            for b in -12..=12 {
+                let t = t0 + a as f64 * 0.25;
+                let dp = b as f64 * 0.25 / t0.to_radians().sin().max(0.02);
+                if (0.0..=90.0).contains(&t) {
+                    push(t, ps + dp);
+                }
+            }
+        }
+    }
+    IncidentScan {
+        component,
+        theta_in_deg: theta_in,
+        phi_in_deg: phi_in,
+        colorimetry: Colorimetry::CieY,
+        points,
+        metadata: vec![],
+        repairs: Repairs::default(),
+    }
+}
+
+/// A fabric-like transmission: Lambertian, a forward lobe, and a beam-wide through peak.
+const BEAM_SIGMA_DEG: f64 = 0.85;
+fn tau_dd(theta_deg: f64) -> f64 {
+    0.05 * theta_deg.to_radians().cos().powi(2)
+}
+fn fabric(inc: &Direction, out: &Direction) -> f64 {
+    let s = inc.through();
+    let alpha = s.angle_to_deg(out).to_radians();
+    let sigma = BEAM_SIGMA_DEG.to_radians();
+    let peak = tau_dd(inc.theta_deg()) / (2.0 * PI * sigma * sigma * s.abs_cos_theta())
+        * (-0.5 * (alpha / sigma).powi(2)).exp();
+    let w: f64 = 0.2;
+    let lobe =
+        0.03 * inc.abs_cos_theta() / (2.0 * PI * w * w) * ((s.dot(out) - 1.0) / (w * w)).exp();
+    0.04 / PI + lobe + peak
+}
+
+fn set(scans: Vec<IncidentScan>) -> MeasurementSet {
+    MeasurementSet {
+        sample_name: Some("analytic".into()),
+        scans,
+    }
+}
+
+fn iso_plan(
+    component: Component,
+    f: &dyn Fn(&Direction, &Direction) -> f64,
+    peak: bool,
+) -> MeasurementSet {
+    set([0.0, 15.0, 30.0, 45.0, 60.0, 75.0]
+        .iter()
+        .map(|&t| {
+            let inc = Direction::from_angles_deg(t, 0.0).unwrap();
+            let s = if component.is_transmission() {
+                inc.through()
+            } else {
+                inc.mirror()
+            };
+            scan(component, t, 0.0, f, peak.then_some(s))
+        })
+        .collect())
+}
+
+/// The true Klems column total of the fabric at an incident patch, by fine quadrature.
+fn true_total(b: &KlemsBasis, patch: usize) -> f64 {
+    // The fabric's lobe total is 0.03 cos(theta) less what falls below the horizon, the
+    // Lambertian 0.04; the peak tau_dd. Average over the patch in projected solid angle.
+    let pts = super::super::klems::generate_test_points(b, PatchIndex(patch), 8, Side::Front);
+    pts.iter()
+        .map(|(e, w)| {
+            let inc = Direction::from_xyz(-e.x(), -e.y(), e.z()).unwrap();
+            let s = inc.through();
+            // Lobe integral by quadrature on a fine ring grid around s.
+            let mut lobe = 0.0;
+            let wd: f64 = 0.2;
+            let n = 200;
+            for i in 0..n {
+                let a = (i as f64 + 0.5) / n as f64 * 6.0 * wd;
+                for j in 0..64 {
+                    let psi = (j as f64 + 0.5) / 64.0 * std::f64::consts::TAU;
+                    let tangent = Direction::from_xyz(1.0, 0.0, 0.0).unwrap();
+                    let _ = tangent;
+                    // direction at angle a from s
+                    let v = s.xyz();
+                    let e1 = Direction::from_xyz(v[1], -v[0], 0.0)
+                        .unwrap_or(Direction::from_xyz(1.0, 0.0, 0.0).unwrap())
+                        .xyz();
+                    let e2 = [
+                        v[1] * e1[2] - v[2] * e1[1],
+                        v[2] * e1[0] - v[0] * e1[2],
+                        v[0] * e1[1] - v[1] * e1[0],
+                    ];
+                    let (sa, ca) = a.sin_cos();
+                    let (sp, cp) = psi.sin_cos();
+                    let d = Direction::from_xyz(
+                        ca * v[0] + sa * (cp * e1[0] + sp * e2[0]),
+                        ca * v[1] + sa * (cp * e1[1] + sp * e2[1]),
+                        ca * v[2] + sa * (cp * e1[2] + sp * e2[2]),
+                    )
+                    .unwrap();
+                    if d.z() < 0.0 {
+                        let f = 0.03 * inc.abs_cos_theta() / (2.0 * PI * wd * wd)
+                            * ((s.dot(&d) - 1.0) / (wd * wd)).exp();
+                        lobe += f
+                            * d.abs_cos_theta()
+                            * sa
+                            * (6.0 * wd / n as f64)
+                            * (std::f64::consts::TAU / 64.0);
+                    }
+                }
+            }
+            w * (0.04 + lobe + tau_dd(inc.theta_deg()))
+        })
+        .sum()
+}
+
+#[test]
+fn the_fabric_fit_recovers_peaks_and_totals() {
+    let data = iso_plan(Component::InteriorToExterior, &fabric, true);
+    let (model, reports) = fit(
+        &data,
+        &FitSettings {
+            beam_fwhm_deg: Some(BEAM_SIGMA_DEG * 2.3548),
+            ..FitSettings::default()
+        },
+    )
+    .unwrap();
+    let rep = &reports[0];
+    assert_eq!(rep.symmetry.used, Symmetry::Isotropic);
+    for s in &rep.scans {
+        let want = tau_dd(s.theta_in_deg);
+        let got = s.peak_fraction.expect("a peak at every incidence");
+        assert!(
+            (got / want - 1.0).abs() < 0.02,
+            "theta {}: {got} vs {want}",
+            s.theta_in_deg
+        );
+        assert!((s.model_total - s.measured_total).abs() < 0.003, "{s:?}");
+    }
+    let h = rep.holdout.unwrap();
+    assert!(h.median_pct < 5.0, "{h:?}");
+    let it = model.interpolant(Component::InteriorToExterior).unwrap();
+    let b = KlemsBasis::full();
+    let (m, stats) = generate_klems(it, &b, &KlemsSettings::default());
+    assert!(stats.unconverged_patches.is_empty(), "{stats:?}");
+    assert_eq!(stats.extrapolated_patches, (133..145).collect::<Vec<_>>());
+    for patch in [0usize, 5, 30, 60, 100, 120, 135, 140] {
+        let got = m.hemispherical_total(PatchIndex(patch));
+        let want = true_total(&b, patch);
+        let tol = if patch >= 133 { 0.015 } else { 0.005 };
+        assert!((got - want).abs() < tol, "patch {patch}: {got} vs {want}");
+    }
+    // The through peak lands on the diagonal with its full flux at normal incidence.
+    let diag = m.get(PatchIndex(0), PatchIndex(0)) * b.lambda_sr(PatchIndex(0));
+    assert!(diag > 0.05 && diag < 0.05 + 0.03, "{diag}");
+}
+
+#[test]
+fn a_lambertian_reflector_has_its_albedo_everywhere_even_beyond_the_data() {
+    let data = iso_plan(Component::InteriorReflection, &|_, _| 0.5 / PI, false);
+    let (model, _) = fit(&data, &FitSettings::default()).unwrap();
+    let it = &model.interpolants[0];
+    for b in [KlemsBasis::full(), KlemsBasis::quarter()] {
+        let (m, _) = generate_klems(it, &b, &KlemsSettings::default());
+        for (i, t) in m.hemispherical_totals().iter().enumerate() {
+            assert!((t - 0.5).abs() < 1e-3, "{} patch {i}: {t}", b.name());
+        }
+    }
+    let d = Direction::from_angles_deg(33.0, 77.0).unwrap();
+    assert!(
+        (it.evaluate(&d, &Direction::from_angles_deg(40.0, 10.0).unwrap()) - 0.5 / PI).abs() < 1e-3
+    );
+}
+
+#[test]
+fn the_model_file_round_trips_exactly() {
+    let data = iso_plan(Component::InteriorToExterior, &fabric, true);
+    let (model, _) = fit(&data, &FitSettings::default()).unwrap();
+    let mut bytes = Vec::new();
+    write_model(&model, &mut bytes).unwrap();
+    let back = read_model(&mut bytes.as_slice()).unwrap();
+    let (a, b) = (&model.interpolants[0], &back.interpolants[0]);
+    assert_eq!(a.scans, b.scans);
+    let q = KlemsBasis::quarter();
+    let s = KlemsSettings::default();
+    assert_eq!(generate_klems(a, &q, &s).0, generate_klems(b, &q, &s).0);
+    assert!(matches!(
+        read_model(&mut &bytes[..bytes.len() - 3]),
+        Err(ModelFileError::Corrupt(_))
+    ));
+    assert!(matches!(
+        read_model(&mut &b"XMOD"[..]),
+        Err(ModelFileError::NotAModel)
+    ));
+}
+
+/// A star of four arms along the sample's x and y axes around the through direction.
+fn star(inc: &Direction, out: &Direction) -> f64 {
+    let s = inc.through();
+    let (u, v) = (out.x() - s.x(), out.y() - s.y());
+    let arms = (-v * v / (2.0 * 0.03f64.powi(2))).exp() + (-u * u / (2.0 * 0.03f64.powi(2))).exp();
+    0.05 / PI + 0.2 * arms * (-(u * u + v * v) / (2.0 * 0.3f64.powi(2))).exp()
+}
+
+#[test]
+fn symmetry_is_told_from_the_data() {
+    let plan = |f: &dyn Fn(&Direction, &Direction) -> f64| {
+        set([0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0]
+            .iter()
+            .map(|&p| scan(Component::InteriorToExterior, 40.0, p, f, None))
+            .chain([scan(Component::InteriorToExterior, 0.0, 0.0, f, None)])
+            .collect())
+    };
+    let (_, iso) = fit(&plan(&|_, _| 0.1), &FitSettings::default()).unwrap();
+    assert_eq!(
+        iso[0].symmetry.detected,
+        Symmetry::Isotropic,
+        "{:?}",
+        iso[0].symmetry
+    );
+    let (_, aniso) = fit(&plan(&star), &FitSettings::default()).unwrap();
+    let s = &aniso[0].symmetry;
+    assert_eq!(s.detected, Symmetry::Quadrilateral, "{s:?}");
+    assert!(
+        s.rotation_deviation_pct.unwrap() > 3.0 * s.noise_deviation_pct,
+        "{s:?}"
+    );
+    // Forcing isotropy on it is allowed, and recorded.
+    let (m, forced) = fit(
+        &plan(&star),
+        &FitSettings {
+            symmetry: Some(Symmetry::Isotropic),
+            ..FitSettings::default()
+        },
+    )
+    .unwrap();
+    assert!(forced[0].symmetry.forced && forced[0].symmetry.used == Symmetry::Isotropic);
+    assert_eq!(
+        m.interpolants[0].scans.len(),
+        2,
+        "the eight 40-degree scans fold into one"
+    );
+}
+
+#[test]
+fn quadrilateral_data_fill_the_whole_hemisphere() {
+    let f = |i: &Direction, o: &Direction| star(i, o);
+    let mut scans = vec![scan(Component::InteriorToExterior, 0.0, 0.0, &f, None)];
+    for t in [20.0, 40.0, 60.0] {
+        for p in [0.0, 45.0, 90.0] {
+            scans.push(scan(Component::InteriorToExterior, t, p, &f, None));
+        }
+    }
+    let (model, rep) = fit(&set(scans), &FitSettings::default()).unwrap();
+    assert_eq!(rep[0].symmetry.used, Symmetry::Quadrilateral);
+    let it = &model.interpolants[0];
+    // A direction in the third quadrant is answered from its mirror image in the first.
+    let i = Direction::from_angles_deg(40.0, 225.0).unwrap();
+    let o = Direction::from_angles_deg(150.0, 60.0).unwrap();
+    let got = it.evaluate(&i, &o);
+    let image = it.evaluate(&Transform::Rot180.apply(&i), &Transform::Rot180.apply(&o));
+    assert!(
+        (got - image).abs() < 1e-9 * got,
+        "{got} vs its image {image}"
+    );
+    // Off the narrow arms the 5-degree scan grid reproduces the truth closely.
+    let o2 = Direction::from_angles_deg(125.0, 10.0).unwrap();
+    let (got, want) = (it.evaluate(&i, &o2), star(&i, &o2));
+    assert!((got / want - 1.0).abs() < 0.03, "{got} vs {want}");
+}
