@@ -482,3 +482,36 @@ async fn zaber_late_reply_with_an_old_id_is_skipped() {
     let mut z = Zaber::new(strict(pairs, vec![]), "replay", timing());
     assert_eq!(z.position_steps(1, 1).await.unwrap(), 42);
 }
+
+mod chunking {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        /// However the device's bytes are cut into chunks, the drivers read the same values.
+        #[test]
+        fn every_chunking_of_the_replies_reads_the_same(chunk in 1usize..40) {
+            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+            rt.block_on(async {
+                let mut m = Ls100::new(strict(LS_SESSION, vec![ReplayFault::Split { chunk }]), "replay", timing());
+                m.set_mode(Mode::Absolute).await.unwrap();
+                let v = m.measure_luminance_cd_m2().await.unwrap();
+                assert!((v - 429.48).abs() < 0.01);
+                m.into_transport().finish().unwrap();
+
+                let tx = zcmd(0, "get pos");
+                let rx = [b"!01 1 IDLE --\r\n".to_vec(), zreply(Some(0), true, false, "42")].concat();
+                let pairs: &[(&[u8], &[u8])] = &[(&tx, &rx)];
+                let mut z = Zaber::new(strict(pairs, vec![ReplayFault::Split { chunk }]), "replay", timing());
+                assert_eq!(z.position_steps(1, 1).await.unwrap(), 42);
+
+                let read0: &[u8] = b"\x0200100200\x0300\r\n";
+                let r621: &[u8] = b"\x0200100 30+ 6214            \x031B\r\n";
+                let pairs: &[(&[u8], &[u8])] = &[(read0, r621), (read0, r621)];
+                let mut t = T10a::new(strict(pairs, vec![ReplayFault::Split { chunk }]), "replay", t10a_timing());
+                assert_eq!(t.illuminance_lx(0).await.unwrap(), 621.0);
+            });
+        }
+    }
+}

@@ -24,4 +24,6 @@ pub enum Fault {
     DropOutOfRemote,
     /// T-10A: the battery-low flag comes on.
     BatteryLow,
+    /// Zaber: every axis of the chain stalls where it is and reports `FS` until its next move.
+    Stall,
 }

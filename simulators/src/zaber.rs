@@ -28,6 +28,9 @@ pub struct AxisState {
     target: f64,
     started: Duration,
     homing: bool,
+    stalled: bool,
+    /// Stop at the next request's time (a stall injected between requests).
+    pending_stop: bool,
 }
 
 impl AxisState {
@@ -42,6 +45,8 @@ impl AxisState {
             target: 0.0,
             started: Duration::ZERO,
             homing: false,
+            stalled: false,
+            pending_stop: false,
         }
     }
 
@@ -61,12 +66,19 @@ impl AxisState {
     }
 
     fn start(&mut self, target: f64, now: Duration) {
+        self.stalled = false;
         self.from = self.position(now);
         self.target = target;
         self.started = now;
     }
 
     fn update(&mut self, now: Duration) {
+        if std::mem::take(&mut self.pending_stop) {
+            let p = self.position(now).round();
+            self.from = p;
+            self.target = p;
+            self.started = now;
+        }
         if self.homing && !self.busy(now) {
             self.homing = false;
             self.homed = true;
@@ -156,7 +168,9 @@ impl ZaberSim {
                 }
             }
             reply.busy = a.busy(now);
-            if !a.homed {
+            if a.stalled {
+                reply.warning = "FS".into();
+            } else if !a.homed {
                 reply.warning = "WR".into();
             }
             out.extend(codec::encode_reply(&reply, cmd.checksum));
@@ -186,6 +200,20 @@ impl SimDevice for ZaberSim {
             return Response::silent();
         }
         self.respond_line(request, now)
+    }
+
+    fn inject(&mut self, fault: &crate::fault::Fault) -> bool {
+        if *fault != crate::fault::Fault::Stall {
+            return false;
+        }
+        if let Ok(mut axes) = self.axes.lock() {
+            // Stalled now: the axis stops where it is (sim time of the stall is the next request's).
+            for a in axes.iter_mut() {
+                a.stalled = true;
+                a.pending_stop = true;
+            }
+        }
+        true
     }
 }
 

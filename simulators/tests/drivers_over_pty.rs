@@ -398,3 +398,193 @@ async fn a_t10a_that_lost_pc_mode_times_out_and_recovers_after_re_entry() {
     })
     .await;
 }
+
+#[tokio::test]
+async fn a_stalled_axis_is_a_typed_fault_and_the_next_move_clears_it() {
+    bounded(async {
+        let axes = Arc::new(Mutex::new(vec![AxisState::new(1, 0, 200_000, 1_000.0)]));
+        let sim = SimPort::spawn(
+            ZaberSim::new(Arc::clone(&axes)),
+            SimClock::new(SPEED),
+            link("zaber"),
+        )
+        .await
+        .unwrap();
+        let mut z = Zaber::new(
+            SerialTransport::open(sim.path(), zaber::codec::PORT).unwrap(),
+            "sim",
+            timing(),
+        );
+        z.poll_interval = Duration::from_millis(2);
+        z.home(1, 1).await.unwrap();
+        z.move_abs(1, 1, 200_000).await.unwrap();
+        sim.inject(Fault::Stall);
+        let e = z.wait_idle(1, 1).await.unwrap_err();
+        assert!(
+            matches!(&e, DeviceFault::Device { code, .. } if code.code == "FS"),
+            "{e}"
+        );
+        let stopped = z.position_steps(1, 1).await;
+        assert!(
+            matches!(stopped, Err(DeviceFault::Device { .. })),
+            "FS stays until the next move: {stopped:?}"
+        );
+        z.move_abs(1, 1, 0).await.unwrap();
+        z.wait_idle(1, 1).await.unwrap();
+        assert_eq!(z.position_steps(1, 1).await.unwrap(), 0);
+    })
+    .await;
+}
+
+/// Every driver, every port-level fault: the next read still returns the device's true value.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_driver_recovers_from_every_port_fault() {
+    bounded(async {
+        let faults = |stale: &[u8]| {
+            vec![
+                Fault::NoReply,
+                Fault::Garble { at_byte: 3 },
+                Fault::Partial { keep: 5 },
+                Fault::Disconnect,
+                Fault::Stale(stale.to_vec()),
+            ]
+        };
+        let t = ExchangeTiming {
+            reply_timeout: Duration::from_millis(250),
+            ..timing()
+        };
+
+        let sim = SimPort::spawn(
+            Ls100Sim::new(Box::new(|_| 321.5)),
+            SimClock::new(SPEED),
+            link("m-ls100"),
+        )
+        .await
+        .unwrap();
+        let mut d = Ls100::new(
+            SerialTransport::open(sim.path(), ls100::codec::PORT).unwrap(),
+            "sim",
+            t.clone(),
+        );
+        for f in faults(b"OK00,CcPH999999\r\n") {
+            sim.inject(f.clone());
+            assert_eq!(
+                d.measure_luminance_cd_m2()
+                    .await
+                    .unwrap_or_else(|e| panic!("LS-100 {f:?}: {e}")),
+                321.5,
+                "LS-100 {f:?}"
+            );
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+
+        let sim = SimPort::spawn(
+            T10aSim::new(&[0], Box::new(|_, _| 621.0)),
+            SimClock::new(SPEED),
+            link("m-t10a"),
+        )
+        .await
+        .unwrap();
+        let mut d = T10a::new(
+            SerialTransport::open(sim.path(), t10a::codec::PORT).unwrap(),
+            "sim",
+            T10aTiming {
+                exchange: t.clone(),
+                ..T10aTiming::SPEC.scaled(SPEED)
+            },
+        );
+        d.enter_pc_mode().await.unwrap();
+        d.illuminance_lx(0).await.unwrap();
+        let mut data = [b' '; 18];
+        data[..6].copy_from_slice(b"+99995");
+        for f in faults(&t10a::codec::frame(0, 10, b"0 50", Some(&data))) {
+            sim.inject(f.clone());
+            assert_eq!(
+                d.illuminance_lx(0)
+                    .await
+                    .unwrap_or_else(|e| panic!("T-10A {f:?}: {e}")),
+                621.0,
+                "T-10A {f:?}"
+            );
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+
+        let sim = SimPort::spawn(
+            P9710Sim::new(Box::new(|_| 1.2345e-7)),
+            SimClock::new(SPEED),
+            link("m-p9710"),
+        )
+        .await
+        .unwrap();
+        let mut d = P9710::new(
+            SerialTransport::open(sim.path(), p9710::codec::PORT).unwrap(),
+            "sim",
+            t.clone(),
+        );
+        d.configure(true, 10.0).await.unwrap();
+        for f in faults(b"+9.9999E-04;0\n") {
+            sim.inject(f.clone());
+            assert_eq!(
+                d.read_current()
+                    .await
+                    .unwrap_or_else(|e| panic!("P-9710 {f:?}: {e}"))
+                    .current_a,
+                1.2345e-7,
+                "P-9710 {f:?}"
+            );
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+
+        let sim = SimPort::spawn(
+            Keithley6485Sim::new(Box::new(|_| 1.25e-9)),
+            SimClock::new(SPEED),
+            link("m-k6485"),
+        )
+        .await
+        .unwrap();
+        let mut d = Keithley6485::new(
+            SerialTransport::open(sim.path(), keithley6485::codec::PORT).unwrap(),
+            "sim",
+            t.clone(),
+        );
+        d.zero_correct_and_configure(0.1).await.unwrap();
+        for f in faults(b"+9.999999E-04\n") {
+            sim.inject(f.clone());
+            assert_eq!(
+                d.read_current()
+                    .await
+                    .unwrap_or_else(|e| panic!("6485 {f:?}: {e}"))
+                    .current_a,
+                1.25e-9,
+                "6485 {f:?}"
+            );
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+
+        let axes = Arc::new(Mutex::new(vec![AxisState::new(1, 0, 200_000, 100_000.0)]));
+        let sim = SimPort::spawn(ZaberSim::new(axes), SimClock::new(SPEED), link("m-zaber"))
+            .await
+            .unwrap();
+        let mut d = Zaber::new(
+            SerialTransport::open(sim.path(), zaber::codec::PORT).unwrap(),
+            "sim",
+            t.clone(),
+        );
+        d.poll_interval = Duration::from_millis(2);
+        d.home(1, 1).await.unwrap();
+        d.move_abs(1, 1, 4242).await.unwrap();
+        d.wait_idle(1, 1).await.unwrap();
+        for f in faults(b"@01 1 OK IDLE -- 7777\r\n") {
+            sim.inject(f.clone());
+            assert_eq!(
+                d.position_steps(1, 1)
+                    .await
+                    .unwrap_or_else(|e| panic!("Zaber {f:?}: {e}")),
+                4242,
+                "Zaber {f:?}"
+            );
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await;
+}

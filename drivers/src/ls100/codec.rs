@@ -575,3 +575,31 @@ mod tests {
         );
     }
 }
+
+#[cfg(test)]
+mod laws {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        #[test]
+        fn measurements_decode_back_within_the_displayed_digits(v in 0.001f64..299_900.0, fl: bool, peak: bool) {
+            let m = Measurement {
+                status: 0,
+                sampling: if peak { Sampling::Peak } else { Sampling::Continuous },
+                calibration: Calibration::Preset,
+                hold: true,
+                value: Value::Luminance { luminance_cd_m2: v, displayed_in_footlambert: fl },
+            };
+            let bytes = encode_measurement(&m);
+            prop_assert_eq!(bytes.len(), 17);
+            let Ok(Reply::Measurement(back)) = decode(&bytes, ReplyKind::Measurement) else { return Err(TestCaseError::fail("undecodable")) };
+            let Value::Luminance { luminance_cd_m2, displayed_in_footlambert } = back.value else { return Err(TestCaseError::fail("kind")) };
+            prop_assert_eq!(displayed_in_footlambert, fl);
+            // 5 significant digits at most, and at least 0.0001 absolute.
+            prop_assert!((luminance_cd_m2 - v).abs() <= v * 1e-4 + 1e-3, "{} -> {}", v, luminance_cd_m2);
+            prop_assert_eq!(back.sampling, m.sampling);
+        }
+    }
+}

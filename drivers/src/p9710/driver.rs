@@ -34,8 +34,18 @@ impl<T: Transport> P9710<T> {
 
     /// Sends one line of commands and returns its answers. Every P-9710 command is a read or
     /// an absolute setting, so every line may be repeated.
-    #[tracing::instrument(skip(self), fields(device = %self.link.device()), err)]
     pub async fn line(&mut self, cmds: &[Command]) -> Result<Vec<String>, DeviceFault> {
+        self.line_with(cmds, |a| Ok(a.to_vec())).await
+    }
+
+    /// As [`Self::line`], with the answers parsed inside the exchange: an answer that does not
+    /// parse (a garbled digit) is a damaged reply, and the line is sent again.
+    #[tracing::instrument(skip(self, parse), fields(device = %self.link.device()), err)]
+    async fn line_with<R>(
+        &mut self,
+        cmds: &[Command],
+        parse: impl Fn(&[String]) -> Result<R, FrameError>,
+    ) -> Result<R, DeviceFault> {
         let request = codec::encode(cmds).map_err(|source| DeviceFault::Protocol {
             device: self.link.device().clone(),
             command: format!("{cmds:?}"),
@@ -52,7 +62,7 @@ impl<T: Transport> P9710<T> {
                     Reply::Error(16) => Err(ReplyError::OverRange),
                     Reply::Error(32) => Err(ReplyError::UnderRange),
                     Reply::Error(mask) => Err(ReplyError::Device(codec::device_code(mask))),
-                    Reply::Answers(a) if a.len() == expected => Ok(Verdict::Done(a)),
+                    Reply::Answers(a) if a.len() == expected => Ok(Verdict::Done(parse(&a)?)),
                     Reply::Answers(a) => Err(ReplyError::Frame(FrameError::field(
                         "answers",
                         "one per answering command",
@@ -93,21 +103,15 @@ impl<T: Transport> P9710<T> {
 
     /// One photocurrent reading with its range.
     pub async fn read_current(&mut self) -> Result<CurrentReading, DeviceFault> {
-        let a = self
-            .line(&[Command::MeasureCurrent, Command::GetRange])
-            .await?;
-        let protocol = |source| DeviceFault::Protocol {
-            device: self.link.device().clone(),
-            command: "MA;GR".into(),
-            raw: a.join(";"),
-            source,
-        };
-        let current_a = codec::parse_current(&a[0]).map_err(protocol)?;
-        let range = codec::parse_range(&a[1]).map_err(protocol)?;
-        Ok(CurrentReading {
-            current_a,
-            range_full_scale_a: Some(codec::range_full_scale_a(range)),
+        self.line_with(&[Command::MeasureCurrent, Command::GetRange], |a| {
+            let current_a = codec::parse_current(&a[0])?;
+            let range = codec::parse_range(&a[1])?;
+            Ok(CurrentReading {
+                current_a,
+                range_full_scale_a: Some(codec::range_full_scale_a(range)),
+            })
         })
+        .await
     }
 
     pub async fn identify(&mut self) -> Result<String, DeviceFault> {

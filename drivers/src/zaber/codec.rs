@@ -426,3 +426,24 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod laws {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(128))]
+        #[test]
+        fn requests_decode_back(device in 1u8..100, axis in 0u8..5, id in proptest::option::of(0u8..100), steps in -1_000_000i64..1_000_000, checksum: bool) {
+            let c = Command { device, axis: if id.is_some() { axis.max(1) } else { axis }, id, text: format!("move abs {steps}"), checksum };
+            prop_assert_eq!(decode_request(&encode(&c)).unwrap(), c);
+        }
+
+        #[test]
+        fn replies_decode_back(device in 1u8..100, axis in 0u8..5, id in proptest::option::of(0u8..100), busy: bool, data in -1_000_000i64..1_000_000, checksum: bool) {
+            let r = Reply { kind: Kind::Reply, device, axis, id, accepted: true, busy, warning: "--".into(), data: data.to_string() };
+            prop_assert_eq!(decode(&encode_reply(&r, checksum)).unwrap(), r);
+        }
+    }
+}
