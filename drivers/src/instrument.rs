@@ -70,3 +70,19 @@ impl<T: Transport + 'static> MotionAxis for crate::zaber::ZaberAxis<T> {
         crate::zaber::ZaberAxis::home(self).await
     }
 }
+
+/// Either photocurrent meter behind one type, chosen by configuration at run time.
+#[derive(Debug)]
+pub enum PhotocurrentMeter<T> {
+    P9710(crate::p9710::P9710<T>),
+    Keithley6485(crate::keithley6485::Keithley6485<T>),
+}
+
+impl<T: Transport> Detector for PhotocurrentMeter<T> {
+    async fn read_current(&mut self) -> Result<CurrentReading, DeviceFault> {
+        match self {
+            PhotocurrentMeter::P9710(d) => d.read_current().await,
+            PhotocurrentMeter::Keithley6485(d) => d.read_current().await,
+        }
+    }
+}

@@ -16,6 +16,8 @@ use std::time::Duration;
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::kinematics::{DetectorPose, Kinematics, SamplePose};
 use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer, SampleSlide};
+use gonio_drivers::instrument::PhotocurrentMeter;
+use gonio_drivers::keithley6485::Keithley6485;
 use gonio_drivers::p9710::P9710;
 use gonio_drivers::t10a::T10a;
 use gonio_drivers::t10a::driver::T10aTiming;
@@ -103,6 +105,8 @@ pub struct Scene {
     config: LabConfig,
     sample: Arc<dyn VirtualSample>,
     rng: Mutex<SplitMix64>,
+    /// Lamp output relative to its nominal, settable while the lab runs (an ageing lamp).
+    lamp_output: Mutex<f64>,
 }
 
 impl std::fmt::Debug for Scene {
@@ -113,7 +117,18 @@ impl std::fmt::Debug for Scene {
 
 impl Scene {
     fn lamp(&self, now: Duration) -> f64 {
-        1.0 + self.config.lamp_drift * (std::f64::consts::TAU * now.as_secs_f64() / 3600.0).sin()
+        let output = self.lamp_output.lock().map(|o| *o).unwrap_or(1.0);
+        output
+            * (1.0
+                + self.config.lamp_drift
+                    * (std::f64::consts::TAU * now.as_secs_f64() / 3600.0).sin())
+    }
+
+    /// Sets the lamp's output relative to nominal; the detector and the lamp monitor both see it.
+    pub fn set_lamp_output(&self, relative: f64) {
+        if let Ok(mut o) = self.lamp_output.lock() {
+            *o = relative;
+        }
     }
 
     fn position(&self, device: u8, now: Duration) -> f64 {
@@ -212,6 +227,7 @@ impl Lab {
             config: config.clone(),
             sample,
             rng: Mutex::new(SplitMix64::new(config.seed)),
+            lamp_output: Mutex::new(1.0),
         });
         let zaber = SimPort::spawn(ZaberSim::new(axes), clock, dir.join("zaber")).await?;
         let s = Arc::clone(&scene);
@@ -271,10 +287,13 @@ impl Lab {
     }
 }
 
-/// The drivers' goniophotometer for a simulated lab with a P-9710 detector: real drivers on the
-/// pty paths, timing scaled to the lab's clock.
-pub type SimGonio =
-    Goniophotometer<ZaberAxis<SerialTransport>, P9710<SerialTransport>, T10a<SerialTransport>>;
+/// The drivers' goniophotometer for a simulated lab: real drivers on the pty paths, timing scaled
+/// to the lab's clock.
+pub type SimGonio = Goniophotometer<
+    ZaberAxis<SerialTransport>,
+    PhotocurrentMeter<SerialTransport>,
+    T10a<SerialTransport>,
+>;
 
 pub async fn connect_goniophotometer(
     lab: &Lab,
@@ -324,12 +343,29 @@ pub async fn connect_goniophotometer(
             out_of_beam_mm: c.slide_out_mm,
         }),
     };
-    let mut detector = P9710::new(
-        open(lab.detector.path(), gonio_drivers::p9710::codec::PORT)?,
-        "gonio",
-        timing.clone(),
-    );
-    detector.configure(true, 10.0).await?;
+    let detector = match c.detector {
+        DetectorKind::P9710 => {
+            let mut d = P9710::new(
+                open(lab.detector.path(), gonio_drivers::p9710::codec::PORT)?,
+                "gonio",
+                timing.clone(),
+            );
+            d.configure(true, 10.0).await?;
+            PhotocurrentMeter::P9710(d)
+        }
+        DetectorKind::Keithley6485 => {
+            let mut d = Keithley6485::new(
+                open(
+                    lab.detector.path(),
+                    gonio_drivers::keithley6485::codec::PORT,
+                )?,
+                "gonio",
+                timing.clone(),
+            );
+            d.zero_correct_and_configure(0.1).await?;
+            PhotocurrentMeter::Keithley6485(d)
+        }
+    };
     let mut monitor = T10a::new(
         open(lab.monitor.path(), gonio_drivers::t10a::codec::PORT)?,
         "monitor",

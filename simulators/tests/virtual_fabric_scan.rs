@@ -9,7 +9,7 @@ use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::ScanEvent;
 use gonio_drivers::gonio::scan::{Coverage, Pattern, Refinement, ScanPlan};
 use gonio_sim::lab::{Lab, LabConfig, connect_goniophotometer, scan_and_compare};
-use gonio_sim::sample::RollerShade;
+use gonio_sim::sample::{RollerShade, VirtualSample};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_virtual_fabric_scans_to_its_true_hemispherical_totals() {
@@ -79,4 +79,69 @@ async fn the_virtual_fabric_scans_to_its_true_hemispherical_totals() {
     tokio::time::timeout(Duration::from_secs(100), run)
         .await
         .expect("scan within its bound");
+}
+
+/// A lamp that dims by 20 % after the reference: the lamp monitor's ratio corrects the scan;
+/// without the monitor the totals come out 20 % low.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_lamp_monitor_corrects_a_lamp_that_dimmed_after_the_reference() {
+    let run = async {
+        let dir =
+            std::env::temp_dir().join(format!("gonio-lab-monitor-test-{}", std::process::id()));
+        let sample = Arc::new(RollerShade::default());
+        let lab = Lab::start(
+            &dir,
+            LabConfig {
+                speed: 1000.0,
+                detector: gonio_sim::lab::DetectorKind::Keithley6485,
+                ..LabConfig::default()
+            },
+            sample.clone(),
+        )
+        .await
+        .unwrap();
+        let timing = ExchangeTiming {
+            reply_timeout: Duration::from_millis(500),
+            quiet: Duration::ZERO,
+            retries: 2,
+            reopen_attempts: 5,
+            reopen_backoff: Duration::from_millis(10),
+        };
+        let mut gonio = connect_goniophotometer(&lab, timing).await.unwrap();
+        let refinement = Refinement {
+            step_deg: 0.5,
+            radius_deg: 2.0,
+            ..Refinement::default()
+        };
+        let plan = ScanPlan {
+            incident: vec![(20.0, 0.0)],
+            coverage: Coverage::Back,
+            step_deg: 10.0,
+            refinement: Some(refinement.clone()),
+        };
+        let truth = sample
+            .totals(gonio_drivers::gonio::kinematics::from_angles_deg(20.0, 0.0))
+            .transmission;
+
+        gonio.measure_reference().await.unwrap();
+        lab.scene.set_lamp_output(0.8);
+        let corrected = gonio.scan(&plan, |_| {}).await.unwrap()[0]
+            .hemispherical_total(false, Some(&refinement));
+        let monitor = gonio.monitor.take();
+        let uncorrected = gonio.scan(&plan, |_| {}).await.unwrap()[0]
+            .hemispherical_total(false, Some(&refinement));
+        gonio.monitor = monitor;
+        eprintln!("truth {truth}, with monitor {corrected}, without {uncorrected}");
+        assert!(
+            (corrected / truth - 1.0).abs() < 0.03,
+            "with the monitor: {corrected} vs {truth}"
+        );
+        assert!(
+            (uncorrected / truth - 0.8).abs() < 0.03,
+            "without it the dimming shows: {uncorrected} vs {truth}"
+        );
+    };
+    tokio::time::timeout(Duration::from_secs(100), run)
+        .await
+        .expect("scans within their bound");
 }

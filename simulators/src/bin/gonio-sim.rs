@@ -100,11 +100,6 @@ async fn run(args: Args) -> anyhow::Result<()> {
         Detector::P9710 => DetectorKind::P9710,
         Detector::Keithley6485 => DetectorKind::Keithley6485,
     };
-    if args.scan && matches!(detector, DetectorKind::Keithley6485) {
-        anyhow::bail!(
-            "--scan drives the P-9710 detector; start without --scan to use the Keithley 6485"
-        );
-    }
     let config = LabConfig {
         speed: args.speed,
         detector,
