@@ -163,12 +163,13 @@ async fn t10a_reads_heads_simultaneously_and_reports_its_status_flags() {
 #[tokio::test]
 async fn t10a_settles_after_an_auto_range_change() {
     bounded(async {
-        let start = std::time::Instant::now();
+        let brighter = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let b = Arc::clone(&brighter);
         let source = Box::new(move |_h: u8, _t: Duration| {
-            if start.elapsed() < Duration::from_millis(300) {
-                621.0
-            } else {
+            if b.load(Ordering::Relaxed) {
                 6210.0
+            } else {
+                621.0
             }
         });
         let sim = SimPort::spawn(
@@ -189,7 +190,9 @@ async fn t10a_settles_after_an_auto_range_change() {
         );
         m.enter_pc_mode().await.unwrap();
         assert_eq!(m.illuminance_lx(0).await.unwrap(), 621.0);
-        tokio::time::sleep(Duration::from_millis(350)).await;
+        brighter.store(true, Ordering::Relaxed);
+        // Past the current 500 ms measurement (10 ms wall at x50), so the meter measures anew.
+        tokio::time::sleep(Duration::from_millis(50)).await;
         // The stale first value on the new range (620 lx) is never returned.
         assert_eq!(m.illuminance_lx(0).await.unwrap(), 6210.0);
     })
