@@ -20,6 +20,18 @@ impl Map3 {
         Direction::from_xyz(x, y, z).unwrap_or(*d)
     }
 
+    /// The map applied to raw components, without renormalising (rotations and mirrors keep
+    /// unit vectors unit).
+    #[inline]
+    pub fn apply_xyz(&self, v: [f64; 3]) -> [f64; 3] {
+        let m = &self.0;
+        [
+            m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+        ]
+    }
+
     /// self after other: (self * other) d = self(other(d)).
     pub fn then_after(&self, other: &Map3) -> Map3 {
         let (a, b) = (&self.0, &other.0);

@@ -11,12 +11,15 @@ use crate::geom::{Direction, Side};
 
 /// Disk coordinates (u, v) of a direction on its own side.
 pub fn to_disk(d: &Direction) -> (f64, f64) {
-    let s = d.x().hypot(d.y());
-    if s == 0.0 {
-        return (0.0, 0.0);
-    }
-    let r = (1.0 - d.abs_cos_theta()).max(0.0).sqrt();
-    (d.x() / s * r, d.y() / s * r)
+    to_disk_xyz(d.xyz())
+}
+
+/// The same for a unit vector given as components (the hot path of table generation):
+/// (x, y) / sin(theta) * sqrt(1 - |z|), and for a unit vector that is (x, y) / sqrt(1 + |z|).
+#[inline]
+pub fn to_disk_xyz([x, y, z]: [f64; 3]) -> (f64, f64) {
+    let k = 1.0 / (1.0 + z.abs()).sqrt();
+    (x * k, y * k)
 }
 
 /// The direction on `side` at disk point (u, v); points beyond the rim go to the rim.

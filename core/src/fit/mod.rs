@@ -24,7 +24,7 @@ use crate::component::Component;
 use crate::geom::{Direction, Side};
 use crate::measure::MeasurementSet;
 use frame::{Map3, Transform};
-use grid::to_disk;
+use grid::{DiskGrid, to_disk};
 use peak::PeakSettings;
 use rayon::prelude::*;
 use scan::{Scale, ScanModel, build_scan, specular};
@@ -102,6 +102,8 @@ pub struct Interpolant {
     mesh: Mesh,
     /// (theta from the normal, residual total, peak fraction), averaged per theta, ascending.
     trend: Vec<(f64, f64, f64)>,
+    /// Each scan's residual back in BSDF units, for fast lookups.
+    linear: Vec<DiskGrid>,
 }
 
 /// How one incident direction is made from the scans.
@@ -202,6 +204,18 @@ impl Interpolant {
             .map(|(t, r, f, n)| (t, r / n as f64, f / n as f64))
             .collect();
         trend.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let linear = scans
+            .iter()
+            .map(|s| DiskGrid {
+                n: s.residual.n,
+                values: s
+                    .residual
+                    .values
+                    .iter()
+                    .map(|&h| scale.back(h as f64) as f32)
+                    .collect(),
+            })
+            .collect();
         Interpolant {
             component,
             symmetry,
@@ -211,6 +225,7 @@ impl Interpolant {
             nodes,
             mesh,
             trend,
+            linear,
         }
     }
 
@@ -355,10 +370,14 @@ impl Interpolant {
 
     /// The blended residual (no peak, before scaling to the blend's total) at an exit direction.
     pub fn residual_raw(&self, blend: &Blend, exit: &Direction) -> f64 {
+        let e = exit.xyz();
         blend
             .parts
             .iter()
-            .map(|(k, w, m)| w * self.scans[*k].residual_at(self.scale, &m.apply(exit)))
+            .map(|(k, w, m)| {
+                let (u, v) = grid::to_disk_xyz(m.apply_xyz(e));
+                w * self.linear[*k].sample(u, v)
+            })
             .sum()
     }
 

@@ -110,7 +110,7 @@ fn iso_plan(
 fn true_total(b: &KlemsBasis, patch: usize) -> f64 {
     // The fabric's lobe total is 0.03 cos(theta) less what falls below the horizon, the
     // Lambertian 0.04; the peak tau_dd. Average over the patch in projected solid angle.
-    let pts = super::super::klems::generate_test_points(b, PatchIndex(patch), 8, Side::Front);
+    let pts = crate::klems::patch_quadrature(b, PatchIndex(patch), 8, Side::Front);
     pts.iter()
         .map(|(e, w)| {
             let inc = Direction::from_xyz(-e.x(), -e.y(), e.z()).unwrap();

@@ -23,14 +23,17 @@ pub struct KlemsSettings {
     pub start_points: usize,
     /// Levels at most (so at most start_points * 2^(levels-1) per dimension).
     pub max_levels: usize,
+    /// Exit quadrature points per dimension at most: the residual is smooth over a patch.
+    pub max_exit_points: usize,
 }
 
 impl Default for KlemsSettings {
     fn default() -> Self {
         KlemsSettings {
-            flux_tolerance: 5e-5,
+            flux_tolerance: 2e-4,
             start_points: 2,
             max_levels: 4,
+            max_exit_points: 4,
         }
     }
 }
@@ -83,7 +86,19 @@ pub(crate) fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
     out
 }
 
-/// Quadrature directions of a patch in the exit convention on `side`, with weights summing to 1.
+/// Quadrature directions of a patch in the exit convention on `side`, with weights summing to
+/// 1: Gauss-Legendre in cos^2 theta times midpoint in phi, `n` points per dimension (so the
+/// mean over them is a projected-solid-angle mean). Incident directions of a patch are these
+/// reflected through the normal, (-x, -y, z).
+pub fn patch_quadrature(
+    basis: &KlemsBasis,
+    patch: PatchIndex,
+    n: usize,
+    side: Side,
+) -> Vec<(Direction, f64)> {
+    patch_points(basis, patch, n, side)
+}
+
 fn patch_points(
     basis: &KlemsBasis,
     patch: PatchIndex,
@@ -112,17 +127,6 @@ fn patch_points(
         }
     }
     pts
-}
-
-/// The quadrature points of a patch, for tests that build their own references.
-#[cfg(test)]
-pub(crate) fn generate_test_points(
-    basis: &KlemsBasis,
-    patch: PatchIndex,
-    n: usize,
-    side: Side,
-) -> Vec<(Direction, f64)> {
-    patch_points(basis, patch, n, side)
 }
 
 /// Exit-patch fractions of a Gaussian peak of width `sigma` (rad) at `s` on `side`.
@@ -291,7 +295,14 @@ pub fn generate_klems(
         .iter()
         .map(|&n| {
             (0..basis.len())
-                .map(|o| patch_points(basis, PatchIndex(o), n.min(8), out_side))
+                .map(|o| {
+                    patch_points(
+                        basis,
+                        PatchIndex(o),
+                        n.min(settings.max_exit_points.max(1)),
+                        out_side,
+                    )
+                })
                 .collect()
         })
         .collect();

@@ -6,7 +6,5 @@ mod generate;
 mod matrix;
 
 pub use basis::{BasisError, KlemsBasis, KlemsKind, PatchIndex, Ring};
-#[cfg(test)]
-pub(crate) use generate::generate_test_points;
-pub use generate::{KlemsSettings, KlemsStats, generate_klems};
+pub use generate::{KlemsSettings, KlemsStats, generate_klems, patch_quadrature};
 pub use matrix::KlemsMatrix;
