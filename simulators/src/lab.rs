@@ -16,7 +16,7 @@ use std::time::Duration;
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::kinematics::{DetectorPose, Kinematics, SamplePose};
 use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer, SampleSlide};
-use gonio_drivers::instrument::PhotocurrentMeter;
+use gonio_drivers::instrument::{Detector, PhotocurrentMeter};
 use gonio_drivers::keithley6485::Keithley6485;
 use gonio_drivers::p9710::P9710;
 use gonio_drivers::t10a::T10a;
@@ -287,18 +287,83 @@ impl Lab {
     }
 }
 
-/// The drivers' goniophotometer for a simulated lab: real drivers on the pty paths, timing scaled
-/// to the lab's clock.
-pub type SimGonio = Goniophotometer<
-    ZaberAxis<SerialTransport>,
-    PhotocurrentMeter<SerialTransport>,
-    T10a<SerialTransport>,
->;
+/// The drivers' goniophotometer for a simulated lab with detector driver `D`: real drivers on the
+/// pty paths, timing scaled to the lab's clock.
+pub type SimGonioWith<D> = Goniophotometer<ZaberAxis<SerialTransport>, D, T10a<SerialTransport>>;
 
+/// The simulated goniophotometer with its P-9710 detector (the lab's default).
+pub type SimGonio = SimGonioWith<P9710<SerialTransport>>;
+
+/// Connects to a lab whose detector is the P-9710 (`LabConfig::detector`, the default).
 pub async fn connect_goniophotometer(
     lab: &Lab,
     timing: ExchangeTiming,
 ) -> Result<SimGonio, gonio_drivers::DeviceFault> {
+    let open = |p: &Path| {
+        SerialTransport::open(p, gonio_drivers::p9710::codec::PORT).map_err(|source| {
+            gonio_drivers::DeviceFault::Disconnected {
+                device: gonio_drivers::DeviceName(p.display().to_string()),
+                source,
+            }
+        })
+    };
+    if lab.config.detector != DetectorKind::P9710 {
+        return Err(gonio_drivers::DeviceFault::Device {
+            device: gonio_drivers::DeviceName(lab.detector.path().display().to_string()),
+            command: "connect".into(),
+            code: gonio_drivers::fault::DeviceCode {
+                code: "not a P-9710".into(),
+                meaning: "this lab's detector is a Keithley 6485: use connect_goniophotometer_any",
+            },
+        });
+    }
+    let mut d = P9710::new(open(lab.detector.path())?, "gonio", timing.clone());
+    d.configure(true, 10.0).await?;
+    connect_with(lab, timing, d).await
+}
+
+/// Connects to a lab with either detector.
+pub async fn connect_goniophotometer_any(
+    lab: &Lab,
+    timing: ExchangeTiming,
+) -> Result<SimGonioWith<PhotocurrentMeter<SerialTransport>>, gonio_drivers::DeviceFault> {
+    let open = |p: &Path, s| {
+        SerialTransport::open(p, s).map_err(|source| gonio_drivers::DeviceFault::Disconnected {
+            device: gonio_drivers::DeviceName(p.display().to_string()),
+            source,
+        })
+    };
+    let detector = match lab.config.detector {
+        DetectorKind::P9710 => {
+            let mut d = P9710::new(
+                open(lab.detector.path(), gonio_drivers::p9710::codec::PORT)?,
+                "gonio",
+                timing.clone(),
+            );
+            d.configure(true, 10.0).await?;
+            PhotocurrentMeter::P9710(d)
+        }
+        DetectorKind::Keithley6485 => {
+            let mut d = Keithley6485::new(
+                open(
+                    lab.detector.path(),
+                    gonio_drivers::keithley6485::codec::PORT,
+                )?,
+                "gonio",
+                timing.clone(),
+            );
+            d.zero_correct_and_configure(0.1).await?;
+            PhotocurrentMeter::Keithley6485(d)
+        }
+    };
+    connect_with(lab, timing, detector).await
+}
+
+async fn connect_with<D: Detector>(
+    lab: &Lab,
+    timing: ExchangeTiming,
+    detector: D,
+) -> Result<SimGonioWith<D>, gonio_drivers::DeviceFault> {
     let open = |p: &Path, s| {
         SerialTransport::open(p, s).map_err(|source| gonio_drivers::DeviceFault::Disconnected {
             device: gonio_drivers::DeviceName(p.display().to_string()),
@@ -343,29 +408,6 @@ pub async fn connect_goniophotometer(
             out_of_beam_mm: c.slide_out_mm,
         }),
     };
-    let detector = match c.detector {
-        DetectorKind::P9710 => {
-            let mut d = P9710::new(
-                open(lab.detector.path(), gonio_drivers::p9710::codec::PORT)?,
-                "gonio",
-                timing.clone(),
-            );
-            d.configure(true, 10.0).await?;
-            PhotocurrentMeter::P9710(d)
-        }
-        DetectorKind::Keithley6485 => {
-            let mut d = Keithley6485::new(
-                open(
-                    lab.detector.path(),
-                    gonio_drivers::keithley6485::codec::PORT,
-                )?,
-                "gonio",
-                timing.clone(),
-            );
-            d.zero_correct_and_configure(0.1).await?;
-            PhotocurrentMeter::Keithley6485(d)
-        }
-    };
     let mut monitor = T10a::new(
         open(lab.monitor.path(), gonio_drivers::t10a::codec::PORT)?,
         "monitor",
@@ -407,8 +449,8 @@ pub struct ScanReport {
 
 /// Measures the reference, scans `plan` through the real drivers and compares the hemispherical
 /// totals with the virtual sample's truth.
-pub async fn scan_and_compare(
-    gonio: &mut SimGonio,
+pub async fn scan_and_compare<D: Detector>(
+    gonio: &mut SimGonioWith<D>,
     plan: &gonio_drivers::gonio::scan::ScanPlan,
     sample: &dyn VirtualSample,
     mut on_event: impl FnMut(&gonio_drivers::gonio::ScanEvent) + Send,

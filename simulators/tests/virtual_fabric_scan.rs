@@ -8,7 +8,10 @@ use std::time::Duration;
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::ScanEvent;
 use gonio_drivers::gonio::scan::{Coverage, Pattern, Refinement, ScanPlan};
-use gonio_sim::lab::{Lab, LabConfig, connect_goniophotometer, scan_and_compare};
+use gonio_sim::lab::{
+    Lab, LabConfig, SimGonio, connect_goniophotometer, connect_goniophotometer_any,
+    scan_and_compare,
+};
 use gonio_sim::sample::{RollerShade, VirtualSample};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -28,7 +31,7 @@ async fn the_virtual_fabric_scans_to_its_true_hemispherical_totals() {
             reopen_attempts: 5,
             reopen_backoff: Duration::from_millis(10),
         };
-        let mut gonio = connect_goniophotometer(&lab, timing).await.unwrap();
+        let mut gonio: SimGonio = connect_goniophotometer(&lab, timing).await.unwrap();
         let plan = ScanPlan {
             incident: vec![(0.0, 0.0), (40.0, 90.0)],
             coverage: Coverage::Sphere,
@@ -107,7 +110,7 @@ async fn the_lamp_monitor_corrects_a_lamp_that_dimmed_after_the_reference() {
             reopen_attempts: 5,
             reopen_backoff: Duration::from_millis(10),
         };
-        let mut gonio = connect_goniophotometer(&lab, timing).await.unwrap();
+        let mut gonio = connect_goniophotometer_any(&lab, timing).await.unwrap();
         let refinement = Refinement {
             step_deg: 0.5,
             radius_deg: 2.0,

@@ -11,7 +11,7 @@ use anyhow::Context;
 use clap::{Parser, ValueEnum};
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::scan::{Coverage, Pattern, Refinement, ScanPlan};
-use gonio_sim::lab::{DetectorKind, Lab, LabConfig, connect_goniophotometer, scan_and_compare};
+use gonio_sim::lab::{DetectorKind, Lab, LabConfig, connect_goniophotometer_any, scan_and_compare};
 use gonio_sim::sample::RollerShade;
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -146,7 +146,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
         reopen_attempts: 5,
         reopen_backoff: Duration::from_millis(20),
     };
-    let mut gonio = connect_goniophotometer(&lab, timing)
+    let mut gonio = connect_goniophotometer_any(&lab, timing)
         .await
         .context("connecting the drivers")?;
     let plan = ScanPlan {
