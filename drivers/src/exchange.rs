@@ -116,11 +116,10 @@ impl<T: Transport> Link<T> {
                 self.try_reopen().await;
                 Err(fault)
             }
-            Err(e) => Err(DeviceFault::Disconnected {
-                device: self.device.clone(),
-                source: e,
-            })
-            .inspect_err(|_| tracing::warn!(%command, "write failed")),
+            Err(e) => {
+                tracing::warn!(device = %self.device, %command, error = %e, "write failed");
+                Err(self.disconnected(e))
+            }
             Ok(()) => Ok(()),
         }
     }
@@ -135,10 +134,19 @@ impl<T: Transport> Link<T> {
         self.transport.write_all(request).await
     }
 
+    /// A lost link is `Disconnected` (the port is reopened); any other I/O failure, such as a
+    /// replay refusing a write that differs from its transcript, is `Io` and is not retried.
     fn disconnected(&self, e: std::io::Error) -> DeviceFault {
-        DeviceFault::Disconnected {
-            device: self.device.clone(),
-            source: e,
+        if is_disconnect(&e) {
+            DeviceFault::Disconnected {
+                device: self.device.clone(),
+                source: e,
+            }
+        } else {
+            DeviceFault::Io {
+                device: self.device.clone(),
+                source: e,
+            }
         }
     }
 

@@ -87,6 +87,12 @@ pub enum DeviceFault {
         #[source]
         source: io::Error,
     },
+    #[error("{device}: the link failed")]
+    Io {
+        device: DeviceName,
+        #[source]
+        source: io::Error,
+    },
     #[error("{device}: unparseable reply {raw:?} to {command:?}")]
     Protocol {
         device: DeviceName,

@@ -168,7 +168,7 @@ impl<T: Transport> Transport for OneByteOff<T> {
 }
 
 fn is_mismatch(e: &DeviceFault) -> bool {
-    let DeviceFault::Disconnected { source, .. } = e else {
+    let DeviceFault::Io { source, .. } = e else {
         return false;
     };
     matches!(
@@ -233,7 +233,7 @@ replay_case!(zaber_fixture_replays_byte_exact, "zaber", zaber_session);
 async fn a_driver_that_sends_mds_05_instead_of_04_fails_the_ls100_replay() {
     let replay = Replay::new(&load("ls100"), ReplayMode::Strict);
     let e = ls100_session(replay, Mode::Relative).await.unwrap_err();
-    let DeviceFault::Disconnected { source, .. } = e else {
+    let DeviceFault::Io { source, .. } = e else {
         panic!("{e}")
     };
     let ReplayError::Mismatch {
