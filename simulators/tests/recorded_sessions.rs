@@ -364,3 +364,32 @@ async fn record_fixtures() {
     )
     .await;
 }
+
+#[tokio::test]
+async fn fixtures_replay_in_timed_and_dialogue_modes() {
+    // Timed: the replies come after their recorded gaps and the session reads the same values.
+    let (replay, readings) = keithley_session(Replay::new(
+        &load("keithley6485"),
+        ReplayMode::Timed { speed: 1.0 },
+    ))
+    .await
+    .unwrap();
+    replay.finish().unwrap();
+    assert_eq!(readings, expected("keithley6485"));
+
+    // Dialogue: requests answered by lookup, in any order and as often as asked.
+    let replay = Replay::new(&load("ls100"), ReplayMode::Dialogue);
+    let mut m = Ls100::new(replay, "dialogue", timing());
+    for _ in 0..3 {
+        assert_eq!(m.read_reference().await.unwrap(), ('c', 748_000.0));
+        assert_eq!(m.read_ccf().await.unwrap(), 1.05);
+    }
+    m.set_mode(Mode::Absolute).await.unwrap();
+    assert!(
+        matches!(
+            m.set_mode(Mode::Relative).await,
+            Err(DeviceFault::Io { .. })
+        ),
+        "MDS,05 was never recorded"
+    );
+}
