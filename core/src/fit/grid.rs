@@ -79,39 +79,65 @@ impl DiskGrid {
     }
 }
 
+/// A reading on the disk, as a triangulation vertex.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct DiskSample {
+    pub p: spade::Point2<f64>,
+    pub value: f64,
+}
+
+impl spade::HasPosition for DiskSample {
+    type Scalar = f64;
+    fn position(&self) -> spade::Point2<f64> {
+        self.p
+    }
+}
+
+/// The Delaunay triangulation of disk points (u, v, value); coincident points are averaged
+/// first and non-finite ones dropped. Bulk loading keeps a million readings in seconds.
+pub(crate) fn triangulate(points: &[(f64, f64, f64)]) -> spade::DelaunayTriangulation<DiskSample> {
+    use spade::Triangulation;
+    let mut pts: Vec<(f64, f64, f64)> = points
+        .iter()
+        .copied()
+        .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let mut merged: Vec<DiskSample> = Vec::with_capacity(pts.len());
+    let mut k = 0;
+    while k < pts.len() {
+        let (u, v) = (pts[k].0, pts[k].1);
+        let mut sum = 0.0;
+        let mut n = 0;
+        while k < pts.len() && pts[k].0 == u && pts[k].1 == v {
+            sum += pts[k].2;
+            n += 1;
+            k += 1;
+        }
+        merged.push(DiskSample {
+            p: spade::Point2::new(u, v),
+            value: sum / n as f64,
+        });
+    }
+    spade::DelaunayTriangulation::bulk_load(merged).unwrap_or_default()
+}
+
 /// Fills a grid from values at scattered disk points by linear interpolation over their
 /// Delaunay triangulation; cells outside the points' hull take the value of the nearest
 /// filled cell (a breadth-first dilation, so the result is deterministic).
 pub fn rasterise(points: &[(f64, f64, f64)], n: usize) -> DiskGrid {
-    use spade::{DelaunayTriangulation, Point2, Triangulation};
+    use spade::Triangulation;
     let mut grid = DiskGrid {
         n,
         values: vec![0.0; n * n],
     };
     let mut filled = vec![false; n * n];
-    let mut tri: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
-    let mut value_of = Vec::with_capacity(points.len());
-    for &(u, v, val) in points {
-        match tri.insert(Point2::new(u, v)) {
-            Ok(h) => {
-                let k = h.index();
-                if k >= value_of.len() {
-                    value_of.resize(k + 1, (0.0, 0usize));
-                }
-                // Coincident points (duplicates after projection) are averaged.
-                let e = &mut value_of[k];
-                e.0 += val;
-                e.1 += 1;
-            }
-            Err(_) => continue, // a non-finite coordinate: nothing to place
-        }
-    }
-    let value = |k: usize| value_of[k].0 / value_of[k].1.max(1) as f64;
+    let tri = triangulate(points);
     let w = grid.cell_width();
     for face in tri.inner_faces() {
         let [a, b, c] = face.vertices();
         let (pa, pb, pc) = (a.position(), b.position(), c.position());
-        let (va, vb, vc) = (value(a.index()), value(b.index()), value(c.index()));
+        let (va, vb, vc) = (a.data().value, b.data().value, c.data().value);
         let det = (pb.x - pa.x) * (pc.y - pa.y) - (pc.x - pa.x) * (pb.y - pa.y);
         if det.abs() < 1e-300 {
             continue;
@@ -141,15 +167,14 @@ pub fn rasterise(points: &[(f64, f64, f64)], n: usize) -> DiskGrid {
             }
         }
     }
-    // Cells no triangle covers: nearest vertex for the first ring of seeds when nothing at all
-    // is filled (one or two points, or all collinear), then dilation.
+    // Cells no triangle covers: nearest reading everywhere when nothing at all is covered
+    // (one or two readings, or all collinear), else dilation from the covered cells.
     if !filled.iter().any(|&f| f) {
         for j in 0..n {
             for i in 0..n {
                 let (x, y) = grid.centre(i, j);
-                if let Some(v) = tri.nearest_neighbor(Point2::new(x, y)) {
-                    grid.values[j * n + i] = value(v.index()) as f32;
-                    filled[j * n + i] = true;
+                if let Some(v) = tri.nearest_neighbor(spade::Point2::new(x, y)) {
+                    grid.values[j * n + i] = v.data().value as f32;
                 }
             }
         }

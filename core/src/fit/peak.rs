@@ -79,15 +79,21 @@ pub fn fit_peak(
             (a < radius && v.is_finite()).then_some((a, *v))
         })
         .collect();
-    if near.is_empty() {
+    if near.len() < 3 {
         return None;
     }
-    // Surround: the readings in the outer half of the window.
+    // Surround: the median of the readings in the outer half of the window; when that half
+    // holds none (a patch scanned only on the peak), the lowest tenth of all readings.
     let mut outer: Vec<f64> = near
         .iter()
         .filter(|(a, _)| *a > 0.5 * radius)
         .map(|p| p.1)
         .collect();
+    if outer.is_empty() {
+        let mut all: Vec<f64> = near.iter().map(|p| p.1).collect();
+        all.sort_by(f64::total_cmp);
+        outer = all[..all.len().div_ceil(10)].to_vec();
+    }
     outer.sort_by(f64::total_cmp);
     let surround = if outer.is_empty() {
         0.0

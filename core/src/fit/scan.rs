@@ -123,27 +123,22 @@ pub fn build_scan(
 /// Integral of BSDF x |cos theta| over the readings' Delaunay triangles in the equal-area disk
 /// (piecewise linear between readings; nothing beyond their hull).
 pub fn trapezoid_total(readings: &[(Direction, f64)]) -> f64 {
-    use spade::{DelaunayTriangulation, Point2, Triangulation};
-    let mut tri: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
-    let mut val: Vec<(f64, usize)> = Vec::new();
-    for (d, v) in readings {
-        let (u, w) = to_disk(d);
-        if let Ok(h) = tri.insert(Point2::new(u, w)) {
-            if h.index() >= val.len() {
-                val.resize(h.index() + 1, (0.0, 0));
-            }
-            val[h.index()].0 += v * d.abs_cos_theta();
-            val[h.index()].1 += 1;
-        }
-    }
-    let g = |k: usize| val[k].0 / val[k].1.max(1) as f64;
+    use spade::Triangulation;
+    let pts: Vec<(f64, f64, f64)> = readings
+        .iter()
+        .map(|(d, v)| {
+            let (u, w) = to_disk(d);
+            (u, w, v * d.abs_cos_theta())
+        })
+        .collect();
+    let tri = super::grid::triangulate(&pts);
     tri.inner_faces()
         .map(|f| {
             let [a, b, c] = f.vertices();
             let (pa, pb, pc) = (a.position(), b.position(), c.position());
             let area = 0.5 * ((pb.x - pa.x) * (pc.y - pa.y) - (pc.x - pa.x) * (pb.y - pa.y)).abs();
             // dOmega = 2 dA on the equal-area disk.
-            2.0 * area * (g(a.index()) + g(b.index()) + g(c.index())) / 3.0
+            2.0 * area * (a.data().value + b.data().value + c.data().value) / 3.0
         })
         .sum()
 }

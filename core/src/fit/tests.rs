@@ -313,3 +313,291 @@ fn quadrilateral_data_fill_the_whole_hemisphere() {
     let (got, want) = (it.evaluate(&i, &o2), star(&i, &o2));
     assert!((got / want - 1.0).abs() < 0.03, "{got} vs {want}");
 }
+
+// The numerical stability suite: extreme and degenerate inputs give finite results within
+// their stated error, or a clear error; nothing panics.
+
+fn all_finite(m: &crate::klems::KlemsMatrix) -> bool {
+    m.values_per_sr()
+        .iter()
+        .all(|v| v.is_finite() && *v >= -1e-9)
+}
+
+#[test]
+fn grazing_incidence_at_89_and_89_9_degrees() {
+    let scans = [0.0, 45.0, 89.0, 89.9]
+        .iter()
+        .map(|&t| {
+            scan(
+                Component::InteriorToExterior,
+                t,
+                0.0,
+                &fabric,
+                Some(Direction::from_angles_deg(t, 0.0).unwrap().through()),
+            )
+        })
+        .collect();
+    let (model, reports) = fit(&set(scans), &FitSettings::default()).unwrap();
+    for s in &reports[0].scans {
+        assert!(
+            s.model_total.is_finite() && s.model_total >= 0.0 && s.model_total < 1.0,
+            "{s:?}"
+        );
+    }
+    let (m, _) = generate_klems(
+        &model.interpolants[0],
+        &KlemsBasis::full(),
+        &KlemsSettings::default(),
+    );
+    assert!(all_finite(&m));
+    let t = m.hemispherical_totals();
+    assert!(t.iter().all(|t| (0.0..1.0).contains(t)), "{t:?}");
+}
+
+#[test]
+fn exit_readings_exactly_at_0_and_90_degrees() {
+    let f = |_: &Direction, _: &Direction| 0.2 / PI;
+    let mut s = scan(Component::InteriorReflection, 30.0, 0.0, &f, None);
+    for p in [0.0, 90.0, 180.0, 270.0] {
+        s.points.push(ScanPoint {
+            theta_out_deg: 90.0,
+            phi_out_deg: p,
+            bsdf_per_sr: 0.2 / PI,
+            xz_per_sr: None,
+        });
+    }
+    s.points.push(ScanPoint {
+        theta_out_deg: 0.0,
+        phi_out_deg: 0.0,
+        bsdf_per_sr: 0.2 / PI,
+        xz_per_sr: None,
+    });
+    let (model, reports) = fit(&set(vec![s]), &FitSettings::default()).unwrap();
+    assert!((reports[0].scans[0].model_total - 0.2).abs() < 2e-3);
+    let (m, _) = generate_klems(
+        &model.interpolants[0],
+        &KlemsBasis::quarter(),
+        &KlemsSettings::default(),
+    );
+    assert!(
+        m.hemispherical_totals()
+            .iter()
+            .all(|t| (t - 0.2).abs() < 2e-3)
+    );
+}
+
+/// A clear film: a 0.5 degree through peak over a background 10^6 times weaker, read down to a
+/// noise floor 10^7 below the peak.
+fn film(inc: &Direction, out: &Direction) -> f64 {
+    let s = inc.through();
+    let sigma = (0.5f64 / 2.3548).to_radians();
+    let amp = 0.85 / (2.0 * PI * sigma * sigma * s.abs_cos_theta());
+    let alpha = s.angle_to_deg(out).to_radians();
+    amp * (-0.5 * (alpha / sigma).powi(2)).exp() + 0.85 / (2.0 * PI * sigma * sigma) * 1e-6
+}
+
+#[test]
+fn a_peak_narrower_than_any_patch_over_a_1e7_range_keeps_its_flux() {
+    let scans = [0.0, 30.0, 60.0]
+        .iter()
+        .map(|&t| {
+            let mut s = scan(Component::InteriorToExterior, t, 0.0, &film, None);
+            // The film needs a finer patch: 0.05 degree steps over +-1 degree.
+            let inc = Direction::from_angles_deg(t, 0.0).unwrap();
+            let (ts, ps) = inc.through().to_angles_deg();
+            for a in -20..=20 {
+                for b in -20..=20 {
+                    let th = (ts + a as f64 * 0.05).min(180.0);
+                    let ph = ps + b as f64 * 0.05 / (180.0 - th).to_radians().sin().max(1e-3);
+                    let d = Direction::from_angles_deg(th, ph).unwrap();
+                    s.points.push(ScanPoint {
+                        theta_out_deg: th,
+                        phi_out_deg: crate::geom::wrap_phi_deg(ph),
+                        bsdf_per_sr: film(&inc, &d),
+                        xz_per_sr: None,
+                    });
+                }
+            }
+            s
+        })
+        .collect();
+    let (model, reports) = fit(&set(scans), &FitSettings::default()).unwrap();
+    for s in &reports[0].scans {
+        let got = s.peak_fraction.unwrap();
+        assert!(
+            (got / 0.85 - 1.0).abs() < 0.01,
+            "theta {}: {got}",
+            s.theta_in_deg
+        );
+    }
+    let (m, _) = generate_klems(
+        &model.interpolants[0],
+        &KlemsBasis::full(),
+        &KlemsSettings::default(),
+    );
+    assert!(all_finite(&m));
+    // The through peak of normal incidence stays in the normal patch, but for the part of the
+    // 0.5 degree peak that crosses the patch's 5 degree rim from incidences near it; the
+    // column total is the peak plus a background of 0.85 pi 10^-6 / (2 pi sigma^2) = 0.031.
+    let b = KlemsBasis::full();
+    let direct = m.get(PatchIndex(0), PatchIndex(0)) * b.lambda_sr(PatchIndex(0));
+    let spill: f64 = (1..9)
+        .map(|o| m.get(PatchIndex(o), PatchIndex(0)) * b.lambda_sr(PatchIndex(o)))
+        .sum();
+    assert!(
+        direct > 0.8 && (direct + spill - 0.85).abs() < 0.005,
+        "{direct} + {spill}"
+    );
+    assert!((m.hemispherical_total(PatchIndex(0)) - 0.881).abs() < 0.003);
+}
+
+#[test]
+fn an_all_zero_component_gives_a_zero_table() {
+    let (model, reports) = fit(
+        &iso_plan(Component::InteriorReflection, &|_, _| 0.0, false),
+        &FitSettings::default(),
+    )
+    .unwrap();
+    assert!(reports[0].scans.iter().all(|s| s.model_total == 0.0));
+    let (m, _) = generate_klems(
+        &model.interpolants[0],
+        &KlemsBasis::half(),
+        &KlemsSettings::default(),
+    );
+    assert!(m.values_per_sr().iter().all(|v| *v == 0.0));
+}
+
+#[test]
+fn readings_on_one_half_of_the_hemisphere_only() {
+    let f = |_: &Direction, _: &Direction| 0.3 / PI;
+    let mut s = scan(Component::InteriorReflection, 20.0, 0.0, &f, None);
+    s.points.retain(|p| p.phi_out_deg <= 180.0);
+    let (model, reports) = fit(&set(vec![s]), &FitSettings::default()).unwrap();
+    assert!(
+        (reports[0].scans[0].model_total - 0.3).abs() < 3e-3,
+        "{:?}",
+        reports[0].scans[0]
+    );
+    let (m, _) = generate_klems(
+        &model.interpolants[0],
+        &KlemsBasis::quarter(),
+        &KlemsSettings::default(),
+    );
+    assert!(
+        m.hemispherical_totals()
+            .iter()
+            .all(|t| (t - 0.3).abs() < 3e-3)
+    );
+}
+
+#[test]
+fn a_single_incident_direction_answers_every_incidence() {
+    let (model, _) = fit(
+        &set(vec![scan(
+            Component::InteriorToExterior,
+            30.0,
+            0.0,
+            &fabric,
+            Some(Direction::from_angles_deg(30.0, 0.0).unwrap().through()),
+        )]),
+        &FitSettings::default(),
+    )
+    .unwrap();
+    let (m, stats) = generate_klems(
+        &model.interpolants[0],
+        &KlemsBasis::full(),
+        &KlemsSettings::default(),
+    );
+    assert!(all_finite(&m));
+    assert!(!stats.extrapolated_patches.is_empty());
+}
+
+#[test]
+fn collinear_and_duplicated_readings() {
+    let f = |_: &Direction, _: &Direction| 0.25 / PI;
+    let mut s = scan(Component::InteriorReflection, 10.0, 0.0, &f, None);
+    // Only the plane of incidence (phi 0 and 180): collinear on the disk.
+    s.points
+        .retain(|p| p.phi_out_deg == 0.0 || p.phi_out_deg == 180.0);
+    let dup = s.points.clone();
+    s.points.extend(dup);
+    let (model, reports) = fit(&set(vec![s]), &FitSettings::default()).unwrap();
+    assert!(
+        (reports[0].scans[0].model_total - 0.25).abs() < 3e-3,
+        "{:?}",
+        reports[0].scans[0]
+    );
+    assert!(all_finite(
+        &generate_klems(
+            &model.interpolants[0],
+            &KlemsBasis::quarter(),
+            &KlemsSettings::default()
+        )
+        .0
+    ));
+}
+
+#[test]
+fn empty_sets_and_unusable_scans_are_clear_errors() {
+    assert!(matches!(
+        fit(&set(vec![]), &FitSettings::default()),
+        Err(FitError::Empty)
+    ));
+    let mut s = scan(Component::InteriorReflection, 10.0, 0.0, &|_, _| 0.1, None);
+    for p in &mut s.points {
+        p.bsdf_per_sr = f64::NAN;
+    }
+    let e = fit(&set(vec![s]), &FitSettings::default()).unwrap_err();
+    assert!(e.to_string().contains("no usable readings"), "{e}");
+}
+
+#[test]
+fn a_million_readings_in_one_scan() {
+    let f = |_: &Direction, o: &Direction| 0.1 / PI * (1.0 + 0.5 * o.x());
+    let inc = Direction::from_angles_deg(0.0, 0.0).unwrap();
+    let mut points = Vec::with_capacity(1_000_000);
+    let n = 1000;
+    for i in 0..n {
+        for j in 0..n {
+            // A 1000 x 1000 lattice over the equal-area disk, inside points only.
+            let (u, v) = (
+                -1.0 + (i as f64 + 0.5) * 2.0 / n as f64,
+                -1.0 + (j as f64 + 0.5) * 2.0 / n as f64,
+            );
+            if u * u + v * v >= 1.0 {
+                continue;
+            }
+            let d = grid::from_disk(u, v, Side::Front);
+            let (t, p) = d.to_angles_deg();
+            points.push(ScanPoint {
+                theta_out_deg: t,
+                phi_out_deg: p,
+                bsdf_per_sr: f(&inc, &d),
+                xz_per_sr: None,
+            });
+        }
+    }
+    assert!(points.len() > 750_000);
+    let s = IncidentScan {
+        component: Component::InteriorReflection,
+        theta_in_deg: 0.0,
+        phi_in_deg: 0.0,
+        colorimetry: Colorimetry::CieY,
+        points,
+        metadata: vec![],
+        repairs: Repairs::default(),
+    };
+    let (_, reports) = fit(
+        &set(vec![s]),
+        &FitSettings {
+            holdout_every: 0,
+            ..FitSettings::default()
+        },
+    )
+    .unwrap();
+    assert!(
+        (reports[0].scans[0].model_total - 0.1).abs() < 1e-3,
+        "{:?}",
+        reports[0].scans[0]
+    );
+}
