@@ -1,4 +1,13 @@
 //! gonio-service: the scan service behind the `gonio` binary: the store (SQLite or PostgreSQL),
 //! the HTTP API under `/v1`, the scheduler and one actor per instrument.
 
+pub mod api;
+pub mod auth;
+pub mod client;
+pub mod config;
+pub mod events;
+pub mod instruments;
+pub mod plan;
+pub mod scheduler;
+pub mod serve;
 pub mod store;

@@ -111,14 +111,14 @@ async fn a_run_commits_chunks_with_checkpoints_and_fences_a_stale_run() {
             "{db}: one run per instrument"
         );
         store
-            .append_chunk(scan.id, claim.run_id, 0, 0, &bsdf_points(0, 8))
+            .append_chunk(scan.id, claim.run_id, 0, 0, &bsdf_points(0, 8), None)
             .await
             .unwrap();
         // A chunk out of sequence, or a second delivery of the same one, is refused.
         assert!(
             matches!(
                 store
-                    .append_chunk(scan.id, claim.run_id, 0, 0, &bsdf_points(0, 8))
+                    .append_chunk(scan.id, claim.run_id, 0, 0, &bsdf_points(0, 8), None)
                     .await,
                 Err(StoreError::Fenced { .. })
             ),
@@ -144,7 +144,7 @@ async fn a_run_commits_chunks_with_checkpoints_and_fences_a_stale_run() {
         assert!(
             matches!(
                 store
-                    .append_chunk(scan.id, claim.run_id, 1, 8, &bsdf_points(8, 8))
+                    .append_chunk(scan.id, claim.run_id, 1, 8, &bsdf_points(8, 8), None)
                     .await,
                 Err(StoreError::Fenced { .. })
             ),
@@ -153,11 +153,11 @@ async fn a_run_commits_chunks_with_checkpoints_and_fences_a_stale_run() {
         let again = store.claim_next("g").await.unwrap().unwrap();
         assert_eq!((again.attempt, again.scan.chunks_done), (2, 1), "{db}");
         store
-            .append_chunk(scan.id, again.run_id, 1, 8, &bsdf_points(8, 8))
+            .append_chunk(scan.id, again.run_id, 1, 8, &bsdf_points(8, 8), None)
             .await
             .unwrap();
         store
-            .append_chunk(scan.id, again.run_id, 2, 16, &bsdf_points(16, 4))
+            .append_chunk(scan.id, again.run_id, 2, 16, &bsdf_points(16, 4), None)
             .await
             .unwrap();
         let done = store

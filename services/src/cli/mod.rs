@@ -2,6 +2,9 @@
 
 mod check;
 mod convert;
+mod scan;
+mod serve;
+mod token;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -28,11 +31,20 @@ pub struct Cli {
 enum Command {
     Check(check::CheckArgs),
     Convert(convert::ConvertArgs),
+    /// Runs the scan service (HTTP API, scheduler, instrument actors).
+    Serve(serve::ServeArgs),
+    /// Bearer tokens.
+    Token(token::TokenArgs),
+    /// Client of the scan service.
+    Scan(scan::ScanArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Check(a) => check::run(a),
         Command::Convert(a) => convert::run(a),
+        Command::Serve(a) => serve::run(a),
+        Command::Token(a) => token::run(a),
+        Command::Scan(a) => scan::run(a),
     }
 }

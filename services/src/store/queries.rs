@@ -8,7 +8,7 @@ use sqlx::any::AnyRow;
 
 const SCAN_COLUMNS: &str = "id, instrument_id, sample_id, plan_id, kind, plan_json, state, reason, \
      queue_rank, points_total, points_done, chunks_done, control, current_run, created_ms, \
-     updated_ms, started_ms, finished_ms";
+     updated_ms, started_ms, finished_ms, checkpoint_json";
 
 fn scan_from_row(r: &AnyRow) -> StoreResult<ScanRecord> {
     let state: String = get(r, "state")?;
@@ -36,6 +36,10 @@ fn scan_from_row(r: &AnyRow) -> StoreResult<ScanRecord> {
         updated_ms: get(r, "updated_ms")?,
         started_ms: get(r, "started_ms")?,
         finished_ms: get(r, "finished_ms")?,
+        checkpoint: match get::<Option<String>>(r, "checkpoint_json")? {
+            None => None,
+            Some(c) => Some(serde_json::from_str(&c).map_err(|_| StoreError::Corrupt(c))?),
+        },
     })
 }
 
@@ -648,7 +652,7 @@ impl Store {
     /// Commits one chunk and moves the checkpoint past it, in one transaction, fenced: only the
     /// run that owns the scan, and only the next chunk in sequence, is written. Returns the scan
     /// after the write, whose `control` tells the actor what was requested meanwhile.
-    #[tracing::instrument(skip(self, points), fields(points = points.len()))]
+    #[tracing::instrument(skip(self, points, checkpoint), fields(points = points.len()))]
     pub async fn append_chunk(
         &self,
         scan: i64,
@@ -656,19 +660,22 @@ impl Store {
         seq: i64,
         first_point: i64,
         points: &ChunkPoints,
+        checkpoint: Option<&serde_json::Value>,
     ) -> StoreResult<ScanRecord> {
         let (blob, sha) = chunks::encode(points);
         let n = points.len() as i64;
         let mut tx = self.write().await?;
         let moved = sqlx::query(
             "UPDATE scans SET points_done = points_done + $4, chunks_done = chunks_done + 1, \
-             updated_ms = $5 WHERE id = $1 AND current_run = $2 AND state = 'running' AND chunks_done = $3",
+             updated_ms = $5, checkpoint_json = $6 \
+             WHERE id = $1 AND current_run = $2 AND state = 'running' AND chunks_done = $3",
         )
         .bind(scan)
         .bind(run)
         .bind(seq)
         .bind(n)
         .bind(now_ms())
+        .bind(checkpoint.map(|c| c.to_string()))
         .execute(&mut *tx)
         .await?
         .rows_affected();

@@ -163,6 +163,8 @@ pub struct ScanRecord {
     pub updated_ms: i64,
     pub started_ms: Option<i64>,
     pub finished_ms: Option<i64>,
+    /// Where a resumed run starts (see migrations 0002).
+    pub checkpoint: Option<serde_json::Value>,
 }
 
 /// A claimed scan and the run that now owns it.

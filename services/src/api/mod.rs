@@ -1,0 +1,183 @@
+//! The HTTP API under `/v1`, with its OpenAPI document at `/openapi.json`. A router per resource,
+//! merged here; handlers extract, check the scope, call the store or the lab, and map the result.
+
+mod data;
+mod instruments;
+mod plans;
+pub mod problem;
+mod samples;
+mod scans;
+mod tokens;
+
+use crate::auth::{self, Principal, Scope};
+use crate::events::EventHub;
+use crate::instruments::Lab;
+use crate::store::Store;
+use axum::Router;
+use axum::extract::{FromRef, FromRequestParts};
+use axum::http::request::Parts;
+use axum::routing::get;
+pub use problem::{ApiError, ApiJson, Problem};
+use utoipa::OpenApi;
+
+/// What every handler can reach.
+#[derive(Debug, Clone)]
+pub struct App {
+    pub store: Store,
+    pub hub: EventHub,
+    pub lab: Lab,
+}
+
+/// The caller, authenticated from `Authorization: Bearer ...` (or, for the event stream, which
+/// browsers' EventSource opens without headers, `?access_token=`).
+#[derive(Debug, Clone)]
+pub struct Caller(pub Principal);
+
+impl Caller {
+    pub fn require(&self, scope: Scope) -> Result<&Principal, ApiError> {
+        if self.0.allows(scope) {
+            Ok(&self.0)
+        } else {
+            Err(ApiError::MissingScope(scope))
+        }
+    }
+}
+
+impl<S> FromRequestParts<S> for Caller
+where
+    App: FromRef<S>,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        let app = App::from_ref(state);
+        let header = parts
+            .headers
+            .get(axum::http::header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .map(str::to_string);
+        let query = || {
+            parts.uri.query().and_then(|q| {
+                q.split('&')
+                    .find_map(|kv| kv.strip_prefix("access_token="))
+                    .map(str::to_string)
+            })
+        };
+        let Some(secret) = header.or_else(query) else {
+            return Err(ApiError::Unauthenticated);
+        };
+        match auth::authenticate(&app.store, secret.trim()).await? {
+            Some(p) => Ok(Caller(p)),
+            None => Err(ApiError::Unauthenticated),
+        }
+    }
+}
+
+#[derive(Debug, OpenApi)]
+#[openapi(
+    info(title = "gonio scan service", description = "Schedule, run and store goniophotometer scans."),
+    paths(
+        samples::list, samples::create, samples::get_one,
+        instruments::list, instruments::get_one, instruments::home,
+        plans::list, plans::create, plans::get_one, plans::dry_run,
+        scans::create, scans::list, scans::get_one, scans::pause, scans::resume, scans::stop,
+        scans::abort, scans::runs, scans::events, scans::queue, scans::move_in_queue, scans::history,
+        data::json, data::pabopto_list, data::pabopto_file, data::csv,
+        tokens::create,
+    ),
+    components(schemas(
+        Problem, crate::plan::FieldError, crate::plan::ScanRequest, crate::plan::PlanRequest,
+        crate::plan::PlanSpec, crate::plan::BsdfPlan, crate::plan::MeterLogPlan,
+        crate::plan::IncidentAngles, crate::plan::RefinementSpec, crate::plan::CoverageSpec,
+        crate::plan::PatternSpec, crate::plan::DryRun,
+        crate::store::NewSample, crate::store::Sample, crate::store::InstrumentRecord,
+        crate::store::PlanRecord, crate::store::ScanRecord, crate::store::ScanState,
+        crate::store::Control, crate::store::RunRecord, crate::store::EventRecord,
+        crate::store::BsdfPoint, crate::store::MeterReading,
+        scans::Operation, scans::ScanPage, scans::MoveRequest, tokens::TokenRequest,
+        tokens::TokenCreated, crate::auth::Scope, data::ScanData, data::PaboptoEntry,
+    )),
+    modifiers(&BearerAuth),
+    security(("bearer" = [])),
+)]
+pub struct ApiDoc;
+
+struct BearerAuth;
+
+impl utoipa::Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+    }
+}
+
+async fn openapi_json() -> axum::Json<utoipa::openapi::OpenApi> {
+    axum::Json(ApiDoc::openapi())
+}
+
+async fn healthz() -> &'static str {
+    "ok"
+}
+
+async fn fallback() -> ApiError {
+    ApiError::NotFound {
+        what: "route",
+        id: "(this path)".into(),
+    }
+}
+
+/// The whole service.
+pub fn router(app: App) -> Router {
+    let v1 = Router::new()
+        .merge(samples::routes())
+        .merge(instruments::routes())
+        .merge(plans::routes())
+        .merge(scans::routes())
+        .merge(data::routes())
+        .merge(tokens::routes());
+    Router::new()
+        .nest("/v1", v1)
+        .route("/openapi.json", get(openapi_json))
+        .route("/healthz", get(healthz))
+        .fallback(fallback)
+        .layer(axum::extract::DefaultBodyLimit::max(4 * 1024 * 1024))
+        .with_state(app)
+}
+
+/// `page_size` and `page_token` of a list request: the token is opaque to clients.
+pub(crate) fn page(
+    page_size: Option<i64>,
+    page_token: Option<&str>,
+) -> Result<(i64, Option<i64>), ApiError> {
+    let size = page_size.unwrap_or(50);
+    if !(1..=500).contains(&size) {
+        return Err(ApiError::BadParameter(crate::plan::FieldError::new(
+            "page_size",
+            format!("{size} is outside 1..=500"),
+        )));
+    }
+    let cursor = match page_token {
+        None | Some("") => None,
+        Some(t) => Some(
+            t.strip_prefix("s")
+                .and_then(|h| i64::from_str_radix(h, 16).ok())
+                .ok_or_else(|| {
+                    ApiError::BadParameter(crate::plan::FieldError::new(
+                        "page_token",
+                        "not a token this service issued",
+                    ))
+                })?,
+        ),
+    };
+    Ok((size, cursor))
+}
+
+pub(crate) fn page_token(last_id: i64) -> String {
+    format!("s{last_id:x}")
+}

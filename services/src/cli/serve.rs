@@ -1,0 +1,63 @@
+//! `gonio serve`: the scan service.
+
+use clap::Args;
+use gonio_service::config::Settings;
+use gonio_service::serve::Service;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// gonio.toml; without it, the embedded defaults (SQLite, a simulated lab).
+    #[arg(long, env = "GONIO_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Overrides `listen` (use 127.0.0.1:0 for any free port; the address is printed).
+    #[arg(long, env = "GONIO_LISTEN")]
+    pub listen: Option<String>,
+    /// Overrides `database` (sqlite://... or postgres://...).
+    #[arg(long, env = "GONIO_DATABASE")]
+    pub database: Option<String>,
+}
+
+/// Embedded defaults < gonio.toml < GONIO_* variables and flags.
+pub fn settings(
+    config: Option<&PathBuf>,
+    listen: Option<String>,
+    database: Option<String>,
+) -> anyhow::Result<Settings> {
+    let mut s = match config {
+        None => Settings::default(),
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            Settings::from_toml(&text, &p.display().to_string())?
+        }
+    };
+    if let Some(l) = listen {
+        s.listen = l;
+    }
+    if let Some(d) = database {
+        s.database = d;
+    }
+    Ok(s)
+}
+
+pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
+    let settings = settings(a.config.as_ref(), a.listen, a.database)?;
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(async move {
+        let service = Service::start(&settings).await?;
+        let addr = service.local_addr()?;
+        println!("gonio: listening on http://{addr}");
+        use std::io::Write as _;
+        let _ = std::io::stdout().flush();
+        tracing::info!(%addr, settings = ?settings, "serving");
+        service
+            .run(async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await?;
+        Ok::<_, anyhow::Error>(())
+    })?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,29 @@
+//! Wake-ups for event-stream readers. The event log itself lives in the store (that is what
+//! Last-Event-ID replays from); this hub only tells the SSE tasks of this process that a scan has
+//! something new, so they read the store at once instead of at their next poll.
+
+use tokio::sync::broadcast;
+
+#[derive(Debug, Clone)]
+pub struct EventHub {
+    tx: broadcast::Sender<i64>,
+}
+
+impl Default for EventHub {
+    fn default() -> Self {
+        EventHub {
+            tx: broadcast::channel(1024).0,
+        }
+    }
+}
+
+impl EventHub {
+    /// Scan `scan_id` has new events.
+    pub fn notify(&self, scan_id: i64) {
+        let _ = self.tx.send(scan_id);
+    }
+
+    pub fn subscribe(&self) -> broadcast::Receiver<i64> {
+        self.tx.subscribe()
+    }
+}

@@ -1,0 +1,296 @@
+//! The seam between the service and the instruments: a [`ScanSource`] measures one incident
+//! direction of a BSDF plan and streams its points; a [`MeterSource`] takes one reading. The
+//! implementations here wrap the drivers' scan engine (`gonio_drivers::gonio::Goniophotometer`)
+//! and meter drivers; `sim://` instruments get gonio-sim's simulated lab on pseudo-terminals,
+//! reached through exactly the same drivers.
+
+use super::{InstrumentConfig, InstrumentKind};
+use crate::plan::BsdfPlan;
+use crate::store::BsdfPoint;
+use gonio_drivers::exchange::ExchangeTiming;
+use gonio_drivers::gonio::scan::ScanPlan;
+use gonio_drivers::gonio::{ScanError, ScanEvent};
+use gonio_drivers::instrument::{Detector, LuminanceMeter, MotionAxis, Photometer};
+use gonio_drivers::ls100::Ls100;
+use gonio_drivers::t10a::T10a;
+use gonio_drivers::t10a::driver::T10aTiming;
+use gonio_drivers::transport::SerialTransport;
+use gonio_sim::lab::{Lab as SimLab, LabConfig, SimGonio, connect_goniophotometer};
+use gonio_sim::{Fault, SimClock, SimPort};
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::mpsc::UnboundedSender;
+
+/// Why an instrument could not go on; the text is what the scan's reason shows.
+#[derive(Debug, thiserror::Error)]
+pub enum SourceFault {
+    #[error("{0}")]
+    Device(#[from] gonio_drivers::DeviceFault),
+    #[error("{0}")]
+    Scan(#[from] ScanError),
+    #[error("{0}")]
+    Open(String),
+}
+
+/// A goniophotometer as the service drives it.
+pub trait ScanSource: Send {
+    /// Ready to measure: axes homed, the unobstructed-beam reference taken. Run at the start of
+    /// every run (a resumed run re-establishes its state; physical steps are not idempotent).
+    fn prepare(&mut self) -> impl Future<Output = Result<(), SourceFault>> + Send;
+    /// Measures incident direction `index` of `plan`, every point sent to `points` as it is read.
+    fn scan_incident(
+        &mut self,
+        plan: &BsdfPlan,
+        index: usize,
+        points: UnboundedSender<BsdfPoint>,
+    ) -> impl Future<Output = Result<(), SourceFault>> + Send;
+    /// The safe state: axes parked at home, the detector idle (no exchange in flight).
+    fn safe_state(&mut self) -> impl Future<Output = Result<(), SourceFault>> + Send;
+}
+
+/// A photometer or luminance meter, read one value at a time.
+pub trait MeterSource: Send {
+    fn read(&mut self) -> impl Future<Output = Result<f64, SourceFault>> + Send;
+}
+
+/// The drivers' goniophotometer, whatever its axes and detector.
+#[derive(Debug)]
+pub struct EngineSource<A, D, P> {
+    pub gonio: gonio_drivers::gonio::Goniophotometer<A, D, P>,
+    /// sim:// only: the simulated lab behind the ports (dropping it closes them).
+    pub sim: Option<SimLab>,
+    /// sim:// only: fault injection after so many points (see `sim_fault_after_points`).
+    pub fault: Option<InjectedFault>,
+}
+
+/// A detector fault the simulated lab is asked for once the source has taken `after_points`
+/// points: the detector ignores enough requests for the driver to give up.
+#[derive(Debug)]
+pub struct InjectedFault {
+    pub after_points: u64,
+    pub taken: u64,
+    pub replies_dropped: usize,
+    pub fired: bool,
+}
+
+impl<A, D, P> ScanSource for EngineSource<A, D, P>
+where
+    A: MotionAxis + Sync,
+    D: Detector + Sync,
+    P: Photometer + Sync,
+{
+    async fn prepare(&mut self) -> Result<(), SourceFault> {
+        self.gonio.home().await?;
+        self.gonio.measure_reference().await?;
+        Ok(())
+    }
+
+    async fn scan_incident(
+        &mut self,
+        plan: &BsdfPlan,
+        index: usize,
+        points: UnboundedSender<BsdfPoint>,
+    ) -> Result<(), SourceFault> {
+        let a = &plan.incident[index];
+        let one = ScanPlan {
+            incident: vec![(a.theta_deg, a.phi_deg)],
+            coverage: plan.coverage(),
+            step_deg: plan.step_deg,
+            refinement: plan.refinement(),
+        };
+        let fault = &mut self.fault;
+        let sim = &self.sim;
+        self.gonio
+            .scan(&one, |e| {
+                if let ScanEvent::Point(p) = e {
+                    let _ = points.send(BsdfPoint {
+                        incident_index: index as u32,
+                        theta_in_deg: p.theta_in_deg,
+                        phi_in_deg: p.phi_in_deg,
+                        theta_out_deg: p.theta_out_deg,
+                        phi_out_deg: p.phi_out_deg,
+                        bsdf_per_sr: p.bsdf_per_sr,
+                    });
+                    if let Some(f) = fault.as_mut() {
+                        f.taken += 1;
+                        if !f.fired && f.taken >= f.after_points {
+                            f.fired = true;
+                            if let Some(lab) = sim {
+                                for _ in 0..f.replies_dropped {
+                                    lab.detector.inject(Fault::NoReply);
+                                }
+                            }
+                        }
+                    }
+                }
+            })
+            .await?;
+        Ok(())
+    }
+
+    async fn safe_state(&mut self) -> Result<(), SourceFault> {
+        // Homing parks every axis (the sample slide too); the detector is read on demand only,
+        // and the next exchange flushes whatever a cancelled one left in its input.
+        self.gonio.home().await?;
+        Ok(())
+    }
+}
+
+impl<T: gonio_drivers::transport::Transport> MeterSource for Ls100<T> {
+    async fn read(&mut self) -> Result<f64, SourceFault> {
+        Ok(self.luminance_cd_m2().await?)
+    }
+}
+
+impl<T: gonio_drivers::transport::Transport> MeterSource for T10a<T> {
+    async fn read(&mut self) -> Result<f64, SourceFault> {
+        Ok(Photometer::illuminance_lx(self).await?)
+    }
+}
+
+/// What an actor owns.
+pub enum Device {
+    Gonio(
+        Box<
+            EngineSource<
+                gonio_drivers::zaber::ZaberAxis<SerialTransport>,
+                gonio_drivers::p9710::P9710<SerialTransport>,
+                T10a<SerialTransport>,
+            >,
+        >,
+    ),
+    Luminance(Ls100<SerialTransport>),
+    Illuminance(T10a<SerialTransport>),
+}
+
+impl std::fmt::Debug for Device {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Device::Gonio(_) => "Device::Gonio",
+            Device::Luminance(_) => "Device::Luminance",
+            Device::Illuminance(_) => "Device::Illuminance",
+        })
+    }
+}
+
+/// Simulators an actor keeps alive for its sim:// instrument (dropping them closes the ptys).
+#[derive(Debug, Default)]
+pub struct Simulators {
+    pub port: Option<Arc<SimPort>>,
+}
+
+fn timing(cfg: &InstrumentConfig) -> ExchangeTiming {
+    ExchangeTiming {
+        reply_timeout: Duration::from_millis(cfg.settings.reply_timeout_ms),
+        quiet: Duration::ZERO,
+        retries: cfg.settings.retries,
+        reopen_attempts: 5,
+        reopen_backoff: Duration::from_millis(10),
+    }
+}
+
+fn sim_dir(cfg: &InstrumentConfig) -> PathBuf {
+    std::env::temp_dir().join(format!("gonio-sim-{}-{}", std::process::id(), cfg.id))
+}
+
+fn open(
+    path: &std::path::Path,
+    settings: gonio_drivers::transport::PortSettings,
+) -> Result<SerialTransport, SourceFault> {
+    SerialTransport::open(path, settings)
+        .map_err(|e| SourceFault::Open(format!("{}: {e}", path.display())))
+}
+
+/// Opens an instrument's ports (starting its simulator for sim://) and brings it to remote mode.
+pub async fn connect(cfg: &InstrumentConfig) -> Result<(Device, Simulators), SourceFault> {
+    let t = timing(cfg);
+    let speed = cfg.settings.sim_speed;
+    match (cfg.kind, cfg.is_simulated()) {
+        (InstrumentKind::Goniophotometer, true) => {
+            let config = LabConfig {
+                speed,
+                seed: cfg.settings.sim_seed,
+                ..LabConfig::default()
+            };
+            let sample = Arc::new(gonio_sim::sample::RollerShade::default());
+            let lab = SimLab::start(&sim_dir(cfg), config, sample)
+                .await
+                .map_err(|e| SourceFault::Open(format!("simulated lab: {e}")))?;
+            let gonio: SimGonio = connect_goniophotometer(&lab, t.clone()).await?;
+            let fault = cfg.settings.sim_fault_after_points.map(|n| InjectedFault {
+                after_points: n,
+                taken: 0,
+                replies_dropped: t.retries as usize + 1,
+                fired: false,
+            });
+            Ok((
+                Device::Gonio(Box::new(EngineSource {
+                    gonio,
+                    sim: Some(lab),
+                    fault,
+                })),
+                Simulators { port: None },
+            ))
+        }
+        (InstrumentKind::Goniophotometer, false) => Err(SourceFault::Open(
+            "a goniophotometer on serial ports is not wired in the service yet: use port = \"sim://goniophotometer\"".into(),
+        )),
+        (InstrumentKind::LuminanceMeter, sim) => {
+            let (path, keep) = if sim {
+                let clock = SimClock::new(speed);
+                let p = SimPort::spawn(
+                    gonio_sim::ls100::Ls100Sim::new(Box::new(|t: Duration| {
+                        15_000.0 * (1.0 + 0.01 * (t.as_secs_f64() / 60.0).sin())
+                    })),
+                    clock,
+                    sim_dir(cfg).with_extension("ls100"),
+                )
+                .await
+                .map_err(|e| SourceFault::Open(format!("simulated LS-100: {e}")))?;
+                (p.path().to_path_buf(), Some(Arc::new(p)))
+            } else {
+                (PathBuf::from(&cfg.port), None)
+            };
+            let mut m = Ls100::new(open(&path, gonio_drivers::ls100::codec::PORT)?, &cfg.id, t);
+            m.set_mode(gonio_drivers::ls100::codec::Mode::Absolute).await?;
+            Ok((
+                Device::Luminance(m),
+                Simulators { port: keep },
+            ))
+        }
+        (InstrumentKind::IlluminanceMeter, sim) => {
+            let (path, keep) = if sim {
+                let clock = SimClock::new(speed);
+                let p = SimPort::spawn(
+                    gonio_sim::t10a::T10aSim::new(
+                        &[0],
+                        Box::new(|_, t: Duration| 1200.0 + 5.0 * (t.as_secs_f64() / 30.0).sin()),
+                    ),
+                    clock,
+                    sim_dir(cfg).with_extension("t10a"),
+                )
+                .await
+                .map_err(|e| SourceFault::Open(format!("simulated T-10A: {e}")))?;
+                (p.path().to_path_buf(), Some(Arc::new(p)))
+            } else {
+                (PathBuf::from(&cfg.port), None)
+            };
+            let scale = if sim { speed } else { 1.0 };
+            let mut m = T10a::new(
+                open(&path, gonio_drivers::t10a::codec::PORT)?,
+                &cfg.id,
+                T10aTiming {
+                    exchange: t,
+                    ..T10aTiming::SPEC.scaled(scale)
+                },
+            );
+            m.enter_pc_mode().await?;
+            Ok((
+                Device::Illuminance(m),
+                Simulators { port: keep },
+            ))
+        }
+    }
+}

@@ -1,0 +1,473 @@
+//! Scan plans as clients send them, their validation (every bad field named, by JSON pointer),
+//! and the dry run: point count, time estimate and limit check, without touching an instrument.
+//!
+//! Two kinds of plan: a BSDF scan on a goniophotometer (incident directions, a first pass over
+//! the exit sphere at `step_deg`, optional peak refinement), and a meter log (a photometer or
+//! luminance meter read every `interval_ms` for `duration_s`).
+
+use gonio_drivers::gonio::kinematics::Kinematics;
+use gonio_drivers::gonio::scan::{self, Coverage, Pattern, Refinement};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// The most points one plan may ask for: about a week of scanning at half a second a point.
+pub const MAX_PLAN_POINTS: usize = 1_000_000;
+/// The most incident directions in one plan.
+pub const MAX_INCIDENT: usize = 500;
+/// The finest first-pass step (finer is what refinement is for).
+pub const MIN_STEP_DEG: f64 = 0.5;
+/// The most readings one meter log may take.
+pub const MAX_METER_READINGS: u64 = 1_000_000;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct IncidentAngles {
+    /// 0..=180: 0-90 lights the front (interior) side, 90-180 the back.
+    pub theta_deg: f64,
+    /// 0..360 from +x; 90 points up.
+    pub phi_deg: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum CoverageSpec {
+    Sphere,
+    Front,
+    Back,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PatternSpec {
+    Square,
+    Spiral,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RefinementSpec {
+    pub pattern: PatternSpec,
+    pub step_deg: f64,
+    pub radius_deg: f64,
+    #[serde(default = "default_max_peaks")]
+    pub max_peaks: usize,
+}
+
+fn default_max_peaks() -> usize {
+    3
+}
+
+fn default_chunk_points() -> usize {
+    64
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BsdfPlan {
+    pub incident: Vec<IncidentAngles>,
+    pub coverage: CoverageSpec,
+    /// First-pass step over the exit sphere.
+    pub step_deg: f64,
+    #[serde(default)]
+    pub refinement: Option<RefinementSpec>,
+    /// Points per stored chunk: a checkpoint follows each chunk.
+    #[serde(default = "default_chunk_points")]
+    pub chunk_points: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MeterLogPlan {
+    pub interval_ms: u64,
+    pub duration_s: f64,
+    /// Readings per stored chunk.
+    #[serde(default = "default_chunk_points")]
+    pub chunk_points: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanSpec {
+    Bsdf(BsdfPlan),
+    MeterLog(MeterLogPlan),
+}
+
+impl PlanSpec {
+    pub fn kind(&self) -> &'static str {
+        match self {
+            PlanSpec::Bsdf(_) => "bsdf",
+            PlanSpec::MeterLog(_) => "meter_log",
+        }
+    }
+
+    /// Which instrument kinds can run it.
+    pub fn runs_on(&self, instrument_kind: &str) -> bool {
+        match self {
+            PlanSpec::Bsdf(_) => instrument_kind == "goniophotometer",
+            PlanSpec::MeterLog(_) => {
+                matches!(instrument_kind, "luminance_meter" | "illuminance_meter")
+            }
+        }
+    }
+}
+
+/// POST /v1/scans.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ScanRequest {
+    pub instrument: String,
+    #[serde(default)]
+    pub sample_id: Option<i64>,
+    /// A stored plan; or give `plan` inline (exactly one of the two).
+    #[serde(default)]
+    pub plan_id: Option<i64>,
+    #[serde(default)]
+    pub plan: Option<PlanSpec>,
+}
+
+/// POST /v1/plans and /v1/plans/dry-run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRequest {
+    pub name: String,
+    pub plan: PlanSpec,
+    /// For the dry run: check limits and timing against this instrument.
+    #[serde(default)]
+    pub instrument: Option<String>,
+}
+
+/// A refused field: where (JSON pointer) and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct FieldError {
+    pub pointer: String,
+    pub detail: String,
+}
+
+impl FieldError {
+    pub fn new(pointer: impl Into<String>, detail: impl Into<String>) -> Self {
+        FieldError {
+            pointer: pointer.into(),
+            detail: detail.into(),
+        }
+    }
+}
+
+/// What the dry run found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct DryRun {
+    pub kind: String,
+    /// Points of the first pass (and probes) or meter readings: exact.
+    pub point_count: usize,
+    /// Refinement points at most (every incident direction with `max_peaks` peaks).
+    pub refinement_points_max: usize,
+    /// First-pass exit directions the detector cannot reach (lamp shadow, axis limits): they are
+    /// skipped and counted, not errors.
+    pub unreachable_points: usize,
+    pub estimate_s: f64,
+    /// Limit violations that refuse the plan (an incident direction the sample axes cannot set).
+    pub violations: Vec<FieldError>,
+}
+
+fn check_angle(
+    errors: &mut Vec<FieldError>,
+    pointer: String,
+    v: f64,
+    lo: f64,
+    hi: f64,
+    hi_open: bool,
+) {
+    let ok = v.is_finite() && v >= lo && if hi_open { v < hi } else { v <= hi };
+    if !ok {
+        let range = if hi_open {
+            format!("{lo}..{hi}")
+        } else {
+            format!("{lo}..={hi}")
+        };
+        errors.push(FieldError::new(
+            pointer,
+            format!("{v} is outside {range} degrees"),
+        ));
+    }
+}
+
+impl BsdfPlan {
+    pub fn coverage(&self) -> Coverage {
+        match self.coverage {
+            CoverageSpec::Sphere => Coverage::Sphere,
+            CoverageSpec::Front => Coverage::Front,
+            CoverageSpec::Back => Coverage::Back,
+        }
+    }
+
+    pub fn refinement(&self) -> Option<Refinement> {
+        self.refinement.as_ref().map(|r| Refinement {
+            pattern: match r.pattern {
+                PatternSpec::Square => Pattern::Square,
+                PatternSpec::Spiral => Pattern::Spiral,
+            },
+            step_deg: r.step_deg,
+            radius_deg: r.radius_deg,
+            max_peaks: r.max_peaks,
+            ..Refinement::default()
+        })
+    }
+
+    /// Exit samples per incident direction in the first pass, with the two probes.
+    pub fn first_pass_len(&self) -> usize {
+        scan::first_pass(self.coverage(), self.step_deg).len() + 2
+    }
+
+    fn validate(&self, at: &str, errors: &mut Vec<FieldError>) {
+        if self.incident.is_empty() {
+            errors.push(FieldError::new(
+                format!("{at}/incident"),
+                "at least one incident direction",
+            ));
+        }
+        if self.incident.len() > MAX_INCIDENT {
+            errors.push(FieldError::new(
+                format!("{at}/incident"),
+                format!(
+                    "{} incident directions; at most {MAX_INCIDENT}",
+                    self.incident.len()
+                ),
+            ));
+        }
+        for (i, a) in self.incident.iter().enumerate() {
+            check_angle(
+                errors,
+                format!("{at}/incident/{i}/theta_deg"),
+                a.theta_deg,
+                0.0,
+                180.0,
+                false,
+            );
+            check_angle(
+                errors,
+                format!("{at}/incident/{i}/phi_deg"),
+                a.phi_deg,
+                0.0,
+                360.0,
+                true,
+            );
+        }
+        let step_ok = self.step_deg.is_finite() && (MIN_STEP_DEG..=45.0).contains(&self.step_deg);
+        if !step_ok {
+            errors.push(FieldError::new(
+                format!("{at}/step_deg"),
+                format!("{} is outside {MIN_STEP_DEG}..=45 degrees", self.step_deg),
+            ));
+        }
+        if let Some(r) = &self.refinement {
+            if !(r.step_deg.is_finite() && r.step_deg > 0.0 && r.step_deg <= 10.0) {
+                errors.push(FieldError::new(
+                    format!("{at}/refinement/step_deg"),
+                    format!("{} is outside (0, 10] degrees", r.step_deg),
+                ));
+            }
+            if !(r.radius_deg.is_finite() && r.radius_deg > 0.0 && r.radius_deg <= 30.0) {
+                errors.push(FieldError::new(
+                    format!("{at}/refinement/radius_deg"),
+                    format!("{} is outside (0, 30] degrees", r.radius_deg),
+                ));
+            }
+            if r.max_peaks > 10 {
+                errors.push(FieldError::new(
+                    format!("{at}/refinement/max_peaks"),
+                    format!("{}; at most 10", r.max_peaks),
+                ));
+            }
+        }
+        if !(1..=4096).contains(&self.chunk_points) {
+            errors.push(FieldError::new(
+                format!("{at}/chunk_points"),
+                format!("{} is outside 1..=4096", self.chunk_points),
+            ));
+        }
+        if step_ok && errors.is_empty() {
+            let total = self.first_pass_len() * self.incident.len() + self.refinement_points_max();
+            if total > MAX_PLAN_POINTS {
+                errors.push(FieldError::new(
+                    format!("{at}/step_deg"),
+                    format!("the plan asks for {total} points; at most {MAX_PLAN_POINTS}: use a coarser step or fewer incident directions"),
+                ));
+            }
+        }
+    }
+
+    pub fn refinement_points_max(&self) -> usize {
+        match self.refinement() {
+            None => 0,
+            Some(r) => {
+                let per_peak = scan::refinement([0.0, 0.0, 1.0], &r).0.len();
+                per_peak * r.max_peaks * self.incident.len()
+            }
+        }
+    }
+}
+
+impl MeterLogPlan {
+    pub fn readings(&self) -> u64 {
+        if self.interval_ms == 0 {
+            return 0;
+        }
+        ((self.duration_s * 1000.0) / self.interval_ms as f64).floor() as u64 + 1
+    }
+
+    fn validate(&self, at: &str, errors: &mut Vec<FieldError>) {
+        if !(10..=3_600_000).contains(&self.interval_ms) {
+            errors.push(FieldError::new(
+                format!("{at}/interval_ms"),
+                format!("{} is outside 10..=3600000", self.interval_ms),
+            ));
+        }
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            errors.push(FieldError::new(
+                format!("{at}/duration_s"),
+                format!("{} must be a positive number of seconds", self.duration_s),
+            ));
+        } else if self.interval_ms > 0 && self.readings() > MAX_METER_READINGS {
+            errors.push(FieldError::new(
+                format!("{at}/duration_s"),
+                format!("{} readings; at most {MAX_METER_READINGS}", self.readings()),
+            ));
+        }
+        if !(1..=4096).contains(&self.chunk_points) {
+            errors.push(FieldError::new(
+                format!("{at}/chunk_points"),
+                format!("{} is outside 1..=4096", self.chunk_points),
+            ));
+        }
+    }
+}
+
+impl PlanSpec {
+    /// Every refused field, by pointer below `at` (e.g. "/plan").
+    pub fn validate(&self, at: &str) -> Vec<FieldError> {
+        let mut errors = Vec::new();
+        match self {
+            PlanSpec::Bsdf(p) => p.validate(&format!("{at}/bsdf"), &mut errors),
+            PlanSpec::MeterLog(p) => p.validate(&format!("{at}/meter_log"), &mut errors),
+        }
+        errors
+    }
+
+    /// Points the store will hold when the plan completes (refinement counted at its maximum
+    /// is not included: it depends on the peaks found).
+    pub fn point_count(&self) -> usize {
+        match self {
+            PlanSpec::Bsdf(p) => p.first_pass_len() * p.incident.len(),
+            PlanSpec::MeterLog(p) => p.readings() as usize,
+        }
+    }
+
+    /// The dry run of a valid plan. `seconds_per_point` is the instrument's (move, settle, read).
+    pub fn dry_run(&self, at: &str, kinematics: &Kinematics, seconds_per_point: f64) -> DryRun {
+        match self {
+            PlanSpec::Bsdf(p) => {
+                let mut violations = Vec::new();
+                let mut unreachable = 0;
+                let first = scan::first_pass(p.coverage(), p.step_deg);
+                for (i, a) in p.incident.iter().enumerate() {
+                    match kinematics.sample_pose(a.theta_deg, a.phi_deg) {
+                        Err(e) => violations.push(FieldError::new(
+                            format!("{at}/bsdf/incident/{i}"),
+                            e.to_string(),
+                        )),
+                        Ok(pose) => {
+                            unreachable += first
+                                .iter()
+                                .filter(|s| kinematics.detector_pose(pose, s.exit).is_err())
+                                .count();
+                        }
+                    }
+                }
+                let points = self.point_count();
+                let refinement = p.refinement_points_max();
+                DryRun {
+                    kind: "bsdf".into(),
+                    point_count: points,
+                    refinement_points_max: refinement,
+                    unreachable_points: unreachable,
+                    estimate_s: (points - unreachable.min(points)) as f64 * seconds_per_point,
+                    violations,
+                }
+            }
+            PlanSpec::MeterLog(p) => DryRun {
+                kind: "meter_log".into(),
+                point_count: p.readings() as usize,
+                refinement_points_max: 0,
+                unreachable_points: 0,
+                estimate_s: p.duration_s,
+                violations: vec![],
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(step: f64) -> PlanSpec {
+        PlanSpec::Bsdf(BsdfPlan {
+            incident: vec![IncidentAngles {
+                theta_deg: 0.0,
+                phi_deg: 0.0,
+            }],
+            coverage: CoverageSpec::Sphere,
+            step_deg: step,
+            refinement: None,
+            chunk_points: 64,
+        })
+    }
+
+    #[test]
+    fn out_of_range_angles_are_named_by_pointer() {
+        let mut p = plan(10.0);
+        if let PlanSpec::Bsdf(b) = &mut p {
+            b.incident.push(IncidentAngles {
+                theta_deg: 190.0,
+                phi_deg: 360.0,
+            });
+        }
+        let errors = p.validate("/plan");
+        let pointers: Vec<&str> = errors.iter().map(|e| e.pointer.as_str()).collect();
+        assert_eq!(
+            pointers,
+            [
+                "/plan/bsdf/incident/1/theta_deg",
+                "/plan/bsdf/incident/1/phi_deg"
+            ]
+        );
+    }
+
+    #[test]
+    fn a_plan_too_large_is_refused_at_its_step() {
+        let mut p = plan(0.5);
+        if let PlanSpec::Bsdf(b) = &mut p {
+            b.incident = vec![
+                IncidentAngles {
+                    theta_deg: 10.0,
+                    phi_deg: 0.0
+                };
+                400
+            ];
+        }
+        let errors = p.validate("/plan");
+        assert_eq!(errors.len(), 1, "{errors:?}");
+        assert_eq!(errors[0].pointer, "/plan/bsdf/step_deg");
+    }
+
+    #[test]
+    fn dry_run_counts_the_first_pass_and_its_probes() {
+        let p = plan(10.0);
+        let d = p.dry_run("/plan", &Kinematics::default(), 0.5);
+        assert_eq!(
+            d.point_count,
+            scan::first_pass(Coverage::Sphere, 10.0).len() + 2
+        );
+        assert!(d.violations.is_empty());
+        assert!(d.estimate_s > 0.0);
+    }
+}
