@@ -118,12 +118,15 @@ pub async fn run(
                 let _enter = span.enter();
                 let safe = match device.as_mut() {
                     Some((d, _)) => safe_state(d).await.map_err(|e| e.to_string()),
-                    None => Ok(()),
+                    None => Err("not reachable".to_string()),
                 };
                 finish(&store, &hub, &claim, end).await;
                 match safe {
                     Ok(()) => {
                         let _ = store.set_instrument_state(&id, "idle", None).await;
+                    }
+                    Err(e) if device.is_none() => {
+                        let _ = store.set_instrument_state(&id, "offline", Some(&e)).await;
                     }
                     Err(e) => {
                         tracing::error!(error = %e, "safe state failed");
