@@ -117,8 +117,9 @@ pub enum LabError {
     Gone(String),
 }
 
-/// What an actor is asked.
+/// What an actor is asked (a few messages per scan).
 #[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum ActorCommand {
     Run(crate::store::Claim),
     Home(oneshot::Sender<Result<(), String>>),

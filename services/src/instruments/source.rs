@@ -150,7 +150,8 @@ impl<T: gonio_drivers::transport::Transport> MeterSource for T10a<T> {
     }
 }
 
-/// What an actor owns.
+/// What an actor owns (one per instrument: the size of a variant does not matter).
+#[allow(clippy::large_enum_variant)]
 pub enum Device {
     Gonio(
         Box<

@@ -1,0 +1,181 @@
+//! `gonio token create`, `gonio serve` and `gonio scan submit|list|watch|pause|resume|abort`
+//! as a user runs them: real processes over loopback.
+
+mod support;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Output, Stdio};
+use support::*;
+
+struct Server(Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn gonio(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gonio"));
+    c.args(args).env("GONIO_LOG", "warn");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run gonio")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn the_scan_client_submits_watches_and_controls() {
+    let dir = scratch("cli-client");
+    let config = dir.join("gonio.toml");
+    let db = format!("sqlite://{}", dir.join("gonio.db").display());
+    std::fs::write(
+        &config,
+        format!(
+            "listen = \"127.0.0.1:0\"\ndatabase = \"{db}\"\n{}",
+            gonio_instrument("gonio-1", "")
+        ),
+    )
+    .unwrap();
+    let cfg = config.to_str().unwrap();
+    let bad_scope = gonio(
+        &[
+            "token", "create", "--config", cfg, "--name", "x", "--scope", "root",
+        ],
+        &[],
+    );
+    assert_ne!(bad_scope.status.code(), Some(0), "{}", text(&bad_scope));
+    let t = gonio(
+        &[
+            "token", "create", "--config", cfg, "--name", "cli", "--scope", "operate",
+        ],
+        &[],
+    );
+    assert!(t.status.success(), "{}", text(&t));
+    let token = String::from_utf8(t.stdout).unwrap().trim().to_string();
+    assert!(token.starts_with("gsk_"), "{token}");
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["serve", "--config", cfg])
+        .env("GONIO_LOG", "warn")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let _server = Server(child);
+    let mut line = String::new();
+    BufReader::new(stdout).read_line(&mut line).unwrap();
+    let base = line
+        .trim()
+        .strip_prefix("gonio: listening on ")
+        .unwrap()
+        .to_string();
+    let env = [
+        ("GONIO_SERVER", base.as_str()),
+        ("GONIO_TOKEN", token.as_str()),
+    ];
+
+    let plan = dir.join("plan.json");
+    std::fs::write(&plan, small_plan().to_string()).unwrap();
+    let submit = gonio(
+        &[
+            "scan",
+            "submit",
+            "--instrument",
+            "gonio-1",
+            "--plan",
+            plan.to_str().unwrap(),
+            "--watch",
+        ],
+        &env,
+    );
+    let out = text(&submit);
+    assert_eq!(submit.status.code(), Some(0), "{out}");
+    assert!(
+        out.contains("scan 1 queued") && out.contains("scan 1: completed"),
+        "{out}"
+    );
+
+    let list = gonio(&["scan", "list"], &env);
+    assert!(text(&list).contains("completed"), "{}", text(&list));
+    // Controls on a finished scan are refused with the reason; exit 1.
+    let pause = gonio(&["scan", "pause", "1"], &env);
+    assert_eq!(pause.status.code(), Some(1), "{}", text(&pause));
+    assert!(text(&pause).contains("409"), "{}", text(&pause));
+    // A refused plan names its field.
+    std::fs::write(&plan, r#"{"bsdf": {"incident": [{"theta_deg": 200, "phi_deg": 0}], "coverage": "sphere", "step_deg": 30}}"#).unwrap();
+    let bad = gonio(
+        &[
+            "scan",
+            "submit",
+            "--instrument",
+            "gonio-1",
+            "--plan",
+            plan.to_str().unwrap(),
+        ],
+        &env,
+    );
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(
+        text(&bad).contains("/plan/bsdf/incident/0/theta_deg"),
+        "{}",
+        text(&bad)
+    );
+    // Submit, pause (a queued or running scan), resume, abort.
+    std::fs::write(&plan, small_plan().to_string()).unwrap();
+    let s = gonio(
+        &[
+            "scan",
+            "submit",
+            "--instrument",
+            "gonio-1",
+            "--plan",
+            plan.to_str().unwrap(),
+            "--idempotency-key",
+            "k1",
+        ],
+        &env,
+    );
+    assert!(text(&s).contains("scan 2 queued"), "{}", text(&s));
+    let again = gonio(
+        &[
+            "scan",
+            "submit",
+            "--instrument",
+            "gonio-1",
+            "--plan",
+            plan.to_str().unwrap(),
+            "--idempotency-key",
+            "k1",
+        ],
+        &env,
+    );
+    assert!(
+        text(&again).contains("scan 2 queued"),
+        "the same key, the same scan: {}",
+        text(&again)
+    );
+    for verb in ["pause", "resume", "abort"] {
+        let o = gonio(&["scan", verb, "2"], &env);
+        // The scan may finish between two commands; then the control is refused, never lost.
+        assert!(
+            o.status.code() == Some(0) || text(&o).contains("409"),
+            "{verb}: {}",
+            text(&o)
+        );
+    }
+    let unauth = gonio(
+        &["scan", "list"],
+        &[("GONIO_SERVER", base.as_str()), ("GONIO_TOKEN", "nope")],
+    );
+    assert_ne!(unauth.status.code(), Some(0));
+}
