@@ -15,6 +15,7 @@ pub mod p9710;
 pub mod port;
 pub mod sample;
 pub mod t10a;
+pub mod virtual_sample;
 pub mod zaber;
 
 pub use clock::SimClock;

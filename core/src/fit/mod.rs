@@ -17,6 +17,7 @@ mod model_file;
 pub mod peak;
 pub mod scan;
 pub mod symmetry;
+mod trend;
 
 pub use model_file::{ModelFileError, read_model, write_model};
 
@@ -30,6 +31,7 @@ use rayon::prelude::*;
 use scan::{Scale, ScanModel, build_scan, specular};
 use serde::Serialize;
 use symmetry::{Symmetry, SymmetryReport};
+use trend::Pchip;
 
 /// Accuracy settings of a fit.
 #[derive(Debug, Clone, PartialEq)]
@@ -44,6 +46,11 @@ pub struct FitSettings {
     pub beam_fwhm_deg: Option<f64>,
     /// Every n-th reading of each scan is held out to measure the interpolation error (0: none).
     pub holdout_every: usize,
+    /// Interpolate the residual (everything but the peak) in asinh(f / 2 f0), f0 the noise
+    /// floor, instead of linearly. With the peak carried apart the residual's range is modest,
+    /// and linear interpolation keeps the readings' own flux; asinh suits residuals that still
+    /// span decades (e.g. a sample whose peak is not separable).
+    pub asinh: bool,
 }
 
 impl Default for FitSettings {
@@ -54,6 +61,7 @@ impl Default for FitSettings {
             symmetry: None,
             beam_fwhm_deg: None,
             holdout_every: 10,
+            asinh: false,
         }
     }
 }
@@ -100,8 +108,10 @@ pub struct Interpolant {
     pub scans: Vec<ScanModel>,
     nodes: Vec<Node>,
     mesh: Mesh,
-    /// (theta from the normal, residual total, peak fraction), averaged per theta, ascending.
-    trend: Vec<(f64, f64, f64)>,
+    /// Residual total and peak fraction against incident theta from the normal (averaged
+    /// over azimuth, mirrored to negative theta so the curve is flat at the normal).
+    trend: (Pchip, Pchip),
+    max_theta_rad: f64,
     /// Each scan's residual back in BSDF units, for fast lookups.
     linear: Vec<DiskGrid>,
 }
@@ -183,27 +193,38 @@ impl Interpolant {
             }
             Mesh::Triangles(tri)
         };
-        let mut trend: Vec<(f64, f64, f64, usize)> = Vec::new();
+        let mut points: Vec<(f64, f64, f64)> = Vec::new();
         for s in &scans {
             let t = theta_from_normal(&s.incident);
             let f = s.peak.map_or(0.0, |p| p.fraction);
-            match trend
-                .iter_mut()
-                .find(|e| (e.0 - t).abs() < 0.5f64.to_radians())
-            {
-                Some(e) => {
-                    e.1 += s.residual_total;
-                    e.2 += f;
-                    e.3 += 1;
-                }
-                None => trend.push((t, s.residual_total, f, 1)),
+            points.push((t, s.residual_total, f));
+            if t > 1e-9 {
+                points.push((-t, s.residual_total, f));
             }
         }
-        let mut trend: Vec<(f64, f64, f64)> = trend
-            .into_iter()
-            .map(|(t, r, f, n)| (t, r / n as f64, f / n as f64))
-            .collect();
-        trend.sort_by(|a, b| a.0.total_cmp(&b.0));
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        // Scans within half a degree of one theta count as one incidence.
+        let mut merged: Vec<(f64, f64, f64, f64)> = Vec::new();
+        for (t, r, f) in points {
+            match merged.last_mut() {
+                Some(m) if (t - m.0 / m.3).abs() < 0.5f64.to_radians() => {
+                    m.0 += t;
+                    m.1 += r;
+                    m.2 += f;
+                    m.3 += 1.0;
+                }
+                _ => merged.push((t, r, f, 1.0)),
+            }
+        }
+        let residual_curve: Vec<(f64, f64)> =
+            merged.iter().map(|m| (m.0 / m.3, m.1 / m.3)).collect();
+        let fraction_curve: Vec<(f64, f64)> =
+            merged.iter().map(|m| (m.0 / m.3, m.2 / m.3)).collect();
+        let trend = (Pchip::new(&residual_curve), Pchip::new(&fraction_curve));
+        let max_theta_rad = scans
+            .iter()
+            .map(|s| theta_from_normal(&s.incident))
+            .fold(0.0, f64::max);
         let linear = scans
             .iter()
             .map(|s| DiskGrid {
@@ -225,6 +246,7 @@ impl Interpolant {
             nodes,
             mesh,
             trend,
+            max_theta_rad,
             linear,
         }
     }
@@ -235,23 +257,15 @@ impl Interpolant {
 
     /// Largest measured incident theta, from the normal of the incident side (rad).
     pub fn max_measured_theta_rad(&self) -> f64 {
-        self.trend.last().map_or(0.0, |t| t.0)
+        self.max_theta_rad
     }
 
     /// Linear trend in theta through the last two trend points, for extrapolation.
     fn trend_at(&self, theta: f64) -> (f64, f64) {
-        match self.trend.len() {
-            0 => (0.0, 0.0),
-            1 => (self.trend[0].1, self.trend[0].2),
-            n => {
-                let (a, b) = (self.trend[n - 2], self.trend[n - 1]);
-                let t = (theta - b.0) / (b.0 - a.0);
-                (
-                    (b.1 + t * (b.1 - a.1)).max(0.0),
-                    (b.2 + t * (b.2 - a.2)).max(0.0),
-                )
-            }
-        }
+        (
+            self.trend.0.eval(theta).max(0.0),
+            self.trend.1.eval(theta).max(0.0),
+        )
     }
 
     fn part(&self, node: usize, weight: f64, query: &Direction, pre: Map3) -> (usize, f64, Map3) {
@@ -337,22 +351,23 @@ impl Interpolant {
         } else {
             0.0
         };
-        if extrapolated {
-            // Shape from the hull, totals along the measured trend in theta.
-            let hull_theta = parts
-                .iter()
-                .map(|(k, w, _)| w * theta_from_normal(&self.scans[*k].incident))
-                .sum::<f64>();
-            let (r0, f0) = self.trend_at(hull_theta);
-            let (r1, f1) = self.trend_at(theta);
-            if r0 > 0.0 {
-                residual_total *= r1 / r0;
-            }
-            peak_fraction = if f0 > 0.0 {
-                peak_fraction * f1 / f0
-            } else {
-                0.0
-            };
+        // The blend is linear between scans; the trend curve knows how totals bend with theta.
+        // Correct by the ratio of the curve at this theta to the same blend of the curve at
+        // the scans' thetas (beyond the data this continues the curve from the hull).
+        let (mut r_blend, mut f_blend) = (0.0, 0.0);
+        for (k, w, _) in &parts {
+            let (r, f) = self.trend_at(theta_from_normal(&self.scans[*k].incident));
+            r_blend += w * r;
+            f_blend += w * f;
+        }
+        let (r_here, f_here) = self.trend_at(theta);
+        if r_blend > 1e-12 {
+            residual_total *= r_here / r_blend;
+        }
+        if f_blend > 1e-12 {
+            peak_fraction *= f_here / f_blend;
+        } else if extrapolated {
+            peak_fraction = 0.0;
         }
         let intrinsic = match self.beam_sigma_rad {
             Some(b) => (sigma * sigma - b * b).max(0.0).sqrt(),
@@ -561,7 +576,10 @@ pub fn fit(
                 .collect::<Vec<_>>()
                 .into_iter(),
         );
-        let scale = Scale(floor);
+        let scale = Scale {
+            floor,
+            asinh: settings.asinh,
+        };
         let beam_fwhm = settings.beam_fwhm_deg.or_else(|| {
             set.scans
                 .iter()
@@ -679,7 +697,7 @@ fn holdout_error(
                 .filter(|(k, _)| k % n == n / 2)
                 .map(|(_, (d, v))| {
                     100.0 * (model.value_at(component, scale, d) - v).abs()
-                        / (v.abs() + 2.0 * scale.0)
+                        / (v.abs() + 2.0 * scale.floor)
                 })
                 .collect::<Vec<_>>()
         })

@@ -2,7 +2,8 @@
 //!
 //! ```text
 //! "GMOD" u16 version  str sample_name  u32 n_interpolants
-//!   per interpolant: u8 component  u8 symmetry  f64 scale  f64 beam_sigma_rad (NaN: none)
+//!   per interpolant: u8 component  u8 symmetry  f64 noise floor  u8 asinh scale
+//!                    f64 beam_sigma_rad (NaN: none)
 //!                    u32 n_scans, per scan: f64 x3 incident, u8 has_peak [f64 fraction, f64 sigma,
 //!                    f64 background, u32 points_used], f64 residual_total, f64 measured_total,
 //!                    u32 points, u32 grid_n, f32 x grid_n^2 values
@@ -51,7 +52,8 @@ pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
                 .unwrap_or(0) as u8,
         );
         b.push(it.symmetry.code());
-        b.extend_from_slice(&it.scale.0.to_le_bytes());
+        b.extend_from_slice(&it.scale.floor.to_le_bytes());
+        b.push(it.scale.asinh as u8);
         b.extend_from_slice(&it.beam_sigma_rad.unwrap_or(f64::NAN).to_le_bytes());
         b.extend_from_slice(&(it.scans.len() as u32).to_le_bytes());
         for s in &it.scans {
@@ -127,7 +129,11 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
             .ok_or(ModelFileError::Corrupt("component code"))?;
         let symmetry =
             Symmetry::from_code(c.u8()?).ok_or(ModelFileError::Corrupt("symmetry code"))?;
-        let scale = Scale(c.f64()?);
+        let floor = c.f64()?;
+        let scale = Scale {
+            floor,
+            asinh: c.u8()? != 0,
+        };
         let beam = c.f64()?;
         let n_scans = c.u32()?;
         let mut scans = Vec::new();

@@ -13,14 +13,27 @@ use crate::geom::Direction;
 
 /// The scale of the asinh transform, 1/sr.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Scale(pub f64);
+pub struct Scale {
+    /// The noise floor of the readings, 1/sr.
+    pub floor: f64,
+    /// Interpolate in asinh(f / 2 floor) rather than in f itself.
+    pub asinh: bool,
+}
 
 impl Scale {
     pub fn forward(&self, f: f64) -> f64 {
-        (f / (2.0 * self.0)).asinh()
+        if self.asinh {
+            (f / (2.0 * self.floor)).asinh()
+        } else {
+            f
+        }
     }
     pub fn back(&self, h: f64) -> f64 {
-        2.0 * self.0 * h.sinh()
+        if self.asinh {
+            2.0 * self.floor * h.sinh()
+        } else {
+            h
+        }
     }
 }
 
@@ -94,9 +107,10 @@ pub fn build_scan(
     peak: &PeakSettings,
 ) -> ScanModel {
     let s = specular(component, &incident);
-    let fitted = fit_peak(&s, readings, scale.0, peak);
+    let fitted = fit_peak(&s, readings, scale.floor, peak);
     let core_rad = fitted.map_or(0.0, |p| 3.0 * p.sigma_rad);
     let mut pts = Vec::with_capacity(readings.len());
+    let mut residuals = Vec::with_capacity(readings.len());
     for (d, v) in readings {
         let (u, w) = to_disk(d);
         let residual = match fitted {
@@ -107,9 +121,23 @@ pub fn build_scan(
             None => *v,
         };
         pts.push((u, w, scale.forward(residual)));
+        residuals.push((*d, residual));
     }
-    let residual = rasterise(&pts, grid_n);
-    let residual_total = grid_total(&residual, scale);
+    let mut residual = rasterise(&pts, grid_n);
+    let mut residual_total = grid_total(&residual, scale);
+    // Interpolating in the asinh (near-log) scale keeps the range but bends smooth lobes
+    // below their readings (a Gaussian's log is a parabola, and chords lie under it): the shape
+    // comes from the raster, the flux from the readings' own piecewise-linear integral.
+    let linear_total = trapezoid_total(&residuals);
+    if scale.asinh && residual_total > 0.0 && linear_total > 0.0 {
+        let k = linear_total / residual_total;
+        if (0.5..2.0).contains(&k) {
+            for h in residual.values.iter_mut() {
+                *h = scale.forward(k * scale.back(*h as f64)) as f32;
+            }
+            residual_total = grid_total(&residual, scale);
+        }
+    }
     ScanModel {
         incident,
         peak: fitted,
@@ -120,25 +148,57 @@ pub fn build_scan(
     }
 }
 
-/// Integral of BSDF x |cos theta| over the readings' Delaunay triangles in the equal-area disk
-/// (piecewise linear between readings; nothing beyond their hull).
+/// Integral of BSDF x |cos theta| over the readings' Delaunay triangles in the equal-area disk:
+/// the BSDF linear between readings, |cos theta| = 1 - u^2 - v^2 exact (a cubic on each
+/// triangle, integrated exactly by Radon's 7-point degree-5 rule); nothing beyond their hull.
 pub fn trapezoid_total(readings: &[(Direction, f64)]) -> f64 {
     use spade::Triangulation;
     let pts: Vec<(f64, f64, f64)> = readings
         .iter()
         .map(|(d, v)| {
             let (u, w) = to_disk(d);
-            (u, w, v * d.abs_cos_theta())
+            (u, w, *v)
         })
         .collect();
     let tri = super::grid::triangulate(&pts);
+    let r15 = 15f64.sqrt();
+    let (a1, b1, w1) = (
+        (6.0 - r15) / 21.0,
+        (9.0 + 2.0 * r15) / 21.0,
+        (155.0 - r15) / 1200.0,
+    );
+    let (a2, b2, w2) = (
+        (6.0 + r15) / 21.0,
+        (9.0 - 2.0 * r15) / 21.0,
+        (155.0 + r15) / 1200.0,
+    );
+    let rule: [(f64, f64, f64, f64); 7] = [
+        (1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0, 9.0 / 40.0),
+        (a1, a1, b1, w1),
+        (a1, b1, a1, w1),
+        (b1, a1, a1, w1),
+        (a2, a2, b2, w2),
+        (a2, b2, a2, w2),
+        (b2, a2, a2, w2),
+    ];
     tri.inner_faces()
         .map(|f| {
             let [a, b, c] = f.vertices();
             let (pa, pb, pc) = (a.position(), b.position(), c.position());
+            let (fa, fb, fc) = (a.data().value, b.data().value, c.data().value);
             let area = 0.5 * ((pb.x - pa.x) * (pc.y - pa.y) - (pc.x - pa.x) * (pb.y - pa.y)).abs();
+            let mean: f64 = rule
+                .iter()
+                .map(|&(l1, l2, l3, w)| {
+                    let (u, v) = (
+                        l1 * pa.x + l2 * pb.x + l3 * pc.x,
+                        l1 * pa.y + l2 * pb.y + l3 * pc.y,
+                    );
+                    w * (l1 * fa + l2 * fb + l3 * fc) * (1.0 - u * u - v * v)
+                })
+                .sum();
             // dOmega = 2 dA on the equal-area disk.
-            2.0 * area * (a.data().value + b.data().value + c.data().value) / 3.0
+            2.0 * area * mean
         })
         .sum()
 }

@@ -143,7 +143,7 @@ pub(crate) fn deviation(
     for (o, v) in readings_b {
         let pred = a.value_at_raw(&map.apply(o), scale);
         let meas = *v;
-        sum += 2.0 * (pred - meas).abs() / (pred.abs() + meas.abs() + 4.0 * scale.0);
+        sum += 2.0 * (pred - meas).abs() / (pred.abs() + meas.abs() + 4.0 * scale.floor);
         n += 1;
     }
     (n > 0).then(|| 100.0 * sum / n as f64)

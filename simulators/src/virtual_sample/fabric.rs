@@ -1,0 +1,122 @@
+//! A roller-shade fabric (the paper's case, its MS6216 screen): light through the openness of
+//! the weave (falling with incidence), a forward lobe about the through direction, Lambertian
+//! transmission and reflection, and a four-armed star: light spread along the warp and weft,
+//! which the paper's measurements show as arms along the sample's x and y axes.
+
+use super::{AnalyticBsdf, kappa_for_fwhm, vmf};
+use gonio_core::component::Component;
+use gonio_core::geom::Direction;
+use std::f64::consts::PI;
+
+/// The symmetry of the star term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StarSymmetry {
+    /// Arms along the sample's x and y: mirror symmetric in x and y, not under rotation.
+    Quadrilateral,
+    /// The +y arm stronger than the -y arm: symmetric in x -> -x only.
+    Bilateral,
+    /// Arms along and across the plane of incidence: the sample is isotropic.
+    Isotropic,
+    /// No star.
+    None,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RollerShadeFabric {
+    pub openness: f64,
+    /// Direct-direct transmittance falls as |cos theta_in|^n.
+    pub openness_exponent: f64,
+    pub beam_fwhm_deg: f64,
+    pub lobe_transmittance: f64,
+    pub lobe_fwhm_deg: f64,
+    pub diffuse_transmittance: f64,
+    pub diffuse_reflectance: f64,
+    pub star: StarSymmetry,
+    /// Peak BSDF of an arm, 1/sr.
+    pub star_per_sr: f64,
+    /// Arm half-width and length, in the orthographic disk's units (sin theta).
+    pub star_width: f64,
+    pub star_length: f64,
+}
+
+impl Default for RollerShadeFabric {
+    /// A light grey 5 % openness screen.
+    fn default() -> Self {
+        RollerShadeFabric {
+            openness: 0.05,
+            openness_exponent: 2.0,
+            beam_fwhm_deg: 2.0,
+            lobe_transmittance: 0.04,
+            lobe_fwhm_deg: 20.0,
+            diffuse_transmittance: 0.08,
+            diffuse_reflectance: 0.55,
+            star: StarSymmetry::Quadrilateral,
+            star_per_sr: 0.15,
+            star_width: 0.05,
+            star_length: 0.35,
+        }
+    }
+}
+
+impl RollerShadeFabric {
+    pub fn with_star(star: StarSymmetry) -> Self {
+        RollerShadeFabric {
+            star,
+            ..Self::default()
+        }
+    }
+
+    fn star_term(&self, incident: &Direction, exit: &Direction) -> f64 {
+        let t = incident.through();
+        let (mut u, mut v) = (exit.x() - t.x(), exit.y() - t.y());
+        match self.star {
+            StarSymmetry::None => return 0.0,
+            StarSymmetry::Isotropic => {
+                // Arms in the incidence frame: turn by the incident azimuth.
+                let phi = incident.y().atan2(incident.x());
+                let (s, c) = phi.sin_cos();
+                (u, v) = (c * u + s * v, -s * u + c * v);
+            }
+            StarSymmetry::Quadrilateral | StarSymmetry::Bilateral => {}
+        }
+        let w2 = 2.0 * self.star_width * self.star_width;
+        let envelope = (-(u * u + v * v) / (2.0 * self.star_length * self.star_length)).exp();
+        let mut arms = (-v * v / w2).exp() + (-u * u / w2).exp();
+        if self.star == StarSymmetry::Bilateral {
+            // Along the y arm the +y side carries three times the -y side.
+            arms = (-v * v / w2).exp()
+                + (-u * u / w2).exp() * (1.0 + 0.5 * (v / self.star_width).tanh());
+        }
+        self.star_per_sr * arms * envelope * incident.abs_cos_theta()
+    }
+}
+
+impl AnalyticBsdf for RollerShadeFabric {
+    fn name(&self) -> String {
+        format!("virtual roller-shade fabric ({:?} star)", self.star)
+    }
+    fn components(&self) -> Vec<Component> {
+        Component::ALL.to_vec()
+    }
+    fn beam_fwhm_deg(&self) -> f64 {
+        self.beam_fwhm_deg
+    }
+    fn smooth_per_sr(&self, c: Component, incident: &Direction, exit: &Direction) -> f64 {
+        if !c.is_transmission() {
+            return self.diffuse_reflectance / PI;
+        }
+        let t = incident.through();
+        let cos_in = incident.abs_cos_theta();
+        let lobe =
+            self.lobe_transmittance * cos_in * vmf(t.dot(exit), kappa_for_fwhm(self.lobe_fwhm_deg))
+                / t.abs_cos_theta().max(1e-3);
+        self.diffuse_transmittance / PI + lobe + self.star_term(incident, exit)
+    }
+    fn specular_fraction(&self, c: Component, incident: &Direction) -> f64 {
+        if c.is_transmission() {
+            self.openness * incident.abs_cos_theta().powf(self.openness_exponent)
+        } else {
+            0.0
+        }
+    }
+}

@@ -1,0 +1,121 @@
+//! The truth of a virtual sample, and tables scored against it.
+
+use super::{AnalyticBsdf, specular};
+use gonio_core::component::Component;
+use gonio_core::fit::grid::from_disk;
+use gonio_core::geom::Direction;
+use gonio_core::klems::{KlemsBasis, KlemsMatrix, PatchIndex, patch_quadrature};
+use serde::Serialize;
+
+/// Directional-hemispherical total of a component: the delta's flux plus the smooth part
+/// integrated on a 400 x 400 equal-area raster (about 0.3 degree cells).
+pub fn true_total(sample: &dyn AnalyticBsdf, c: Component, incident: &Direction) -> f64 {
+    const N: usize = 400;
+    let w = 2.0 / N as f64;
+    let mut sum = 0.0;
+    for j in 0..N {
+        let v = -1.0 + (j as f64 + 0.5) * w;
+        for i in 0..N {
+            let u = -1.0 + (i as f64 + 0.5) * w;
+            let r2 = u * u + v * v;
+            if r2 > 1.0 {
+                continue;
+            }
+            let exit = from_disk(u, v, c.exit_side());
+            sum += sample.smooth_per_sr(c, incident, &exit) * (1.0 - r2);
+        }
+    }
+    sum * 2.0 * w * w + sample.specular_fraction(c, incident)
+}
+
+/// The exact Klems table: smooth part averaged over both patches (4 x 4 incident and 6 x 6
+/// exit quadrature points), the delta put into the exit patch its direction falls in for each
+/// of 16 x 16 incident points.
+pub fn true_klems(sample: &dyn AnalyticBsdf, c: Component, basis: &KlemsBasis) -> KlemsMatrix {
+    let n = basis.len();
+    let lambdas = basis.lambdas_sr();
+    let exits: Vec<Vec<(Direction, f64)>> = (0..n)
+        .map(|o| patch_quadrature(basis, PatchIndex(o), 6, c.exit_side()))
+        .collect();
+    let flip = |e: &Direction| Direction::from_xyz(-e.x(), -e.y(), e.z()).expect("unit");
+    let mut values = vec![0.0; n * n];
+    for i in 0..n {
+        for (e, wi) in patch_quadrature(basis, PatchIndex(i), 4, c.incident_side()) {
+            let inc = flip(&e);
+            for (o, pts) in exits.iter().enumerate() {
+                values[o * n + i] += wi
+                    * pts
+                        .iter()
+                        .map(|(d, w)| w * sample.smooth_per_sr(c, &inc, d))
+                        .sum::<f64>();
+            }
+        }
+        for (e, wi) in patch_quadrature(basis, PatchIndex(i), 16, c.incident_side()) {
+            let inc = flip(&e);
+            let f = sample.specular_fraction(c, &inc);
+            if f > 0.0 {
+                let o = basis.exit_patch(&specular(c, &inc)).0;
+                values[o * n + i] += wi * f / lambdas[o];
+            }
+        }
+    }
+    KlemsMatrix::new(basis.clone(), basis.clone(), values).expect("square")
+}
+
+/// A generated Klems table against the truth.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KlemsScore {
+    /// Largest |total - true total| over incident patches whose centre lies inside the measured
+    /// incidence range, and beyond it.
+    pub max_total_error_in_range: f64,
+    pub max_total_error_beyond: f64,
+    pub mean_total_error: f64,
+    /// Per incident patch, the flux-weighted L1 distance sum_o |f - f_true| Lambda_o: mean, max.
+    pub mean_patch_l1: f64,
+    pub max_patch_l1: f64,
+    /// Per incident patch: |total - true total|.
+    pub total_errors: Vec<f64>,
+}
+
+pub fn score_klems(
+    generated: &KlemsMatrix,
+    truth: &KlemsMatrix,
+    max_measured_theta_deg: f64,
+) -> KlemsScore {
+    let b = truth.incident_basis();
+    let (tg, tt) = (
+        generated.hemispherical_totals(),
+        truth.hemispherical_totals(),
+    );
+    let lambdas = b.lambdas_sr();
+    let mut s = KlemsScore {
+        max_total_error_in_range: 0.0,
+        max_total_error_beyond: 0.0,
+        mean_total_error: 0.0,
+        mean_patch_l1: 0.0,
+        max_patch_l1: 0.0,
+        total_errors: Vec::new(),
+    };
+    for i in 0..b.len() {
+        let err = (tg[i] - tt[i]).abs();
+        let (theta, _) = b.centre_angles_deg(PatchIndex(i));
+        if theta <= max_measured_theta_deg + 1e-9 {
+            s.max_total_error_in_range = s.max_total_error_in_range.max(err);
+        } else {
+            s.max_total_error_beyond = s.max_total_error_beyond.max(err);
+        }
+        s.mean_total_error += err / b.len() as f64;
+        let l1: f64 = (0..b.len())
+            .map(|o| {
+                (generated.get(PatchIndex(o), PatchIndex(i))
+                    - truth.get(PatchIndex(o), PatchIndex(i)))
+                .abs()
+                    * lambdas[o]
+            })
+            .sum();
+        s.mean_patch_l1 += l1 / b.len() as f64;
+        s.max_patch_l1 = s.max_patch_l1.max(l1);
+        s.total_errors.push(err);
+    }
+    s
+}

@@ -1,0 +1,225 @@
+//! The virtual samples (their truth, their scans) and the fit scored against that truth.
+
+use gonio_core::component::Component;
+use gonio_core::fit::symmetry::Symmetry;
+use gonio_core::fit::{FitSettings, fit};
+use gonio_core::geom::Direction;
+use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
+use gonio_sim::sample::VirtualSample;
+use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample};
+use gonio_sim::virtual_sample::truth::{score_klems, true_klems, true_total};
+use gonio_sim::virtual_sample::*;
+
+const TF: Component = Component::InteriorToExterior;
+const RF: Component = Component::InteriorReflection;
+
+#[test]
+fn truths_are_physical_and_exact_where_they_can_be_written_down() {
+    let samples: Vec<Box<dyn AnalyticBsdf>> = vec![
+        Box::new(RollerShadeFabric::default()),
+        Box::new(GlossyReflector::default()),
+        Box::new(ClearFilm::default()),
+        Box::new(FrostedDiffuser::default()),
+    ];
+    for s in &samples {
+        for theta in [0.0, 30.0, 60.0, 85.0] {
+            let i = Direction::from_angles_deg(theta, 20.0).unwrap();
+            let t = if s.components().contains(&TF) {
+                true_total(s.as_ref(), TF, &i)
+            } else {
+                0.0
+            };
+            let r = true_total(s.as_ref(), RF, &i);
+            assert!(
+                t >= 0.0 && r >= 0.0 && t + r <= 1.0,
+                "{}: theta {theta}: T {t} R {r}",
+                s.name()
+            );
+        }
+    }
+    // Lambertian parts integrate to their albedo; the fabric's direct part is its openness law.
+    let d = FrostedDiffuser::default();
+    let i = Direction::from_angles_deg(40.0, 0.0).unwrap();
+    assert!((true_total(&d, RF, &i) - 0.3).abs() < 1e-4);
+    let f = RollerShadeFabric::with_star(StarSymmetry::None);
+    assert!((f.specular_fraction(TF, &i) - 0.05 * 40f64.to_radians().cos().powi(2)).abs() < 1e-15);
+    let lobe_and_diffuse =
+        true_total(&f, TF, &Direction::from_angles_deg(0.0, 0.0).unwrap()) - 0.05;
+    assert!(
+        (lobe_and_diffuse - (0.08 + 0.04)).abs() < 1e-3,
+        "{lobe_and_diffuse}"
+    );
+    // The simulated goniophotometer reads any of them through the same trait.
+    let bench = OnTheBench(FrostedDiffuser::default());
+    let totals = bench.totals(i.xyz());
+    assert!((totals.reflection - 0.3).abs() < 1e-4);
+    assert!(
+        bench.bsdf_per_sr(
+            i.xyz(),
+            Direction::from_angles_deg(150.0, 0.0).unwrap().xyz()
+        ) > 0.1
+    );
+}
+
+#[test]
+fn scans_are_seeded_noisy_and_reach_below_zero() {
+    let plan = ScanPlan::isotropic6(vec![TF]);
+    let a = scan_sample(&RollerShadeFabric::default(), &plan);
+    let b = scan_sample(&RollerShadeFabric::default(), &plan);
+    assert_eq!(a, b, "the same seed gives the same readings");
+    let c = scan_sample(&RollerShadeFabric::default(), &ScanPlan { seed: 7, ..plan });
+    assert_ne!(a, c);
+    assert_eq!(a.scans.len(), 6);
+    // Hemisphere grid plus the refined patch around the through peak.
+    assert!(
+        a.scans[0].points.len() > 1300,
+        "{}",
+        a.scans[0].points.len()
+    );
+    // An opaque reflector's transmission scan reads the noise floor only, half of it below zero.
+    let dark = scan_sample(&GlossyReflector::default(), &ScanPlan::isotropic6(vec![TF]));
+    for s in &dark.scans {
+        let frac = s.negative_count() as f64 / s.points.len() as f64;
+        assert!((frac - 0.5).abs() < 0.1, "{frac}");
+    }
+    // The film's peak stands 10^6 above its background and 10^7 above the noise floor.
+    let film = scan_sample(&ClearFilm::default(), &ScanPlan::isotropic6(vec![TF]));
+    let max = film.scans[0]
+        .points
+        .iter()
+        .map(|p| p.bsdf_per_sr)
+        .fold(0.0, f64::max);
+    assert!(
+        max / 2e-4 > 1e7
+            && max
+                / ClearFilm::default().smooth_per_sr(
+                    TF,
+                    &Direction::FRONT_NORMAL,
+                    &Direction::BACK_NORMAL
+                )
+                > 0.8e6
+    );
+}
+
+/// Per component: largest total error inside and beyond the measured incidences, the
+/// (fitted, true) direct fractions at each measured incidence, and the mean per-patch L1 error.
+type Scores = Vec<(Component, f64, f64, Vec<(f64, f64)>, f64)>;
+
+/// Fits `sample` from `plan`, tabulates it on the full Klems basis, and scores each component.
+fn fit_and_score(sample: &dyn AnalyticBsdf, plan: &ScanPlan, settings: &FitSettings) -> Scores {
+    let set = scan_sample(sample, plan);
+    let (model, reports) = fit(&set, settings).unwrap();
+    let b = KlemsBasis::full();
+    model
+        .interpolants
+        .iter()
+        .zip(&reports)
+        .map(|(it, rep)| {
+            let (m, _) = generate_klems(it, &b, &KlemsSettings::default());
+            let s = score_klems(&m, &true_klems(sample, it.component, &b), 75.0);
+            let direct: Vec<(f64, f64)> = rep
+                .scans
+                .iter()
+                .map(|r| {
+                    let inc = Direction::from_angles_deg(r.theta_in_deg, r.phi_in_deg).unwrap();
+                    (
+                        r.peak_fraction.unwrap_or(0.0),
+                        sample.specular_fraction(it.component, &inc),
+                    )
+                })
+                .collect();
+            (
+                it.component,
+                s.max_total_error_in_range,
+                s.max_total_error_beyond,
+                direct,
+                s.mean_patch_l1,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn the_fabric_meets_its_targets_on_six_incidences() {
+    let sample = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
+    for (c, in_range, beyond, direct, _) in fit_and_score(
+        &sample,
+        &ScanPlan::isotropic6(vec![TF, RF]),
+        &FitSettings::default(),
+    ) {
+        assert!(in_range <= 0.005, "{c}: {in_range}");
+        assert!(beyond <= 0.015, "{c}: {beyond}");
+        for (got, want) in direct {
+            assert!(
+                (got - want).abs() <= 0.05 * want + 1e-12,
+                "{c}: direct {got} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_film_reflector_and_diffuser_meet_their_targets() {
+    // Known limits, with their tolerances stated here: the film's mirror reflection follows
+    // Fresnel, which climbs from 0.29 at 75 degrees to 1 at grazing (and its transmission
+    // falls in step), which six incidences 15 degrees apart, the last at 75, cannot pin; the
+    // reflector's glossy total rises beyond 75 degrees, where nothing is measured.
+    let cases: Vec<(Box<dyn AnalyticBsdf>, Vec<Component>)> = vec![
+        (Box::new(ClearFilm::default()), vec![TF, RF]),
+        (Box::new(GlossyReflector::default()), vec![RF]),
+        (Box::new(FrostedDiffuser::default()), vec![TF]),
+    ];
+    for (sample, comps) in cases {
+        for (c, in_range, beyond, direct, _) in fit_and_score(
+            sample.as_ref(),
+            &ScanPlan::isotropic6(comps),
+            &FitSettings::default(),
+        ) {
+            let (tol_in, tol_beyond) = match sample.name() {
+                n if n.contains("film") => (0.012, 0.1),
+                n if n.contains("reflector") => (0.005, 0.025),
+                _ => (0.005, 0.015),
+            };
+            assert!(in_range <= tol_in, "{} {c}: {in_range}", sample.name());
+            assert!(beyond <= tol_beyond, "{} {c}: {beyond}", sample.name());
+            for (got, want) in direct {
+                assert!(
+                    (got - want).abs() <= 0.05 * want + 1e-12,
+                    "{} {c}: direct {got} vs {want}",
+                    sample.name()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_wrong_symmetry_shows_in_the_report_and_in_the_error() {
+    // The star is aligned with the sample's axes: not isotropic.
+    let sample = RollerShadeFabric::with_star(StarSymmetry::Quadrilateral);
+    let plan = ScanPlan::quadrilateral21(vec![TF]);
+    let set = scan_sample(&sample, &plan);
+    let (_, detected) = fit(&set, &FitSettings::default()).unwrap();
+    let sym = &detected[0].symmetry;
+    assert_eq!(sym.used, Symmetry::Quadrilateral, "{sym:?}");
+    assert!(
+        sym.rotation_deviation_pct.unwrap() > 2.0 * sym.noise_deviation_pct,
+        "{sym:?}"
+    );
+    let right = fit_and_score(&sample, &plan, &FitSettings::default());
+    let wrong = fit_and_score(
+        &sample,
+        &plan,
+        &FitSettings {
+            symmetry: Some(Symmetry::Isotropic),
+            ..FitSettings::default()
+        },
+    );
+    // Totals do not see the star's orientation; the distribution does.
+    assert!(
+        wrong[0].4 > 1.3 * right[0].4,
+        "forcing isotropy must cost accuracy: {} vs {}",
+        wrong[0].4,
+        right[0].4
+    );
+}
