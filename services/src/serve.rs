@@ -29,7 +29,8 @@ pub struct Service {
 impl Service {
     pub async fn start(settings: &Settings) -> Result<Service, ServeError> {
         let store = Store::connect(&settings.database, &StoreOptions::default()).await?;
-        let recovered = store.recover_interrupted().await?;
+        let here: Vec<String> = settings.instruments.iter().map(|i| i.id.clone()).collect();
+        let recovered = store.recover_interrupted(&here).await?;
         for s in &recovered {
             tracing::warn!(
                 scan_id = s.id,

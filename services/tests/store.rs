@@ -125,7 +125,15 @@ async fn a_run_commits_chunks_with_checkpoints_and_fences_a_stale_run() {
             "{db}"
         );
         // The process dies here; at the next start the scan is found interrupted.
-        let recovered = store.recover_interrupted().await.unwrap();
+        assert!(
+            store
+                .recover_interrupted(&["elsewhere".into()])
+                .await
+                .unwrap()
+                .is_empty(),
+            "{db}: another host's scans are not touched"
+        );
+        let recovered = store.recover_interrupted(&["g".into()]).await.unwrap();
         assert_eq!(recovered.len(), 1, "{db}");
         assert_eq!(
             (recovered[0].state, recovered[0].chunks_done),

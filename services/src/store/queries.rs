@@ -755,11 +755,16 @@ impl Store {
         Ok(record)
     }
 
-    /// At start: every scan found running lost its process. Its run ends as `interrupted`, and
-    /// the scan goes back to the front of its instrument's queue, to resume from its last
-    /// committed checkpoint. Returns the scans recovered.
+    /// At start: every scan found running on one of `instruments` (this host's) lost its
+    /// process. Its run ends as `interrupted`, and the scan goes back to the front of its
+    /// instrument's queue, to resume from its last committed checkpoint. Scans of instruments
+    /// other hosts run (PostgreSQL shared by several hosts) are left alone. Returns the scans
+    /// recovered.
     #[tracing::instrument(skip(self))]
-    pub async fn recover_interrupted(&self) -> StoreResult<Vec<ScanRecord>> {
+    pub async fn recover_interrupted(
+        &self,
+        instruments: &[String],
+    ) -> StoreResult<Vec<ScanRecord>> {
         let mut tx = self.write().await?;
         let sql = format!("SELECT {SCAN_COLUMNS} FROM scans WHERE state = 'running' ORDER BY id");
         let running: Vec<ScanRecord> = sqlx::query(&sql)
@@ -767,7 +772,10 @@ impl Store {
             .await?
             .iter()
             .map(scan_from_row)
-            .collect::<Result<_, _>>()?;
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
+            .filter(|s: &ScanRecord| instruments.contains(&s.instrument_id))
+            .collect();
         let front: i64 = sqlx::query("SELECT COALESCE(MIN(queue_rank), 1) - 1 AS r FROM scans")
             .fetch_one(&mut *tx)
             .await?
