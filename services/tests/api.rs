@@ -389,3 +389,129 @@ async fn pages_queue_order_instruments_and_the_openapi_document() {
     assert!(doc["components"]["schemas"]["Problem"].is_object());
     svc.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idempotency_keys_on_every_create_and_the_event_stream_by_query_token() {
+    let svc = start(&sqlite_url("idem-all"), OFFLINE).await;
+    let op = svc.client("operate");
+    let sample = json!({"name": "s", "manufacturer": "m", "product": "p", "thickness_mm": 1.0, "openness": 0.1, "device_type": "Other"});
+    let plan = json!({"name": "p", "plan": small_plan()});
+    for (path, body, id_field) in [("/v1/samples", &sample, "id"), ("/v1/plans", &plan, "id")] {
+        // One key names one request: the same key on another path is a different request.
+        let key = format!("same{}", path.len());
+        let (s0, _) = op
+            .call(
+                Method::POST,
+                if path == "/v1/plans" {
+                    "/v1/samples"
+                } else {
+                    "/v1/plans"
+                },
+                Some(body),
+                &[("Idempotency-Key", "first")],
+            )
+            .await
+            .unwrap();
+        let _ = s0;
+        let (s1, a) = op
+            .call(
+                Method::POST,
+                path,
+                Some(body),
+                &[("Idempotency-Key", key.as_str())],
+            )
+            .await
+            .unwrap();
+        let (s2, b) = op
+            .call(
+                Method::POST,
+                path,
+                Some(body),
+                &[("Idempotency-Key", key.as_str())],
+            )
+            .await
+            .unwrap();
+        assert_eq!((s1.as_u16(), s2.as_u16()), (201, 201), "{path}: {a} {b}");
+        assert_eq!(a[id_field], b[id_field], "{path}: one resource for one key");
+        let (s3, p) = op
+            .call(
+                Method::POST,
+                path,
+                Some(&json!({"name": "other"})),
+                &[("Idempotency-Key", key.as_str())],
+            )
+            .await
+            .unwrap();
+        assert_eq!(s3.as_u16(), 422, "{path}: {p}");
+        // The same key from another token is another key.
+        let (s4, c) = svc
+            .client("admin")
+            .call(
+                Method::POST,
+                path,
+                Some(body),
+                &[("Idempotency-Key", key.as_str())],
+            )
+            .await
+            .unwrap();
+        assert_eq!(s4.as_u16(), 201);
+        assert_ne!(c[id_field], a[id_field], "{path}");
+    }
+    assert_eq!(
+        op.get("/v1/samples")
+            .await
+            .unwrap()
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
+    assert_eq!(
+        op.get("/v1/plans").await.unwrap().as_array().unwrap().len(),
+        2
+    );
+    // A stored plan runs by id; its events stream to a client that can only put the token in the URL.
+    let plan_id = op.get("/v1/plans").await.unwrap()[0]["id"]
+        .as_i64()
+        .unwrap();
+    let scan = op
+        .post(
+            "/v1/scans",
+            &json!({"instrument": "gonio-1", "plan_id": plan_id}),
+        )
+        .await
+        .unwrap();
+    let id = scan["scan"]["id"].as_i64().unwrap();
+    let url = format!(
+        "{}/v1/scans/{id}/events?access_token={}",
+        svc.base, svc.tokens["read"]
+    );
+    let body = tokio::time::timeout(BOUND, async {
+        reqwest::get(&url).await.unwrap().text().await.unwrap()
+    })
+    .await
+    .unwrap();
+    assert!(
+        body.contains("event: state") && body.contains("\"completed\""),
+        "{body}"
+    );
+    let (status, _, p) = raw(
+        &svc,
+        Method::GET,
+        &format!("/v1/scans/{id}/events"),
+        Some(&svc.tokens["read"]),
+        None,
+        "",
+    )
+    .await;
+    assert_eq!(status, 200, "{p}");
+    let r = reqwest::Client::new()
+        .get(format!("{}/v1/scans/{id}/events", svc.base))
+        .bearer_auth(&svc.tokens["read"])
+        .header("Last-Event-ID", "seven")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 400);
+    svc.stop().await;
+}

@@ -52,7 +52,7 @@ fn bsdf_points(first: u32, n: u32) -> ChunkPoints {
 #[tokio::test]
 async fn samples_instruments_and_plans_round_trip() {
     for (db, store) in support::stores("samples").await {
-        let s = store.create_sample(&sample()).await.unwrap();
+        let s = store.create_sample(&sample(), None).await.unwrap().unwrap();
         assert_eq!(store.get_sample(s.id).await.unwrap().unwrap(), s, "{db}");
         assert_eq!(store.list_samples().await.unwrap().len(), 1, "{db}");
         store
@@ -84,8 +84,9 @@ async fn samples_instruments_and_plans_round_trip() {
             "{db}"
         );
         let p = store
-            .create_plan("quick", &serde_json::json!({"a": 1}), 12)
+            .create_plan("quick", &serde_json::json!({"a": 1}), 12, None)
             .await
+            .unwrap()
             .unwrap();
         assert_eq!(store.get_plan(p.id).await.unwrap().unwrap(), p, "{db}");
     }

@@ -150,6 +150,54 @@ pub fn router(app: App) -> Router {
         .with_state(app)
 }
 
+/// The `Idempotency-Key` of a create, if it carries one.
+pub(crate) fn idempotency_key(headers: &axum::http::HeaderMap) -> Result<Option<String>, ApiError> {
+    let Some(v) = headers.get("idempotency-key") else {
+        return Ok(None);
+    };
+    let key = v.to_str().ok().map(str::trim).unwrap_or("");
+    if key.is_empty() || key.len() > 200 {
+        return Err(ApiError::BadParameter(crate::plan::FieldError::new(
+            "Idempotency-Key",
+            "1 to 200 visible characters",
+        )));
+    }
+    Ok(Some(key.to_string()))
+}
+
+/// What to keep with a create: the key, scoped to the token, and the request's fingerprint
+/// (method, path and body).
+pub(crate) fn idempotency_write(
+    caller: &Principal,
+    key: Option<String>,
+    path: &str,
+    raw: &[u8],
+    status: u16,
+) -> Option<crate::store::IdempotencyWrite> {
+    key.map(|key| {
+        let mut material = format!("POST {path}\n").into_bytes();
+        material.extend_from_slice(raw);
+        crate::store::IdempotencyWrite {
+            token_id: caller.token_id,
+            key,
+            fingerprint: crate::store::chunks::sha256_hex(&material),
+            status,
+        }
+    })
+}
+
+/// A create answered from an earlier request with the same key: the same body, or a 422.
+pub(crate) fn same_request(
+    write: &crate::store::IdempotencyWrite,
+    found: &crate::store::IdempotencyRecord,
+) -> Result<(), ApiError> {
+    if found.fingerprint == write.fingerprint {
+        Ok(())
+    } else {
+        Err(ApiError::IdempotencyKeyReused(write.key.clone()))
+    }
+}
+
 /// `page_size` and `page_token` of a list request: the token is opaque to clients.
 pub(crate) fn page(
     page_size: Option<i64>,

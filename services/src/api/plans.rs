@@ -76,17 +76,38 @@ pub async fn dry_run(
 pub async fn create(
     State(app): State<App>,
     caller: Caller,
+    headers: axum::http::HeaderMap,
     body: ApiJson<PlanRequest>,
 ) -> Result<(StatusCode, Json<PlanRecord>), ApiError> {
-    caller.require(Scope::Operate)?;
+    let p = caller.require(Scope::Operate)?;
     let dry = check(&app, &body.value).await?;
     let plan =
         serde_json::to_value(&body.value.plan).map_err(|e| ApiError::Internal(e.to_string()))?;
-    let rec = app
+    let key = super::idempotency_key(&headers)?;
+    let write = super::idempotency_write(p, key, "/v1/plans", &body.raw, 201);
+    let created = app
         .store
-        .create_plan(&body.value.name, &plan, dry.point_count as i64)
+        .create_plan(
+            &body.value.name,
+            &plan,
+            dry.point_count as i64,
+            write.as_ref(),
+        )
         .await?;
-    Ok((StatusCode::CREATED, Json(rec)))
+    match created {
+        Ok(rec) => Ok((StatusCode::CREATED, Json(rec))),
+        Err(found) => {
+            if let Some(w) = &write {
+                super::same_request(w, &found)?;
+            }
+            let id = found.response["plan_id"].as_i64().unwrap_or(-1);
+            let rec = app.store.get_plan(id).await?.ok_or(ApiError::NotFound {
+                what: "plan",
+                id: id.to_string(),
+            })?;
+            Ok((StatusCode::CREATED, Json(rec)))
+        }
+    }
 }
 
 #[utoipa::path(get, path = "/v1/plans", responses((status = 200, body = Vec<PlanRecord>)))]

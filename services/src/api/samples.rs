@@ -59,14 +59,27 @@ pub async fn list(State(app): State<App>, caller: Caller) -> Result<Json<Vec<Sam
 pub async fn create(
     State(app): State<App>,
     caller: Caller,
+    headers: axum::http::HeaderMap,
     body: ApiJson<NewSample>,
 ) -> Result<(StatusCode, Json<Sample>), ApiError> {
-    caller.require(Scope::Operate)?;
+    let p = caller.require(Scope::Operate)?;
     validate(&body.value)?;
-    Ok((
-        StatusCode::CREATED,
-        Json(app.store.create_sample(&body.value).await?),
-    ))
+    let key = super::idempotency_key(&headers)?;
+    let write = super::idempotency_write(p, key, "/v1/samples", &body.raw, 201);
+    match app.store.create_sample(&body.value, write.as_ref()).await? {
+        Ok(s) => Ok((StatusCode::CREATED, Json(s))),
+        Err(found) => {
+            if let Some(w) = &write {
+                super::same_request(w, &found)?;
+            }
+            let id = found.response["sample_id"].as_i64().unwrap_or(-1);
+            let s = app.store.get_sample(id).await?.ok_or(ApiError::NotFound {
+                what: "sample",
+                id: id.to_string(),
+            })?;
+            Ok((StatusCode::CREATED, Json(s)))
+        }
+    }
 }
 
 #[utoipa::path(get, path = "/v1/samples/{id}", responses((status = 200, body = Sample), (status = 404, body = super::Problem)))]

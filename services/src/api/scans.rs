@@ -66,20 +66,6 @@ fn accepted(op: Operation) -> Response {
     r
 }
 
-fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
-    let Some(v) = headers.get("idempotency-key") else {
-        return Ok(None);
-    };
-    let key = v.to_str().ok().map(str::trim).unwrap_or("");
-    if key.is_empty() || key.len() > 200 {
-        return Err(ApiError::BadParameter(FieldError::new(
-            "Idempotency-Key",
-            "1 to 200 visible characters",
-        )));
-    }
-    Ok(Some(key.to_string()))
-}
-
 #[utoipa::path(post, path = "/v1/scans", request_body = ScanRequest,
     params(("Idempotency-Key" = Option<String>, Header, description = "replays the first answer for a retried create")),
     responses((status = 202, body = Operation), (status = 422, body = super::Problem)))]
@@ -90,7 +76,7 @@ pub async fn create(
     body: ApiJson<ScanRequest>,
 ) -> Result<Response, ApiError> {
     let principal = caller.require(Scope::Operate)?.clone();
-    let key = idempotency_key(&headers)?;
+    let key = super::idempotency_key(&headers)?;
     let fingerprint = crate::store::chunks::sha256_hex(&body.raw);
     // A retry with a key seen before gets the first answer, whatever happened since.
     if let Some(k) = &key

@@ -161,9 +161,20 @@ fn state_event(scan: &ScanRecord) -> serde_json::Value {
 impl Store {
     // ---- samples ----------------------------------------------------------------------------
 
+    /// Creates a sample; with an Idempotency-Key already used, returns `Ok(Err(record))` with
+    /// what it got the first time, and writes nothing.
     #[tracing::instrument(skip_all)]
-    pub async fn create_sample(&self, s: &NewSample) -> StoreResult<Sample> {
+    pub async fn create_sample(
+        &self,
+        s: &NewSample,
+        idempotency: Option<&IdempotencyWrite>,
+    ) -> StoreResult<Result<Sample, IdempotencyRecord>> {
         let mut tx = self.write().await?;
+        if let Some(k) = idempotency
+            && let Some(found) = idempotency_in(&mut tx, k.token_id, &k.key).await?
+        {
+            return Ok(Err(found));
+        }
         let row = sqlx::query(
             "INSERT INTO samples (name, manufacturer, product, thickness_mm, openness, device_type, created_ms) \
              VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING *",
@@ -178,8 +189,11 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         let sample = sample_from_row(&row)?;
+        if let Some(k) = idempotency {
+            keep_key(&mut tx, k, &serde_json::json!({ "sample_id": sample.id })).await?;
+        }
         tx.commit().await?;
-        Ok(sample)
+        Ok(Ok(sample))
     }
 
     pub async fn get_sample(&self, id: i64) -> StoreResult<Option<Sample>> {
@@ -268,13 +282,20 @@ impl Store {
 
     // ---- plans ------------------------------------------------------------------------------
 
+    /// Stores a plan; an Idempotency-Key works as for [`Store::create_sample`].
     pub async fn create_plan(
         &self,
         name: &str,
         body: &serde_json::Value,
         point_count: i64,
-    ) -> StoreResult<PlanRecord> {
+        idempotency: Option<&IdempotencyWrite>,
+    ) -> StoreResult<Result<PlanRecord, IdempotencyRecord>> {
         let mut tx = self.write().await?;
+        if let Some(k) = idempotency
+            && let Some(found) = idempotency_in(&mut tx, k.token_id, &k.key).await?
+        {
+            return Ok(Err(found));
+        }
         let row = sqlx::query(
             "INSERT INTO scan_plans (name, body_json, point_count, created_ms) VALUES ($1, $2, $3, $4) RETURNING *",
         )
@@ -285,8 +306,11 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         let plan = plan_from_row(&row)?;
+        if let Some(k) = idempotency {
+            keep_key(&mut tx, k, &serde_json::json!({ "plan_id": plan.id })).await?;
+        }
         tx.commit().await?;
-        Ok(plan)
+        Ok(Ok(plan))
     }
 
     pub async fn get_plan(&self, id: i64) -> StoreResult<Option<PlanRecord>> {
@@ -348,18 +372,7 @@ impl Store {
         let scan = scan_from_row(&row)?;
         push_event(&mut tx, scan.id, "state", &state_event(&scan)).await?;
         if let Some(k) = idempotency {
-            sqlx::query(
-                "INSERT INTO idempotency_keys (token_id, idem_key, fingerprint, status, response_json, created_ms) \
-                 VALUES ($1, $2, $3, $4, $5, $6)",
-            )
-            .bind(k.token_id)
-            .bind(&k.key)
-            .bind(&k.fingerprint)
-            .bind(i64::from(k.status))
-            .bind(serde_json::json!({ "scan_id": scan.id }).to_string())
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
+            keep_key(&mut tx, k, &serde_json::json!({ "scan_id": scan.id })).await?;
         }
         tx.commit().await?;
         Ok(Ok(scan))
@@ -995,6 +1008,27 @@ fn idempotency_from_row(r: &AnyRow) -> StoreResult<IdempotencyRecord> {
         status: u16::try_from(status).map_err(|_| StoreError::Corrupt(status.to_string()))?,
         response: serde_json::from_str(&response).map_err(|_| StoreError::Corrupt(response))?,
     })
+}
+
+/// Keeps an Idempotency-Key with what the request created, in the creating transaction.
+async fn keep_key(
+    tx: &mut Tx,
+    k: &IdempotencyWrite,
+    response: &serde_json::Value,
+) -> StoreResult<()> {
+    sqlx::query(
+        "INSERT INTO idempotency_keys (token_id, idem_key, fingerprint, status, response_json, created_ms) \
+         VALUES ($1, $2, $3, $4, $5, $6)",
+    )
+    .bind(k.token_id)
+    .bind(&k.key)
+    .bind(&k.fingerprint)
+    .bind(i64::from(k.status))
+    .bind(response.to_string())
+    .bind(now_ms())
+    .execute(&mut **tx)
+    .await?;
+    Ok(())
 }
 
 async fn idempotency_in(
