@@ -299,3 +299,47 @@ async fn a_meter_log_is_stored_and_exported_as_csv() {
     );
     svc.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_goniophotometer_configured_by_its_serial_ports_scans() {
+    // The simulated lab's devices stand in for the hardware: the service opens their pty paths
+    // as it would open /dev/serial/by-id/... for a real goniophotometer.
+    let dir = scratch("serial-lab");
+    let config = gonio_sim::lab::LabConfig {
+        speed: 2000.0,
+        ..Default::default()
+    };
+    let lab = gonio_sim::lab::Lab::start(
+        &dir.join("lab"),
+        config,
+        std::sync::Arc::new(gonio_sim::sample::RollerShade::default()),
+    )
+    .await
+    .unwrap();
+    let instrument = format!(
+        "[[instrument]]\nid = \"gonio-serial\"\nkind = \"goniophotometer\"\nport = \"{}\"\nsettings = {{ detector_port = \"{}\" }}\n",
+        lab.zaber.path().display(),
+        lab.detector.path().display()
+    );
+    let svc = start(&sqlite_url("serial"), &instrument).await;
+    let op = svc.client("operate");
+    let inst = eventually("the instrument connected", || async {
+        let i = op.get("/v1/instruments/gonio-serial").await.ok()?;
+        (i["state"] != "offline").then_some(i)
+    })
+    .await;
+    assert_eq!(inst["state"], "idle", "{inst}");
+    let id = op
+        .post(
+            "/v1/scans",
+            &json!({"instrument": "gonio-serial", "plan": small_plan()}),
+        )
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    let done = wait_state(&op, id, ScanState::Completed).await;
+    assert!(done["points_done"].as_i64().unwrap() > 20, "{done}");
+    svc.stop().await;
+    drop(lab);
+}

@@ -67,10 +67,18 @@ pub struct InstrumentSettings {
     /// sim:// only: after this many points of a run, the detector stops answering long enough
     /// for the driver to give up (a device fault, for tests of fault handling).
     pub sim_fault_after_points: Option<u64>,
-    /// Serial ports of a real goniophotometer (when `port` is not sim://).
-    pub motion_port: Option<String>,
+    /// A goniophotometer on serial ports: `port` is its Zaber chain (devices 1-4: sample tilt,
+    /// sample rotation, detector azimuth, detector elevation; 5: the sample slide), these are its
+    /// P-9710 detector and its optional T-10A lamp monitor.
     pub detector_port: Option<String>,
     pub monitor_port: Option<String>,
+    /// Zaber microsteps per degree (rotary axes) and per millimetre (the slide).
+    pub steps_per_deg: f64,
+    pub steps_per_mm: f64,
+    /// Travel of the sample slide out of the beam; none: no slide (no automatic reference).
+    pub slide_out_mm: Option<f64>,
+    /// The detector's effective solid angle seen from the sample, for the BSDF normalisation.
+    pub detector_solid_angle_sr: Option<f64>,
 }
 
 impl Default for InstrumentSettings {
@@ -82,9 +90,12 @@ impl Default for InstrumentSettings {
             sim_speed: 200.0,
             sim_seed: 1,
             sim_fault_after_points: None,
-            motion_port: None,
             detector_port: None,
             monitor_port: None,
+            steps_per_deg: 1000.0,
+            steps_per_mm: 2000.0,
+            slide_out_mm: Some(100.0),
+            detector_solid_angle_sr: None,
         }
     }
 }

@@ -204,6 +204,91 @@ fn open(
         .map_err(|e| SourceFault::Open(format!("{}: {e}", path.display())))
 }
 
+/// Zaber device numbers on the goniophotometer's chain (the simulated lab uses the same).
+const TILT: u8 = 1;
+const ROTATION: u8 = 2;
+const AZIMUTH: u8 = 3;
+const ELEVATION: u8 = 4;
+const SLIDE: u8 = 5;
+
+/// A goniophotometer from its serial ports and settings, composed as the drivers define it.
+async fn connect_serial_gonio(
+    cfg: &InstrumentConfig,
+    t: ExchangeTiming,
+) -> Result<SimGonio, SourceFault> {
+    use gonio_drivers::gonio::kinematics::Limits;
+    use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer, SampleSlide};
+    use gonio_drivers::zaber::{Zaber, ZaberAxis};
+    let s = &cfg.settings;
+    let detector_port = s.detector_port.as_deref().ok_or_else(|| {
+        SourceFault::Open(format!(
+            "{}: settings.detector_port is required for a goniophotometer on serial ports",
+            cfg.id
+        ))
+    })?;
+    let bus = Arc::new(tokio::sync::Mutex::new(Zaber::new(
+        open(
+            std::path::Path::new(&cfg.port),
+            gonio_drivers::zaber::codec::PORT,
+        )?,
+        &cfg.id,
+        t.clone(),
+    )));
+    let k = cfg.kinematics();
+    let axis = |device, lim: Limits, per| ZaberAxis {
+        bus: Arc::clone(&bus),
+        device,
+        axis: 1,
+        steps_per_unit: per,
+        min: lim.min,
+        max: lim.max,
+    };
+    let axes = Axes {
+        sample_tilt: axis(TILT, k.tilt, s.steps_per_deg),
+        sample_rotation: axis(ROTATION, k.rotation, s.steps_per_deg),
+        detector_azimuth: axis(AZIMUTH, k.azimuth, s.steps_per_deg),
+        detector_elevation: axis(ELEVATION, k.elevation, s.steps_per_deg),
+        sample_slide: s.slide_out_mm.map(|out| SampleSlide {
+            axis: axis(SLIDE, Limits { min: 0.0, max: out }, s.steps_per_mm),
+            in_beam_mm: 0.0,
+            out_of_beam_mm: out,
+        }),
+    };
+    let mut detector = gonio_drivers::p9710::P9710::new(
+        open(
+            std::path::Path::new(detector_port),
+            gonio_drivers::p9710::codec::PORT,
+        )?,
+        &cfg.id,
+        t.clone(),
+    );
+    detector.configure(true, 10.0).await?;
+    let monitor = match &s.monitor_port {
+        None => None,
+        Some(p) => {
+            let mut m = T10a::new(
+                open(std::path::Path::new(p), gonio_drivers::t10a::codec::PORT)?,
+                &format!("{} monitor", cfg.id),
+                T10aTiming {
+                    exchange: t,
+                    ..T10aTiming::SPEC
+                },
+            );
+            m.enter_pc_mode().await?;
+            Some(m)
+        }
+    };
+    let options = GonioOptions {
+        settle: Duration::ZERO,
+        detector_solid_angle_sr: s
+            .detector_solid_angle_sr
+            .unwrap_or_else(|| LabConfig::default().detector_solid_angle_sr()),
+    };
+    let mut g = Goniophotometer::new(k, axes, detector, monitor, options);
+    g.home().await?;
+    Ok(g)
+}
+
 /// Opens an instrument's ports (starting its simulator for sim://) and brings it to remote mode.
 pub async fn connect(cfg: &InstrumentConfig) -> Result<(Device, Simulators), SourceFault> {
     let t = timing(cfg);
@@ -235,9 +320,17 @@ pub async fn connect(cfg: &InstrumentConfig) -> Result<(Device, Simulators), Sou
                 Simulators { port: None },
             ))
         }
-        (InstrumentKind::Goniophotometer, false) => Err(SourceFault::Open(
-            "a goniophotometer on serial ports is not wired in the service yet: use port = \"sim://goniophotometer\"".into(),
-        )),
+        (InstrumentKind::Goniophotometer, false) => {
+            let gonio = connect_serial_gonio(cfg, t).await?;
+            Ok((
+                Device::Gonio(Box::new(EngineSource {
+                    gonio,
+                    sim: None,
+                    fault: None,
+                })),
+                Simulators { port: None },
+            ))
+        }
         (InstrumentKind::LuminanceMeter, sim) => {
             let (path, keep) = if sim {
                 let clock = SimClock::new(speed);
@@ -255,11 +348,9 @@ pub async fn connect(cfg: &InstrumentConfig) -> Result<(Device, Simulators), Sou
                 (PathBuf::from(&cfg.port), None)
             };
             let mut m = Ls100::new(open(&path, gonio_drivers::ls100::codec::PORT)?, &cfg.id, t);
-            m.set_mode(gonio_drivers::ls100::codec::Mode::Absolute).await?;
-            Ok((
-                Device::Luminance(m),
-                Simulators { port: keep },
-            ))
+            m.set_mode(gonio_drivers::ls100::codec::Mode::Absolute)
+                .await?;
+            Ok((Device::Luminance(m), Simulators { port: keep }))
         }
         (InstrumentKind::IlluminanceMeter, sim) => {
             let (path, keep) = if sim {
@@ -288,10 +379,7 @@ pub async fn connect(cfg: &InstrumentConfig) -> Result<(Device, Simulators), Sou
                 },
             );
             m.enter_pc_mode().await?;
-            Ok((
-                Device::Illuminance(m),
-                Simulators { port: keep },
-            ))
+            Ok((Device::Illuminance(m), Simulators { port: keep }))
         }
     }
 }
