@@ -1,7 +1,10 @@
 //! Subcommands.
 
+mod bench;
 mod check;
 mod convert;
+mod fit;
+mod klems;
 mod scan;
 mod serve;
 mod token;
@@ -31,6 +34,9 @@ pub struct Cli {
 enum Command {
     Check(check::CheckArgs),
     Convert(convert::ConvertArgs),
+    Fit(fit::FitArgs),
+    Klems(klems::KlemsArgs),
+    Bench(bench::BenchArgs),
     /// Runs the scan service (HTTP API, scheduler, instrument actors).
     Serve(serve::ServeArgs),
     /// Bearer tokens.
@@ -43,6 +49,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Check(a) => check::run(a),
         Command::Convert(a) => convert::run(a),
+        Command::Fit(a) => fit::run(a),
+        Command::Klems(a) => klems::run(a),
+        Command::Bench(a) => bench::run(a),
         Command::Serve(a) => serve::run(a),
         Command::Token(a) => token::run(a),
         Command::Scan(a) => scan::run(a),

@@ -17,6 +17,8 @@ pub enum StarSymmetry {
     Bilateral,
     /// Arms along and across the plane of incidence: the sample is isotropic.
     Isotropic,
+    /// Arms turned 20 degrees from the sample's axes: no mirror symmetry at all.
+    Anisotropic,
     /// No star.
     None,
 }
@@ -75,6 +77,10 @@ impl RollerShadeFabric {
                 // Arms in the incidence frame: turn by the incident azimuth.
                 let phi = incident.y().atan2(incident.x());
                 let (s, c) = phi.sin_cos();
+                (u, v) = (c * u + s * v, -s * u + c * v);
+            }
+            StarSymmetry::Anisotropic => {
+                let (s, c) = 20f64.to_radians().sin_cos();
                 (u, v) = (c * u + s * v, -s * u + c * v);
             }
             StarSymmetry::Quadrilateral | StarSymmetry::Bilateral => {}

@@ -1,0 +1,158 @@
+//! `gonio fit`: measured scans to a fitted model (`.gmod`).
+
+use super::EXIT_OK;
+use anyhow::{Context, bail};
+use clap::Args;
+use gonio_core::fit::symmetry::Symmetry;
+use gonio_core::fit::{FitSettings, fit, write_model};
+use gonio_core::measure::MeasurementSet;
+use gonio_core::pabopto::read_pabopto;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Fit pab-opto scans (one file per incident direction and component, or one measurement-set
+/// JSON) into a scattering interpolant.
+#[derive(Debug, Args)]
+pub struct FitArgs {
+    /// pab-opto files, or one measurement-set JSON file.
+    #[arg(required = true)]
+    scans: Vec<PathBuf>,
+    /// The model file to write.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Use this symmetry instead of the one the data show: isotropic, quadrilateral,
+    /// bilateral (y -> -y), bilateral-x, anisotropic.
+    #[arg(long, value_parser = parse_symmetry)]
+    symmetry: Option<Symmetry>,
+    /// Cells per side of each scan's exit raster.
+    #[arg(long, default_value_t = 128)]
+    grid: usize,
+    /// Instrument beam width (FWHM, degrees) to take out of peak widths; read from the files'
+    /// `#beam_fwhm_deg` when not given.
+    #[arg(long)]
+    beam_fwhm_deg: Option<f64>,
+    /// Interpolate the residual in an asinh (near-log) scale instead of linearly.
+    #[arg(long)]
+    asinh: bool,
+    /// Write the fit report (symmetry, held-out error, per-scan totals) as JSON here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+fn parse_symmetry(s: &str) -> Result<Symmetry, String> {
+    Symmetry::parse(s).ok_or_else(|| {
+        format!("{s:?} is none of isotropic, quadrilateral, bilateral, bilateral-x, anisotropic")
+    })
+}
+
+/// Reads pab-opto files or one measurement-set JSON.
+pub fn read_scans(paths: &[PathBuf]) -> anyhow::Result<MeasurementSet> {
+    let is_json = |p: &Path| {
+        p.extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+    };
+    if paths.len() == 1 && is_json(&paths[0]) {
+        let text = std::fs::read_to_string(&paths[0])
+            .with_context(|| format!("{}: cannot read", paths[0].display()))?;
+        return serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a measurement set", paths[0].display()));
+    }
+    if paths.iter().any(|p| is_json(p)) {
+        bail!("give pab-opto files, or one measurement-set JSON file");
+    }
+    let mut set = MeasurementSet {
+        sample_name: None,
+        scans: Vec::new(),
+    };
+    for p in paths {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
+        let f = read_pabopto(&text, p)?;
+        set.sample_name = set.sample_name.or(f.sample_name);
+        set.scans.push(f.scan);
+    }
+    Ok(set)
+}
+
+pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
+    let t0 = Instant::now();
+    let set = read_scans(&args.scans)?;
+    let read_s = t0.elapsed().as_secs_f64();
+    let settings = FitSettings {
+        grid_n: args.grid,
+        symmetry: args.symmetry,
+        beam_fwhm_deg: args.beam_fwhm_deg,
+        asinh: args.asinh,
+        ..FitSettings::default()
+    };
+    let t1 = Instant::now();
+    let (model, reports) = fit(&set, &settings)?;
+    let fit_s = t1.elapsed().as_secs_f64();
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(&args.output)
+            .with_context(|| format!("{}: cannot create", args.output.display()))?,
+    );
+    write_model(&model, &mut f)
+        .with_context(|| format!("{}: cannot write", args.output.display()))?;
+    println!(
+        "{} scans, {} readings; read {:.3} s, fit {:.3} s -> {}",
+        set.scans.len(),
+        set.point_count(),
+        read_s,
+        fit_s,
+        args.output.display()
+    );
+    for r in &reports {
+        let s = &r.symmetry;
+        println!(
+            "{}: symmetry {:?}{} (detected {:?}; deviation under rotation {}, mirror x {}, mirror y {}, noise {:.1} %){}",
+            r.component,
+            s.used,
+            if s.forced { " (forced)" } else { "" },
+            s.detected,
+            s.rotation_deviation_pct
+                .map_or("-".into(), |d| format!("{d:.1} %")),
+            s.mirror_x_deviation_pct
+                .map_or("-".into(), |d| format!("{d:.1} %")),
+            s.mirror_y_deviation_pct
+                .map_or("-".into(), |d| format!("{d:.1} %")),
+            s.noise_deviation_pct,
+            s.note
+                .as_ref()
+                .map(|n| format!("; {n}"))
+                .unwrap_or_default()
+        );
+        if let Some(h) = r.holdout {
+            println!(
+                "  held-out readings: {} points, median error {:.2} %, 95th percentile {:.2} %",
+                h.points, h.median_pct, h.p95_pct
+            );
+        }
+        println!(
+            "  noise floor {:.3e} 1/sr; {} negative readings kept",
+            r.floor_per_sr, r.negative_readings
+        );
+        println!(
+            "  {:>7} {:>7} {:>7} {:>10} {:>9} {:>10} {:>10}",
+            "theta", "phi", "points", "direct", "FWHM deg", "model T/R", "readings"
+        );
+        for sc in &r.scans {
+            println!(
+                "  {:7.2} {:7.2} {:7} {:>10} {:>9} {:10.5} {:10.5}",
+                sc.theta_in_deg,
+                sc.phi_in_deg,
+                sc.points,
+                sc.peak_fraction.map_or("-".into(), |f| format!("{f:.5}")),
+                sc.peak_fwhm_deg.map_or("-".into(), |f| format!("{f:.2}")),
+                sc.model_total,
+                sc.measured_total
+            );
+        }
+    }
+    if let Some(p) = &args.report {
+        std::fs::write(p, serde_json::to_string_pretty(&reports)?)
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+    }
+    Ok(ExitCode::from(EXIT_OK))
+}

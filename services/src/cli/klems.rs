@@ -1,0 +1,179 @@
+//! `gonio klems`: a Klems BSDF file from a fitted model.
+
+use super::{EXIT_CHECKS_FAILED, EXIT_OK};
+use anyhow::{Context, bail};
+use clap::{Args, ValueEnum};
+use gonio_core::fit::{Model, read_model};
+use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
+use gonio_core::qa::{QaSettings, check_document};
+use gonio_core::xml::{
+    Band, BsdfData, BsdfDocument, DataBlock, Length, LengthUnit, Material, ScatteringData,
+    WavelengthData, write_bsdf_xml,
+};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum BasisChoice {
+    Full,
+    Half,
+    Quarter,
+}
+
+impl BasisChoice {
+    pub fn basis(self) -> KlemsBasis {
+        match self {
+            BasisChoice::Full => KlemsBasis::full(),
+            BasisChoice::Half => KlemsBasis::half(),
+            BasisChoice::Quarter => KlemsBasis::quarter(),
+        }
+    }
+}
+
+/// Tabulate a fitted model on a Klems basis and write WINDOW BSDF XML, with its QA report.
+#[derive(Debug, Args)]
+pub struct KlemsArgs {
+    /// The model (`gonio fit -o model.gmod`).
+    model: PathBuf,
+    #[arg(short, long)]
+    output: PathBuf,
+    #[arg(long, value_enum, default_value = "full")]
+    basis: BasisChoice,
+    /// Largest flux change per exit patch between quadrature levels that counts as converged.
+    #[arg(long, default_value_t = KlemsSettings::default().flux_tolerance)]
+    tolerance: f64,
+    #[arg(long)]
+    manufacturer: Option<String>,
+    #[arg(long)]
+    device_type: Option<String>,
+    #[arg(long)]
+    thickness_mm: Option<f64>,
+    /// Write the Klems statistics and QA report as JSON here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+/// The document for a set of Klems tables of one model (Visible band).
+pub fn klems_document(
+    model: &Model,
+    tables: Vec<(
+        gonio_core::component::Component,
+        gonio_core::klems::KlemsMatrix,
+    )>,
+    basis: &KlemsBasis,
+    material: Material,
+) -> BsdfDocument {
+    let blocks = tables
+        .into_iter()
+        .map(|(component, m)| DataBlock {
+            component,
+            scattering_type: "BTDF".into(),
+            data: ScatteringData::Klems(m),
+        })
+        .collect();
+    BsdfDocument {
+        comments: vec![format!(
+            "Produced by gonio {} from a fitted model of {}",
+            env!("CARGO_PKG_VERSION"),
+            model.sample_name.as_deref().unwrap_or("an unnamed sample")
+        )],
+        window_element_type: "System".into(),
+        material,
+        geometry: None,
+        data: BsdfData::Klems {
+            bases: vec![basis.clone()],
+            spectra: vec![WavelengthData {
+                layer_number: Some("System".into()),
+                band: Band::visible(),
+                source_spectrum: Some("CIE Illuminant D65 1nm.ssp".into()),
+                detector_spectrum: Some("ASTM E308 1931 Y.dsp".into()),
+                blocks,
+                other_blocks: vec![],
+            }],
+        },
+        extra: vec![],
+    }
+}
+
+pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
+    let t0 = Instant::now();
+    let model = read_model(&mut std::io::BufReader::new(
+        std::fs::File::open(&args.model)
+            .with_context(|| format!("{}: cannot open", args.model.display()))?,
+    ))
+    .with_context(|| format!("{}", args.model.display()))?;
+    if model.interpolants.is_empty() {
+        bail!("{}: the model holds no component", args.model.display());
+    }
+    let basis = args.basis.basis();
+    let settings = KlemsSettings {
+        flux_tolerance: args.tolerance,
+        ..KlemsSettings::default()
+    };
+    let mut tables = Vec::new();
+    let mut stats = Vec::new();
+    for it in &model.interpolants {
+        let t = Instant::now();
+        let (m, s) = generate_klems(it, &basis, &settings);
+        println!(
+            "{}: {} in {:.3} s; largest flux change at the last level {:.1e}; {} unconverged, {} extrapolated incident patches",
+            it.component,
+            basis.name(),
+            t.elapsed().as_secs_f64(),
+            s.max_flux_change,
+            s.unconverged_patches.len(),
+            s.extrapolated_patches.len()
+        );
+        stats.push((it.component, s));
+        tables.push((it.component, m));
+    }
+    let material = Material {
+        name: model
+            .sample_name
+            .clone()
+            .unwrap_or_else(|| "unnamed sample".into()),
+        manufacturer: args.manufacturer.clone(),
+        device_type: Some(args.device_type.clone().unwrap_or_else(|| "Other".into())),
+        thickness: args.thickness_mm.map(|v| Length {
+            value: v,
+            unit: LengthUnit::Millimeter,
+        }),
+        ..Material::default()
+    };
+    let doc = klems_document(&model, tables, &basis, material);
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(&args.output)
+            .with_context(|| format!("{}: cannot create", args.output.display()))?,
+    );
+    write_bsdf_xml(&doc, &mut f)
+        .with_context(|| format!("{}: cannot write", args.output.display()))?;
+    let qa = check_document(&doc, &QaSettings::default());
+    for c in &qa.components {
+        if let (Some(max), Some(min)) = (c.max_total, c.min_total) {
+            println!(
+                "  {}: totals {:.4} .. {:.4}",
+                c.component, min.value, max.value
+            );
+        }
+    }
+    for d in &qa.defects {
+        println!("  defect: {d}");
+    }
+    println!(
+        "wrote {} in {:.3} s: QA {}",
+        args.output.display(),
+        t0.elapsed().as_secs_f64(),
+        if qa.passed { "passed" } else { "FAILED" }
+    );
+    if let Some(p) = &args.report {
+        let json = serde_json::json!({ "klems": stats.iter().map(|(c, s)| serde_json::json!({"component": c, "stats": s})).collect::<Vec<_>>(), "qa": qa });
+        std::fs::write(p, serde_json::to_string_pretty(&json)?)
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+    }
+    Ok(ExitCode::from(if qa.passed {
+        EXIT_OK
+    } else {
+        EXIT_CHECKS_FAILED
+    }))
+}
