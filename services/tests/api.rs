@@ -83,6 +83,7 @@ async fn every_endpoint_checks_its_scope() {
         (Method::GET, "/v1/queue".into(), None, "read"),
         (Method::POST, "/v1/queue/move".into(), Some(format!(r#"{{"scan_id":{scan_id},"position":0}}"#)), "operate"),
         (Method::GET, "/v1/history".into(), None, "read"),
+        (Method::GET, format!("/v1/artifacts/{}", "0".repeat(64)), None, "read"),
         (Method::POST, "/v1/tokens".into(), Some(r#"{"name":"n","scopes":["read"]}"#.into()), "admin"),
     ];
     let allowed = |token: &str, needed: &str| match token {

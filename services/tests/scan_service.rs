@@ -117,6 +117,35 @@ async fn submit_watch_export(db: &str, url: &str) {
         files[0]["points"].as_u64().unwrap(),
         "{db}"
     );
+    // An export of a final scan is an immutable artifact with a strong ETag.
+    let http = reqwest::Client::new();
+    let url = format!("{}{}", svc.base, files[0]["href"].as_str().unwrap());
+    let r = http
+        .get(&url)
+        .bearer_auth(&svc.tokens["read"])
+        .send()
+        .await
+        .unwrap();
+    let etag = r.headers()["etag"].to_str().unwrap().to_string();
+    let location = r.headers()["content-location"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(
+        etag,
+        format!("\"{}\"", location.rsplit('/').next().unwrap()),
+        "{db}"
+    );
+    let r = http
+        .get(&url)
+        .bearer_auth(&svc.tokens["read"])
+        .header("if-none-match", &etag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 304, "{db}");
+    let artifact = op.get_text(&location).await.unwrap();
+    assert_eq!(artifact, text, "{db}");
     // A retried create with the same key gets the same scan, not a second one.
     let (status, again) = op
         .call(

@@ -22,6 +22,7 @@ pub fn routes() -> Router<App> {
         .route("/scans/{id}/data/pabopto", get(pabopto_list))
         .route("/scans/{id}/data/pabopto/{name}", get(pabopto_file))
         .route("/scans/{id}/data/csv", get(csv))
+        .route("/artifacts/{sha256}", get(artifact))
 }
 
 #[derive(Debug, Serialize, Deserialize, utoipa::ToSchema)]
@@ -63,28 +64,83 @@ async fn load(
     Ok((scan, bsdf, meter, chunks.len() as i64))
 }
 
-fn with_etag(
-    final_scan: bool,
+/// An export. Of a final scan it is immutable: kept as a content-addressed artifact, sent with
+/// its strong ETag (the SHA-256) and its artifact address, and `If-None-Match` gets a 304.
+async fn export(
+    app: &App,
+    scan: &ScanRecord,
     media: &'static str,
     body: Vec<u8>,
     headers: &HeaderMap,
-) -> Response {
-    let etag = format!("\"{}\"", crate::store::chunks::sha256_hex(&body));
-    if final_scan
-        && headers
+) -> Result<Response, ApiError> {
+    let final_scan = scan.state.is_final();
+    let sha = crate::store::chunks::sha256_hex(&body);
+    let etag = format!("\"{sha}\"");
+    if final_scan {
+        app.store
+            .put_artifact(media, &format!("scan {} export", scan.id), &body)
+            .await?;
+        if headers
             .get(header::IF_NONE_MATCH)
             .and_then(|v| v.to_str().ok())
             .is_some_and(|v| v == etag)
-    {
-        return StatusCode::NOT_MODIFIED.into_response();
+        {
+            return Ok(StatusCode::NOT_MODIFIED.into_response());
+        }
     }
     let mut r = body.into_response();
     r.headers_mut()
         .insert(header::CONTENT_TYPE, HeaderValue::from_static(media));
-    if final_scan && let Ok(v) = HeaderValue::from_str(&etag) {
-        r.headers_mut().insert(header::ETAG, v);
+    if final_scan {
+        if let Ok(v) = HeaderValue::from_str(&etag) {
+            r.headers_mut().insert(header::ETAG, v);
+        }
+        if let Ok(v) = HeaderValue::from_str(&format!("/v1/artifacts/{sha}")) {
+            r.headers_mut().insert(header::CONTENT_LOCATION, v);
+        }
     }
-    r
+    Ok(r)
+}
+
+/// An immutable artifact by its SHA-256.
+#[utoipa::path(get, path = "/v1/artifacts/{sha256}",
+    responses((status = 200, description = "the bytes, with ETag = the SHA-256"), (status = 304), (status = 404, body = super::Problem)))]
+pub async fn artifact(
+    State(app): State<App>,
+    caller: Caller,
+    Path(sha256): Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    caller.require(Scope::Read)?;
+    let a = app
+        .store
+        .get_artifact(&sha256)
+        .await?
+        .ok_or(ApiError::NotFound {
+            what: "artifact",
+            id: sha256.clone(),
+        })?;
+    let etag = format!("\"{}\"", a.sha256);
+    if headers
+        .get(header::IF_NONE_MATCH)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v == etag)
+    {
+        return Ok(StatusCode::NOT_MODIFIED.into_response());
+    }
+    let mut r = a.bytes.into_response();
+    let h = r.headers_mut();
+    if let Ok(v) = HeaderValue::from_str(&a.media_type) {
+        h.insert(header::CONTENT_TYPE, v);
+    }
+    if let Ok(v) = HeaderValue::from_str(&etag) {
+        h.insert(header::ETAG, v);
+    }
+    h.insert(
+        header::CACHE_CONTROL,
+        HeaderValue::from_static("public, max-age=31536000, immutable"),
+    );
+    Ok(r)
 }
 
 #[utoipa::path(get, path = "/v1/scans/{id}/data", responses((status = 200, body = ScanData)))]
@@ -206,12 +262,7 @@ pub async fn pabopto_file(
         &mut body,
     )
     .map_err(|e| ApiError::Internal(e.to_string()))?;
-    Ok(with_etag(
-        scan.state.is_final(),
-        "text/plain; charset=utf-8",
-        body,
-        &headers,
-    ))
+    export(&app, &scan, "text/plain; charset=utf-8", body, &headers).await
 }
 
 #[utoipa::path(get, path = "/v1/scans/{id}/data/csv",
@@ -240,10 +291,12 @@ pub async fn csv(
     for r in &meter {
         body.push_str(&format!("{},{:e}\n", r.t_ms, r.value));
     }
-    Ok(with_etag(
-        scan.state.is_final(),
+    export(
+        &app,
+        &scan,
         "text/csv; charset=utf-8",
         body.into_bytes(),
         &headers,
-    ))
+    )
+    .await
 }

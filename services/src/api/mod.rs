@@ -84,7 +84,7 @@ where
         plans::list, plans::create, plans::get_one, plans::dry_run,
         scans::create, scans::list, scans::get_one, scans::pause, scans::resume, scans::stop,
         scans::abort, scans::runs, scans::events, scans::queue, scans::move_in_queue, scans::history,
-        data::json, data::pabopto_list, data::pabopto_file, data::csv,
+        data::json, data::pabopto_list, data::pabopto_file, data::csv, data::artifact,
         tokens::create,
     ),
     components(schemas(
@@ -132,6 +132,34 @@ async fn fallback() -> ApiError {
     }
 }
 
+/// A span per request, keyed by the route template (not the raw URI, which carries ids and
+/// tokens); the outcome is one event inside it.
+async fn trace_request(
+    matched: Option<axum::extract::MatchedPath>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use tracing::Instrument;
+    let route = matched
+        .as_ref()
+        .map(|m| m.as_str().to_string())
+        .unwrap_or_else(|| "(unrouted)".into());
+    let method = req.method().clone();
+    let span = tracing::debug_span!("request", %method, route = %route);
+    let started = std::time::Instant::now();
+    async move {
+        let response = next.run(req).await;
+        tracing::debug!(
+            status = response.status().as_u16(),
+            elapsed_us = started.elapsed().as_micros() as u64,
+            "answered"
+        );
+        response
+    }
+    .instrument(span)
+    .await
+}
+
 /// The whole service.
 pub fn router(app: App) -> Router {
     let v1 = Router::new()
@@ -146,6 +174,7 @@ pub fn router(app: App) -> Router {
         .route("/openapi.json", get(openapi_json))
         .route("/healthz", get(healthz))
         .fallback(fallback)
+        .route_layer(axum::middleware::from_fn(trace_request))
         .layer(axum::extract::DefaultBodyLimit::max(4 * 1024 * 1024))
         .with_state(app)
 }
