@@ -58,7 +58,11 @@ where
             .and_then(|v| v.to_str().ok())
             .and_then(|v| v.strip_prefix("Bearer "))
             .map(str::to_string);
+        // A token in the URL is accepted only where it must be: the event stream.
         let query = || {
+            if !parts.uri.path().ends_with("/events") {
+                return None;
+            }
             parts.uri.query().and_then(|q| {
                 q.split('&')
                     .find_map(|kv| kv.strip_prefix("access_token="))

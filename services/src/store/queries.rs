@@ -595,6 +595,16 @@ impl Store {
     /// Claims the next queued scan of `instrument` for a new run, if the instrument runs nothing.
     #[tracing::instrument(skip(self))]
     pub async fn claim_next(&self, instrument: &str) -> StoreResult<Option<Claim>> {
+        // The scheduler asks often; a read answers "nothing queued" without taking the write lock.
+        let queued = sqlx::query(
+            "SELECT id FROM scans WHERE instrument_id = $1 AND state = 'queued' LIMIT 1",
+        )
+        .bind(instrument)
+        .fetch_optional(&self.reader)
+        .await?;
+        if queued.is_none() {
+            return Ok(None);
+        }
         let mut tx = self.write().await?;
         let busy = sqlx::query(
             "SELECT id FROM scans WHERE instrument_id = $1 AND state = 'running' LIMIT 1",
