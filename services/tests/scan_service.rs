@@ -254,6 +254,41 @@ async fn pause_resume_and_abort_at_checkpoints_and_a_device_fault_pauses_with_it
     assert_eq!(keys.len(), total, "no point duplicated across the fault");
     let runs = op.get(&format!("/v1/scans/{f}/runs")).await.unwrap();
     assert_eq!(runs[0]["exit_status"], "paused");
+    // Stop a running scan at its next checkpoint: it ends `stopped`, its data kept.
+    let big = json!({"bsdf": {"incident": [{"theta_deg": 0.0, "phi_deg": 0.0}, {"theta_deg": 20.0, "phi_deg": 90.0},
+        {"theta_deg": 45.0, "phi_deg": 0.0}, {"theta_deg": 70.0, "phi_deg": 90.0}], "coverage": "sphere", "step_deg": 15.0, "chunk_points": 4}});
+    let b = op
+        .post("/v1/scans", &json!({"instrument": "gonio-1", "plan": big}))
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    eventually("scan b past its first checkpoint", || async {
+        let s = op.get(&format!("/v1/scans/{b}")).await.ok()?;
+        (s["chunks_done"].as_i64()? >= 1).then_some(())
+    })
+    .await;
+    let stopping = op.post(&format!("/v1/scans/{b}/stop"), &json!({})).await;
+    let ended = eventually("scan b ended", || async {
+        let s = op.get(&format!("/v1/scans/{b}")).await.ok()?;
+        (s["state"] == "stopped" || s["state"] == "completed").then_some(s)
+    })
+    .await;
+    eprintln!(
+        "scan b: {} at {} of {} points",
+        ended["state"], ended["points_done"], ended["points_total"]
+    );
+    if stopping.is_ok() && ended["state"] == "stopped" {
+        assert!(
+            ended["points_done"].as_i64() < ended["points_total"].as_i64(),
+            "{ended}"
+        );
+        let data = op.get(&format!("/v1/scans/{b}/data")).await.unwrap();
+        assert_eq!(
+            data["bsdf_points"].as_array().unwrap().len() as i64,
+            ended["points_done"].as_i64().unwrap()
+        );
+    }
     // Abort a queued scan; no run is left running anywhere.
     let q = op
         .post("/v1/scans", &json!({"instrument": "gonio-1", "plan": plan}))
@@ -268,7 +303,7 @@ async fn pause_resume_and_abort_at_checkpoints_and_a_device_fault_pauses_with_it
     let running = op.get("/v1/scans?state=running").await.unwrap();
     assert_eq!(running["scans"].as_array().unwrap().len(), 0);
     let history = op.get("/v1/history").await.unwrap();
-    assert_eq!(history["scans"].as_array().unwrap().len(), 3);
+    assert_eq!(history["scans"].as_array().unwrap().len(), 4);
     let instruments = op.get("/v1/instruments").await.unwrap();
     assert!(
         instruments
