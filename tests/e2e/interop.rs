@@ -6,8 +6,7 @@ use gonio_core::klems::{KlemsBasis, KlemsMatrix};
 use gonio_core::qa::{QaReport, QaSettings, check_document};
 use gonio_core::ttree::{Node, Rank, TensorTree};
 use gonio_core::xml::{
-    Band, BsdfData, BsdfDocument, DataBlock, Material, ScatteringData, WavelengthData,
-    read_bsdf_xml, write_bsdf_xml,
+    BsdfData, BsdfDocument, DataBlock, Material, WavelengthData, read_bsdf_xml, write_bsdf_xml,
 };
 use gonio_tests::{Radiance, close, xml_fixtures};
 use std::f64::consts::PI;
@@ -138,17 +137,6 @@ fn document(data: BsdfData) -> BsdfDocument {
     }
 }
 
-fn spectrum(blocks: Vec<DataBlock>) -> WavelengthData {
-    WavelengthData {
-        layer_number: Some("System".into()),
-        band: Band::visible(),
-        source_spectrum: Some("CIE Illuminant D65 1nm.ssp".into()),
-        detector_spectrum: Some("ASTM E308 1931 Y.dsp".into()),
-        blocks,
-        other_blocks: vec![],
-    }
-}
-
 /// An anisotropic BSDF on tree coordinates: a Lambertian floor, a peak on the diagonal
 /// (through or mirror direction) and an azimuthal modulation of the incident square.
 fn analytic(pos: &[f64; 4], rho: f64, peak: f64) -> f64 {
@@ -186,30 +174,14 @@ fn an_anisotropic_tensor_tree_written_by_gonio_has_radiances_totals() {
         return;
     };
     let blocks = vec![
-        DataBlock {
-            component: Component::ExteriorToInterior,
-            scattering_type: "BTDF".into(),
-            data: ScatteringData::Tree(rank4_tree(0.2, 3.0)),
-        },
-        DataBlock {
-            component: Component::InteriorToExterior,
-            scattering_type: "BTDF".into(),
-            data: ScatteringData::Tree(rank4_tree(0.15, 2.0)),
-        },
-        DataBlock {
-            component: Component::InteriorReflection,
-            scattering_type: "BTDF".into(),
-            data: ScatteringData::Tree(rank4_tree(0.3, 1.0)),
-        },
-        DataBlock {
-            component: Component::ExteriorReflection,
-            scattering_type: "BTDF".into(),
-            data: ScatteringData::Tree(rank4_tree(0.4, 0.5)),
-        },
+        DataBlock::tree(Component::ExteriorToInterior, rank4_tree(0.2, 3.0)),
+        DataBlock::tree(Component::InteriorToExterior, rank4_tree(0.15, 2.0)),
+        DataBlock::tree(Component::InteriorReflection, rank4_tree(0.3, 1.0)),
+        DataBlock::tree(Component::ExteriorReflection, rank4_tree(0.4, 0.5)),
     ];
     let doc = document(BsdfData::TensorTree {
         rank: Rank::Four,
-        spectra: vec![spectrum(blocks)],
+        spectra: vec![WavelengthData::visible(blocks)],
     });
     let file = scratch("anisotropic.xml");
     write(&doc, &file);
@@ -247,30 +219,15 @@ fn half_and_quarter_klems_files_written_by_gonio_have_radiances_totals() {
             0.25 / PI + 0.05 * ((o.0 + 2 * i.0) % 7) as f64 / 7.0
         });
         let blocks = vec![
-            DataBlock {
-                component: Component::ExteriorToInterior,
-                scattering_type: "BTDF".into(),
-                data: ScatteringData::Klems(t.clone()),
-            },
-            DataBlock {
-                component: Component::InteriorToExterior,
-                scattering_type: "BTDF".into(),
-                data: ScatteringData::Klems(t),
-            },
-            DataBlock {
-                component: Component::ExteriorReflection,
-                scattering_type: "BTDF".into(),
-                data: ScatteringData::Klems(r),
-            },
+            DataBlock::klems(Component::ExteriorToInterior, t.clone()),
+            DataBlock::klems(Component::InteriorToExterior, t),
+            DataBlock::klems(Component::ExteriorReflection, r),
         ];
         let doc = document(BsdfData::Klems {
             bases: vec![basis.clone()],
-            spectra: vec![spectrum(blocks)],
+            spectra: vec![WavelengthData::visible(blocks)],
         });
-        let file = scratch(&format!(
-            "{}.xml",
-            basis.name().replace(['/', ' '], "_")
-        ));
+        let file = scratch(&format!("{}.xml", basis.name().replace(['/', ' '], "_")));
         write(&doc, &file);
         let rep = check_document(&doc, &QaSettings::default());
         let cb = radiance.checkbsdf(&file);

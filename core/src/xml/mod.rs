@@ -172,6 +172,38 @@ pub struct DataBlock {
     pub data: ScatteringData,
 }
 
+impl DataBlock {
+    pub fn klems(component: Component, m: KlemsMatrix) -> DataBlock {
+        DataBlock {
+            component,
+            scattering_type: "BTDF".into(),
+            data: ScatteringData::Klems(m),
+        }
+    }
+    pub fn tree(component: Component, t: TensorTree) -> DataBlock {
+        DataBlock {
+            component,
+            scattering_type: "BTDF".into(),
+            data: ScatteringData::Tree(t),
+        }
+    }
+}
+
+impl WavelengthData {
+    /// Photopic blocks with WINDOW's default spectra (CIE D65 source, 1931 Y detector), the
+    /// band every reader takes.
+    pub fn visible(blocks: Vec<DataBlock>) -> WavelengthData {
+        WavelengthData {
+            layer_number: Some("System".into()),
+            band: Band::visible(),
+            source_spectrum: Some("CIE Illuminant D65 1nm.ssp".into()),
+            detector_spectrum: Some("ASTM E308 1931 Y.dsp".into()),
+            blocks,
+            other_blocks: vec![],
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub enum ScatteringData {
     Klems(KlemsMatrix),

@@ -7,8 +7,7 @@ use gonio_core::fit::{Model, read_model};
 use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
 use gonio_core::qa::{QaSettings, check_document};
 use gonio_core::xml::{
-    Band, BsdfData, BsdfDocument, DataBlock, Length, LengthUnit, Material, ScatteringData,
-    WavelengthData, write_bsdf_xml,
+    BsdfData, BsdfDocument, DataBlock, Length, LengthUnit, Material, WavelengthData, write_bsdf_xml,
 };
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -66,11 +65,7 @@ pub fn klems_document(
 ) -> BsdfDocument {
     let blocks = tables
         .into_iter()
-        .map(|(component, m)| DataBlock {
-            component,
-            scattering_type: "BTDF".into(),
-            data: ScatteringData::Klems(m),
-        })
+        .map(|(c, m)| DataBlock::klems(c, m))
         .collect();
     BsdfDocument {
         comments: vec![format!(
@@ -83,14 +78,7 @@ pub fn klems_document(
         geometry: None,
         data: BsdfData::Klems {
             bases: vec![basis.clone()],
-            spectra: vec![WavelengthData {
-                layer_number: Some("System".into()),
-                band: Band::visible(),
-                source_spectrum: Some("CIE Illuminant D65 1nm.ssp".into()),
-                detector_spectrum: Some("ASTM E308 1931 Y.dsp".into()),
-                blocks,
-                other_blocks: vec![],
-            }],
+            spectra: vec![WavelengthData::visible(blocks)],
         },
         extra: vec![],
     }
