@@ -31,6 +31,20 @@ pub async fn postgres_url(name: &str) -> Option<String> {
     let db = format!("gonio_t_{}_{}", name.replace('-', "_"), std::process::id());
     let mut admin = sqlx::AnyConnection::connect_with_url(&base).await;
     let conn = admin.as_mut().expect("connect to the test PostgreSQL");
+    // Databases of this test left by earlier runs (other process ids) go first, so they do not
+    // pile up on a machine that runs the suite again and again.
+    let stale: Vec<String> = sqlx::query_scalar(&format!(
+        "SELECT datname::text FROM pg_database WHERE datname ~ '^gonio_t_{}_[0-9]+$'",
+        name.replace('-', "_")
+    ))
+    .fetch_all(&mut *conn)
+    .await
+    .unwrap_or_default();
+    for old in stale {
+        let _ = conn
+            .execute(format!("DROP DATABASE IF EXISTS {old} WITH (FORCE)").as_str())
+            .await;
+    }
     conn.execute(format!("DROP DATABASE IF EXISTS {db}").as_str())
         .await
         .unwrap();
