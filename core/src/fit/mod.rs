@@ -508,7 +508,20 @@ pub struct FitReport {
 #[derive(Debug, Clone)]
 pub struct Model {
     pub sample_name: Option<String>,
+    /// The scans' header metadata (first value of each key), carried into the files made
+    /// from the model (e.g. `manufacturer`, `product_name`, `thickness_mm`, `device_type`).
+    pub metadata: Vec<(String, String)>,
     pub interpolants: Vec<Interpolant>,
+}
+
+impl Model {
+    /// The first metadata value under `key`.
+    pub fn meta(&self, key: &str) -> Option<&str> {
+        self.metadata
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
 }
 
 impl Model {
@@ -661,6 +674,15 @@ pub fn fit(
     Ok((
         Model {
             sample_name: set.sample_name.clone(),
+            metadata: {
+                let mut m: Vec<(String, String)> = Vec::new();
+                for (k, v) in set.scans.iter().flat_map(|s| &s.metadata) {
+                    if !m.iter().any(|(mk, _)| mk == k) {
+                        m.push((k.clone(), v.clone()));
+                    }
+                }
+                m
+            },
             interpolants,
         },
         reports,

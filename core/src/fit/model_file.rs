@@ -1,7 +1,7 @@
 //! The fitted model on disk (`.gmod`): a small versioned little-endian binary format.
 //!
 //! ```text
-//! "GMOD" u16 version  str sample_name  u32 n_interpolants
+//! "GMOD" u16 version  str sample_name  u32 n_metadata (str key, str value)...  u32 n_interpolants
 //!   per interpolant: u8 component  u8 symmetry  f64 noise floor  u8 asinh scale
 //!                    f64 beam_sigma_rad (NaN: none)
 //!                    u32 n_scans, per scan: f64 x3 incident, u8 has_peak [f64 fraction, f64 sigma,
@@ -43,6 +43,13 @@ pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
     let name = model.sample_name.as_deref().unwrap_or("");
     b.extend_from_slice(&(name.len() as u32).to_le_bytes());
     b.extend_from_slice(name.as_bytes());
+    b.extend_from_slice(&(model.metadata.len() as u32).to_le_bytes());
+    for (k, v) in &model.metadata {
+        for s in [k, v] {
+            b.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            b.extend_from_slice(s.as_bytes());
+        }
+    }
     b.extend_from_slice(&(model.interpolants.len() as u32).to_le_bytes());
     for it in &model.interpolants {
         b.push(
@@ -121,6 +128,18 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
     let len = c.u32()? as usize;
     let name = String::from_utf8(c.take(len)?.to_vec())
         .map_err(|_| ModelFileError::Corrupt("sample name is not UTF-8"))?;
+    let n_meta = c.u32()?;
+    let mut metadata = Vec::new();
+    for _ in 0..n_meta {
+        let mut pair = [String::new(), String::new()];
+        for s in pair.iter_mut() {
+            let len = c.u32()? as usize;
+            *s = String::from_utf8(c.take(len)?.to_vec())
+                .map_err(|_| ModelFileError::Corrupt("metadata is not UTF-8"))?;
+        }
+        let [k, v] = pair;
+        metadata.push((k, v));
+    }
     let n_it = c.u32()?;
     let mut interpolants = Vec::new();
     for _ in 0..n_it {
@@ -185,6 +204,7 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
     }
     Ok(Model {
         sample_name: (!name.is_empty()).then_some(name),
+        metadata,
         interpolants,
     })
 }

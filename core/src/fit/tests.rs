@@ -219,11 +219,17 @@ fn a_lambertian_reflector_has_its_albedo_everywhere_even_beyond_the_data() {
 
 #[test]
 fn the_model_file_round_trips_exactly() {
-    let data = iso_plan(Component::InteriorToExterior, &fabric, true);
+    let mut data = iso_plan(Component::InteriorToExterior, &fabric, true);
+    data.scans[1]
+        .metadata
+        .push(("manufacturer".into(), "Virtual Weavers".into()));
     let (model, _) = fit(&data, &FitSettings::default()).unwrap();
+    assert_eq!(model.meta("manufacturer"), Some("Virtual Weavers"));
     let mut bytes = Vec::new();
     write_model(&model, &mut bytes).unwrap();
     let back = read_model(&mut bytes.as_slice()).unwrap();
+    assert_eq!(back.metadata, model.metadata);
+    assert_eq!(back.sample_name, model.sample_name);
     let (a, b) = (&model.interpolants[0], &back.interpolants[0]);
     assert_eq!(a.scans, b.scans);
     let q = KlemsBasis::quarter();

@@ -113,6 +113,19 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
             s.unconverged_patches.len(),
             s.extrapolated_patches.len()
         );
+        // The table against the readings: each measured incidence's directly integrated total
+        // beside the total of the incident patch that holds it.
+        for sc in &it.scans {
+            let p = basis.incident_patch(&sc.incident);
+            println!(
+                "  incidence ({:5.1}, {:5.1}): readings {:.4}, table {:.4} (patch {})",
+                sc.incident.theta_deg(),
+                sc.incident.phi_deg(),
+                sc.measured_total,
+                m.hemispherical_total(p),
+                p.0
+            );
+        }
         stats.push((it.component, s));
         tables.push((it.component, m));
     }
@@ -121,12 +134,25 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
             .sample_name
             .clone()
             .unwrap_or_else(|| "unnamed sample".into()),
-        manufacturer: args.manufacturer.clone(),
-        device_type: Some(args.device_type.clone().unwrap_or_else(|| "Other".into())),
-        thickness: args.thickness_mm.map(|v| Length {
-            value: v,
-            unit: LengthUnit::Millimeter,
-        }),
+        // Flags first, then what the scans' headers carried.
+        manufacturer: args
+            .manufacturer
+            .clone()
+            .or_else(|| model.meta("manufacturer").map(str::to_string)),
+        product_name: model.meta("product_name").map(str::to_string),
+        device_type: Some(
+            args.device_type
+                .clone()
+                .or_else(|| model.meta("device_type").map(str::to_string))
+                .unwrap_or_else(|| "Other".into()),
+        ),
+        thickness: args
+            .thickness_mm
+            .or_else(|| model.meta("thickness_mm").and_then(|v| v.parse().ok()))
+            .map(|v| Length {
+                value: v,
+                unit: LengthUnit::Millimeter,
+            }),
         ..Material::default()
     };
     let doc = klems_document(&model, tables, &basis, material);
