@@ -558,14 +558,14 @@ fn empty_sets_and_unusable_scans_are_clear_errors() {
 }
 
 #[test]
-fn a_million_readings_in_one_scan() {
+fn a_million_readings_in_one_file() {
     let f = |_: &Direction, o: &Direction| 0.1 / PI * (1.0 + 0.5 * o.x());
     let inc = Direction::from_angles_deg(0.0, 0.0).unwrap();
-    let mut points = Vec::with_capacity(1_000_000);
-    let n = 1000;
+    let mut points = Vec::with_capacity(1_100_000);
+    let n = 1130;
     for i in 0..n {
         for j in 0..n {
-            // A 1000 x 1000 lattice over the equal-area disk, inside points only.
+            // A 1130 x 1130 lattice over the equal-area disk, inside points only.
             let (u, v) = (
                 -1.0 + (i as f64 + 0.5) * 2.0 / n as f64,
                 -1.0 + (j as f64 + 0.5) * 2.0 / n as f64,
@@ -583,8 +583,8 @@ fn a_million_readings_in_one_scan() {
             });
         }
     }
-    assert!(points.len() > 750_000);
-    let s = IncidentScan {
+    assert!(points.len() >= 1_000_000, "{}", points.len());
+    let scan = IncidentScan {
         component: Component::InteriorReflection,
         theta_in_deg: 0.0,
         phi_in_deg: 0.0,
@@ -593,6 +593,17 @@ fn a_million_readings_in_one_scan() {
         metadata: vec![],
         repairs: Repairs::default(),
     };
+    // Through the file format: written as pab-opto text, read back.
+    let mut text = Vec::new();
+    crate::pabopto::write_pabopto(None, &scan, crate::pabopto::ValueFormat::Dsf, &mut text)
+        .unwrap();
+    let read = crate::pabopto::read_pabopto(
+        std::str::from_utf8(&text).unwrap(),
+        std::path::Path::new("million.txt"),
+    )
+    .unwrap();
+    assert_eq!(read.scan.points.len(), scan.points.len());
+    let s = read.scan;
     let (_, reports) = fit(
         &set(vec![s]),
         &FitSettings {
