@@ -10,7 +10,10 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 
 fn gonio(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gonio")).args(args).output().expect("run gonio")
+    Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(args)
+        .output()
+        .expect("run gonio")
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -20,8 +23,18 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn fabric_files(dir: &std::path::Path) -> Vec<String> {
-    let set = scan_sample(&RollerShadeFabric::with_star(StarSymmetry::Isotropic), &ScanPlan::isotropic6(vec![Component::InteriorToExterior, Component::InteriorReflection]));
-    write_pabopto_set(&set, &dir.join("scans"), ValueFormat::Dsf).unwrap().iter().map(|p| p.to_string_lossy().into_owned()).collect()
+    let set = scan_sample(
+        &RollerShadeFabric::with_star(StarSymmetry::Isotropic),
+        &ScanPlan::isotropic6(vec![
+            Component::InteriorToExterior,
+            Component::InteriorReflection,
+        ]),
+    );
+    write_pabopto_set(&set, &dir.join("scans"), ValueFormat::Dsf)
+        .unwrap()
+        .iter()
+        .map(|p| p.to_string_lossy().into_owned())
+        .collect()
 }
 
 #[test]
@@ -32,24 +45,60 @@ fn fit_then_klems_writes_a_file_that_passes_qa() {
     let report = dir.join("fit.json");
     let mut args = vec!["fit"];
     args.extend(files.iter().map(String::as_str));
-    args.extend(["-o", model.to_str().unwrap(), "--report", report.to_str().unwrap()]);
+    args.extend([
+        "-o",
+        model.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
     let out = gonio(&args);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("symmetry Isotropic") && text.contains("held-out readings"), "{text}");
-    let reports: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(
+        text.contains("symmetry Isotropic") && text.contains("held-out readings"),
+        "{text}"
+    );
+    let reports: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(reports.as_array().unwrap().len(), 2);
 
     for basis in ["full", "quarter"] {
         let xml = dir.join(format!("fabric-{basis}.xml"));
-        let out = gonio(&["klems", model.to_str().unwrap(), "-o", xml.to_str().unwrap(), "--basis", basis, "--manufacturer", "Virtual Weavers"]);
-        assert_eq!(out.status.code(), Some(0), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        let out = gonio(&[
+            "klems",
+            model.to_str().unwrap(),
+            "-o",
+            xml.to_str().unwrap(),
+            "--basis",
+            basis,
+            "--manufacturer",
+            "Virtual Weavers",
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
         let doc = read_bsdf_xml(&std::fs::read_to_string(&xml).unwrap()).unwrap();
-        assert_eq!(doc.material.manufacturer.as_deref(), Some("Virtual Weavers"));
+        assert_eq!(
+            doc.material.manufacturer.as_deref(),
+            Some("Virtual Weavers")
+        );
         assert!(doc.material.name.contains("roller-shade fabric"));
         assert_eq!(doc.blocks().count(), 2);
         let check = gonio(&["check", xml.to_str().unwrap()]);
-        assert_eq!(check.status.code(), Some(0), "{}", String::from_utf8_lossy(&check.stdout));
+        assert_eq!(
+            check.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&check.stdout)
+        );
         // Radiance reads the file with the same totals.
         if let Some(radiance) = Radiance::find() {
             let cb = radiance.checkbsdf(&xml);
@@ -57,10 +106,17 @@ fn fit_then_klems_writes_a_file_that_passes_qa() {
             let json = gonio(&["check", "--json", xml.to_str().unwrap()]);
             let rep: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
             for c in rep[0]["report"]["components"].as_array().unwrap() {
-                let label = if c["radiance_name"] == "tf" { "Int->Ext Trans" } else { "Interior Refl" };
+                let label = if c["radiance_name"] == "tf" {
+                    "Int->Ext Trans"
+                } else {
+                    "Interior Refl"
+                };
                 let ours = 100.0 * c["max_total"]["value"].as_f64().unwrap();
                 let theirs = cb["components"][label]["max_total_pct"].as_f64().unwrap();
-                assert!(close(ours, theirs, 0.005, 0.05), "{label}: {ours} vs {theirs}");
+                assert!(
+                    close(ours, theirs, 0.005, 0.05),
+                    "{label}: {ours} vs {theirs}"
+                );
             }
         }
     }
@@ -70,16 +126,37 @@ fn fit_then_klems_writes_a_file_that_passes_qa() {
 fn fit_refuses_what_it_cannot_use_and_says_why() {
     let dir = scratch("refusals");
     let raw = dir.join("raw.txt");
-    std::fs::write(&raw, "#format: theta phi [uA]\n#intheta 0\n#inphi 0\n10 0 1.5\n").unwrap();
-    let out = gonio(&["fit", raw.to_str().unwrap(), "-o", dir.join("m.gmod").to_str().unwrap()]);
+    std::fs::write(
+        &raw,
+        "#format: theta phi [uA]\n#intheta 0\n#inphi 0\n10 0 1.5\n",
+    )
+    .unwrap();
+    let out = gonio(&[
+        "fit",
+        raw.to_str().unwrap(),
+        "-o",
+        dir.join("m.gmod").to_str().unwrap(),
+    ]);
     assert_eq!(out.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&out.stderr).contains("calibrate"));
     let files = fabric_files(&dir);
-    let out = gonio(&["fit", &files[0], "-o", dir.join("m.gmod").to_str().unwrap(), "--symmetry", "spherical"]);
+    let out = gonio(&[
+        "fit",
+        &files[0],
+        "-o",
+        dir.join("m.gmod").to_str().unwrap(),
+        "--symmetry",
+        "spherical",
+    ]);
     assert_eq!(out.status.code(), Some(2), "a usage error");
     let not_model = dir.join("not.gmod");
     std::fs::write(&not_model, "hello").unwrap();
-    let out = gonio(&["klems", not_model.to_str().unwrap(), "-o", dir.join("x.xml").to_str().unwrap()]);
+    let out = gonio(&[
+        "klems",
+        not_model.to_str().unwrap(),
+        "-o",
+        dir.join("x.xml").to_str().unwrap(),
+    ]);
     assert_eq!(out.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a gonio model file"));
 }
