@@ -125,8 +125,13 @@ pub struct Blend {
     pub peak_fraction: f64,
     /// Intrinsic peak width (sigma, rad) after the beam is taken out; 0 for a delta.
     pub peak_sigma_rad: f64,
+    /// Peak width as measured (beam included), the weighted mean of the scans' widths.
+    pub peak_measured_sigma_rad: f64,
     /// Total of everything but the peak.
     pub residual_total: f64,
+    /// `residual_total` over the plain weighted sum of the scans' residual totals: the factor
+    /// that brings `residual_raw` to this blend's total (1 where that sum is zero).
+    pub residual_scale: f64,
     /// The specular direction of this incidence.
     pub specular: Direction,
     /// Outside the measured incident directions.
@@ -333,10 +338,11 @@ impl Interpolant {
                 }
             }
         }
-        let mut residual_total: f64 = parts
+        let blended_residual_total: f64 = parts
             .iter()
             .map(|(k, w, _)| w * self.scans[*k].residual_total)
             .sum();
+        let mut residual_total = blended_residual_total;
         let mut peak_fraction: f64 = parts
             .iter()
             .map(|(k, w, _)| w * self.scans[*k].peak.map_or(0.0, |p| p.fraction))
@@ -373,11 +379,18 @@ impl Interpolant {
             Some(b) => (sigma * sigma - b * b).max(0.0).sqrt(),
             None => sigma,
         };
+        let residual_total = residual_total.max(0.0);
         Blend {
             parts,
             peak_fraction: peak_fraction.max(0.0),
             peak_sigma_rad: intrinsic,
-            residual_total: residual_total.max(0.0),
+            peak_measured_sigma_rad: sigma,
+            residual_total,
+            residual_scale: if blended_residual_total > 0.0 {
+                residual_total / blended_residual_total
+            } else {
+                1.0
+            },
             specular: specular(self.component, incident),
             extrapolated,
         }
@@ -399,34 +412,11 @@ impl Interpolant {
     /// The BSDF (1/sr) for a pair of directions, peak included (as measured, beam and all).
     pub fn evaluate(&self, incident: &Direction, exit: &Direction) -> f64 {
         let b = self.blend(incident);
-        let raw_total: f64 = b
-            .parts
-            .iter()
-            .map(|(k, w, _)| w * self.scans[*k].residual_total)
-            .sum();
-        let scale = if raw_total > 0.0 {
-            b.residual_total / raw_total
-        } else {
-            1.0
-        };
-        let residual = self.residual_raw(&b, exit) * scale;
-        let measured_sigma: f64 = {
-            let ws: Vec<(f64, f64)> = b
-                .parts
-                .iter()
-                .filter_map(|(k, w, _)| self.scans[*k].peak.map(|p| (*w, p.sigma_rad)))
-                .collect();
-            let t: f64 = ws.iter().map(|p| p.0).sum();
-            if t > 0.0 {
-                ws.iter().map(|(w, s)| w * s).sum::<f64>() / t
-            } else {
-                0.0
-            }
-        };
-        let peak = if b.peak_fraction > 0.0 && measured_sigma > 0.0 {
+        let residual = self.residual_raw(&b, exit) * b.residual_scale;
+        let peak = if b.peak_fraction > 0.0 && b.peak_measured_sigma_rad > 0.0 {
             let p = peak::Peak {
                 fraction: b.peak_fraction,
-                sigma_rad: measured_sigma,
+                sigma_rad: b.peak_measured_sigma_rad,
                 background_per_sr: 0.0,
                 points_used: 0,
             };

@@ -141,19 +141,13 @@ pub(crate) fn deviation(
 ) -> Option<f64> {
     let (mut sum, mut n) = (0.0, 0usize);
     for (o, v) in readings_b {
-        let pred = a.value_at_raw(&map.apply(o), scale);
+        // The residual only: pairs are compared away from their peaks (see `detect`).
+        let pred = a.residual_at(scale, &map.apply(o));
         let meas = *v;
         sum += 2.0 * (pred - meas).abs() / (pred.abs() + meas.abs() + 4.0 * scale.floor);
         n += 1;
     }
     (n > 0).then(|| 100.0 * sum / n as f64)
-}
-
-impl ScanModel {
-    /// The residual only: pairs are compared away from their peaks (see `detect`).
-    fn value_at_raw(&self, exit: &Direction, scale: Scale) -> f64 {
-        self.residual_at(scale, exit)
-    }
 }
 
 /// Tests the symmetries the scans allow. `readings[k]` are scan k's readings with the peak

@@ -145,7 +145,6 @@ pub fn check_document(doc: &BsdfDocument, settings: &QaSettings) -> QaReport {
         .iter()
         .map(|w| w.band.name.as_str())
         .collect();
-    bands.dedup();
     bands.sort();
     bands.dedup();
     for band in bands {
