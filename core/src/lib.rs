@@ -8,6 +8,7 @@ pub mod klems;
 pub mod measure;
 pub mod numbers;
 pub mod pabopto;
+pub mod peak;
 pub mod qa;
 pub mod ttree;
 pub mod xml;

@@ -12,9 +12,12 @@
 //! solid angle pi w^2.
 
 mod coords;
+pub mod cull;
+pub mod generate;
 mod text;
 
 pub use coords::{exit_from_square, incident_from_position, tree_position};
+pub use generate::{PeakPlacement, TreeSettings, TreeStats, generate_tree, tree_document};
 pub use text::TreeParseError;
 
 /// 3 for isotropic (TensorTree3), 4 for anisotropic (TensorTree4).
@@ -47,6 +50,14 @@ pub enum Node {
     Branch(Vec<Node>),
     /// A dense grid of 2^(rank * log2_res) values, C order.
     Leaf { log2_res: u8, values: Vec<f64> },
+}
+
+/// What [`TensorTree::lookup_cell`] finds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellHit {
+    pub value: f64,
+    pub width: f64,
+    pub id: u64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -125,6 +136,51 @@ impl TensorTree {
                         idx = idx * res + ((x * res as f64) as usize).min(res - 1);
                     }
                     return values[idx];
+                }
+            }
+        }
+    }
+
+    /// The leaf cell holding a position: its value, its width (fraction of the unit interval)
+    /// and an identity shared by all positions in that cell (what Radiance's tie-breaking
+    /// jitter tells apart: two lookups with one identity are one cell).
+    pub fn lookup_cell(&self, pos: &[f64]) -> CellHit {
+        let d = self.rank.dims();
+        let mut p = [0.0f64; 4];
+        for i in 0..d {
+            p[i] = pos[i].clamp(0.0, 1.0 - f64::EPSILON);
+        }
+        let mut node = &self.root;
+        let mut width = 1.0;
+        let mut id: u64 = 1;
+        loop {
+            match node {
+                Node::Branch(children) => {
+                    let mut n = 0;
+                    for (i, x) in p.iter_mut().enumerate().take(d) {
+                        *x *= 2.0;
+                        if *x >= 1.0 {
+                            n |= 1 << i;
+                            *x -= 1.0;
+                        }
+                    }
+                    width *= 0.5;
+                    id = id.wrapping_mul(0x100000001b3).wrapping_add(n as u64 + 1);
+                    node = &children[n];
+                }
+                Node::Leaf { log2_res, values } => {
+                    let res = 1usize << log2_res;
+                    let mut idx = 0;
+                    for x in p.iter().take(d) {
+                        idx = idx * res + ((x * res as f64) as usize).min(res - 1);
+                    }
+                    return CellHit {
+                        value: values[idx],
+                        width: width / res as f64,
+                        id: id
+                            .wrapping_mul(0x100000001b3)
+                            .wrapping_add(1000 + idx as u64),
+                    };
                 }
             }
         }

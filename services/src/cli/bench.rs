@@ -21,6 +21,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use std::time::Instant;
 
+use super::bench_trees;
+
 /// Benchmark fit + Klems against the truth of virtual fabrics, optionally side by side with
 /// Radiance, and sweep gonio's accuracy settings.
 #[derive(Debug, Args)]
@@ -42,6 +44,12 @@ pub struct BenchArgs {
     /// Also write the Markdown tables to this file.
     #[arg(long)]
     markdown: Option<PathBuf>,
+    /// Also build tensor trees at these k with `gonio ttree` (e.g. 6,7).
+    #[arg(long, value_delimiter = ',')]
+    ttree: Vec<u8>,
+    /// With --radiance, run bsdf2ttree -g k at these k (it takes minutes per set at k = 6).
+    #[arg(long, value_delimiter = ',', default_value = "6")]
+    radiance_ttree: Vec<u8>,
 }
 
 const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::InteriorReflection];
@@ -66,7 +74,7 @@ fn set_of(name: &str) -> anyhow::Result<(RollerShadeFabric, ScanPlan)> {
 }
 
 /// Wall seconds and peak resident MiB of a command, with stdout sent to `stdout_to`.
-fn timed(cmd: Command, stdout_to: Option<&Path>) -> anyhow::Result<(f64, Option<f64>)> {
+pub(super) fn timed(cmd: Command, stdout_to: Option<&Path>) -> anyhow::Result<(f64, Option<f64>)> {
     let time = Path::new("/usr/bin/time");
     let t0 = Instant::now();
     let mut c = if time.exists() {
@@ -144,6 +152,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     let gonio = std::env::current_exe()?;
     let basis = KlemsBasis::full();
     let mut rows: Vec<Row> = Vec::new();
+    let mut tree_rows: Vec<bench_trees::TreeRow> = Vec::new();
     let radiance = if args.radiance {
         Some(radiance_dirs()?)
     } else {
@@ -228,6 +237,25 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 });
             scores.push((*c, s, direct.filter(|_| c.is_transmission())));
         }
+        let through_incidences: Vec<Direction> = set
+            .scans
+            .iter()
+            .filter(|s| s.component == Component::InteriorToExterior)
+            .filter_map(|s| s.incident().ok())
+            .collect();
+        for &k in &args.ttree {
+            let out = dir.join(format!("gonio-k{k}.xml"));
+            let timing = bench_trees::run_gonio(&gonio, &model, k, &out)?;
+            tree_rows.push(bench_trees::score(
+                name,
+                "gonio",
+                k,
+                &out,
+                timing,
+                &sample,
+                &through_incidences,
+            )?);
+        }
         rows.push(Row {
             set: name.clone(),
             tool: "gonio",
@@ -263,6 +291,22 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             let mut cmd = Command::new(bin.join("bsdf2klems"));
             cmd.args(&sirs).env("PATH", &path).env("RAYPATH", &raypath);
             let (t_b, m_b) = timed(cmd, Some(&rxml))?;
+            if !args.ttree.is_empty() {
+                for &k in &args.radiance_ttree {
+                    let out = dir.join(format!("radiance-k{k}.xml"));
+                    let (t, m) = bench_trees::run_radiance(bin, &path, &raypath, &sirs, k, &out)?;
+                    tree_rows.push(bench_trees::score(
+                        name,
+                        "Radiance",
+                        k,
+                        &out,
+                        // pabopto2bsdf is part of Radiance's path to a tree as to a Klems table.
+                        (t_p + t, Some(m_p.max(m.unwrap_or(0.0)))),
+                        &sample,
+                        &through_incidences,
+                    )?);
+                }
+            }
             let scores = truths
                 .iter()
                 .map(|(c, t)| Ok((*c, score_klems(&klems_of(&rxml, *c)?, t, 75.0), None)))
@@ -326,6 +370,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 );
             }
         }
+    }
+    if !tree_rows.is_empty() {
+        let _ = writeln!(md, "\n{}", bench_trees::table(&tree_rows));
     }
     if args.sweep {
         let _ = writeln!(

@@ -84,6 +84,35 @@ pub fn klems_document(
     }
 }
 
+/// The Material of a file made from a model: flags first, then what the scans' headers carried.
+pub fn model_material(
+    model: &Model,
+    manufacturer: Option<String>,
+    device_type: Option<String>,
+    thickness_mm: Option<f64>,
+) -> Material {
+    Material {
+        name: model
+            .sample_name
+            .clone()
+            .unwrap_or_else(|| "unnamed sample".into()),
+        manufacturer: manufacturer.or_else(|| model.meta("manufacturer").map(str::to_string)),
+        product_name: model.meta("product_name").map(str::to_string),
+        device_type: Some(
+            device_type
+                .or_else(|| model.meta("device_type").map(str::to_string))
+                .unwrap_or_else(|| "Other".into()),
+        ),
+        thickness: thickness_mm
+            .or_else(|| model.meta("thickness_mm").and_then(|v| v.parse().ok()))
+            .map(|v| Length {
+                value: v,
+                unit: LengthUnit::Millimeter,
+            }),
+        ..Material::default()
+    }
+}
+
 pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
     let t0 = Instant::now();
     let model = read_model(&mut std::io::BufReader::new(
@@ -129,32 +158,12 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
         stats.push((it.component, s));
         tables.push((it.component, m));
     }
-    let material = Material {
-        name: model
-            .sample_name
-            .clone()
-            .unwrap_or_else(|| "unnamed sample".into()),
-        // Flags first, then what the scans' headers carried.
-        manufacturer: args
-            .manufacturer
-            .clone()
-            .or_else(|| model.meta("manufacturer").map(str::to_string)),
-        product_name: model.meta("product_name").map(str::to_string),
-        device_type: Some(
-            args.device_type
-                .clone()
-                .or_else(|| model.meta("device_type").map(str::to_string))
-                .unwrap_or_else(|| "Other".into()),
-        ),
-        thickness: args
-            .thickness_mm
-            .or_else(|| model.meta("thickness_mm").and_then(|v| v.parse().ok()))
-            .map(|v| Length {
-                value: v,
-                unit: LengthUnit::Millimeter,
-            }),
-        ..Material::default()
-    };
+    let material = model_material(
+        &model,
+        args.manufacturer.clone(),
+        args.device_type.clone(),
+        args.thickness_mm,
+    );
     let doc = klems_document(&model, tables, &basis, material);
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(&args.output)

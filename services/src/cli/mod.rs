@@ -1,13 +1,16 @@
 //! Subcommands.
 
 mod bench;
+mod bench_trees;
 mod check;
 mod convert;
 mod fit;
 mod klems;
+mod peaks;
 mod scan;
 mod serve;
 mod token;
+mod ttree;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -36,6 +39,9 @@ enum Command {
     Convert(convert::ConvertArgs),
     Fit(fit::FitArgs),
     Klems(klems::KlemsArgs),
+    Ttree(ttree::TtreeArgs),
+    /// Through extraction as Radiance's aBSDF does it, per incidence.
+    Peaks(peaks::PeaksArgs),
     Bench(bench::BenchArgs),
     /// Runs the scan service (HTTP API, scheduler, instrument actors).
     Serve(serve::ServeArgs),
@@ -51,6 +57,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Convert(a) => convert::run(a),
         Command::Fit(a) => fit::run(a),
         Command::Klems(a) => klems::run(a),
+        Command::Ttree(a) => ttree::run(a),
+        Command::Peaks(a) => peaks::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Serve(a) => serve::run(a),
         Command::Token(a) => token::run(a),
