@@ -84,6 +84,21 @@ impl ComponentView<'_> {
         }
     }
 
+    /// The incidence whose values the file holds for light arriving along `incident`: the
+    /// centre of its finest incident cell (tree) or of its incident patch (Klems). A generator
+    /// that samples cell centres puts that incidence's through value there.
+    pub fn sampled_incidence(&self, incident: &Direction) -> Direction {
+        let side = incident.side().unwrap_or(Side::Front);
+        match self {
+            ComponentView::Klems(m) => m
+                .incident_basis()
+                .incident_centre(m.incident_basis().incident_patch(incident), side),
+            ComponentView::Tree(t) => {
+                crate::ttree::incident_cell_centre(t.rank(), incident, t.finest_width())
+            }
+        }
+    }
+
     /// The smallest projected solid angle of any cell (sr).
     pub fn min_proj_sa(&self) -> f64 {
         match self {
@@ -214,7 +229,10 @@ pub fn analyse_through(view: &ComponentView, incident: &Direction) -> Through {
         .iter()
         .map(|o| view.lookup(incident, o))
         .collect();
-    cells.sort_by(|a, b| b.value.total_cmp(&a.value));
+    // Radiance's lookups carry a tiny position-dependent factor, so equal values of two cells
+    // still sort apart and each cell's samples sit together; sorting by the cell's identity
+    // among equal values does the same.
+    cells.sort_by(|a, b| b.value.total_cmp(&a.value).then(a.id.cmp(&b.id)));
     let (mut vpeak, mut opeak, mut npeak, mut sum_peak) = (0.0, 0.0, 0usize, 0.0);
     let (mut vsurr, mut osurr) = (0.0, 0.0);
     let mut previous: Option<u64> = None;

@@ -618,3 +618,187 @@ fn a_million_readings_in_one_file() {
         reports[0].scans[0]
     );
 }
+
+// Tensor trees from the same analytic samples: the fit's stability cases, applied to trees.
+
+mod trees {
+    use super::*;
+    use crate::peak::{ComponentView, analyse_through};
+    use crate::ttree::generate::{compare_with_interpolant, judging_incidences};
+    use crate::ttree::{Rank, TensorTree, TreeSettings, generate_tree};
+
+    fn tree(model: &Model, k: u8) -> TensorTree {
+        let settings = TreeSettings {
+            log2_res: k,
+            ..TreeSettings::default()
+        };
+        generate_tree(&model.interpolants[0], &settings).0
+    }
+
+    fn sane(t: &TensorTree) -> bool {
+        t.values().iter().all(|v| v.is_finite() && *v >= 0.0)
+    }
+
+    #[test]
+    fn fabric_trees_extract_the_through_peak_at_k_5_6_and_7_alike() {
+        let (model, _) = fit(
+            &iso_plan(Component::InteriorToExterior, &fabric, true),
+            &FitSettings::default(),
+        )
+        .unwrap();
+        let interp = &model.interpolants[0];
+        for k in [5, 6, 7] {
+            let (t, stats) = generate_tree(
+                interp,
+                &TreeSettings {
+                    log2_res: k,
+                    ..TreeSettings::default()
+                },
+            );
+            assert_eq!(t.rank(), Rank::Three);
+            assert!(sane(&t));
+            // Never dense: the leaves are a part of the 2^(3k - 1) cells that shrinks with k.
+            let share = stats.values as f64 / stats.dense_values as f64;
+            assert!(share < [0.5, 0.25, 0.1][k as usize - 5], "k = {k}: {stats:?}");
+            let view = ComponentView::Tree(&t);
+            for theta in [0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 80.0, 85.0] {
+                let inc = Direction::from_angles_deg(theta, 0.0).unwrap();
+                let r = analyse_through(&view, &inc);
+                let got = r
+                    .through
+                    .unwrap_or_else(|| panic!("k = {k}, theta {theta}: {r:?}"));
+                // The file holds the through value of its cell's incidence: the truth within the
+                // measured incidences (to 75 degrees), the model's trend beyond.
+                let cell = view.sampled_incidence(&inc);
+                let want = if theta <= 75.0 {
+                    tau_dd(cell.theta_deg())
+                } else {
+                    interp.blend(&cell).peak_fraction
+                };
+                assert!(
+                    (got / want - 1.0).abs() < 0.05,
+                    "k = {k}, theta {theta}: {got} against {want}: {r:?}"
+                );
+            }
+            // Totals at the cells' own incidences are the model's: the peak's (one level finer
+            // than k) exactly, the scattered light's (sampled at level k) within what it
+            // changes over half a cell.
+            let cells: Vec<Direction> = judging_incidences(interp, Rank::Three)
+                .iter()
+                .map(|d| view.sampled_incidence(d))
+                .collect();
+            for e in compare_with_interpolant(&t, interp, &cells) {
+                // Near grazing a cell spans several degrees of theta.
+                let rel = if e.theta_deg <= 75.0 { 0.015 } else { 0.05 };
+                assert!(
+                    (e.tree_total - e.model_total).abs() < rel * e.model_total + 2e-4,
+                    "k = {k}: {e:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn grazing_incidence_trees_stay_finite() {
+        let scans = [0.0, 45.0, 89.0, 89.9]
+            .iter()
+            .map(|&t| {
+                scan(
+                    Component::InteriorToExterior,
+                    t,
+                    0.0,
+                    &fabric,
+                    Some(Direction::from_angles_deg(t, 0.0).unwrap().through()),
+                )
+            })
+            .collect();
+        let (model, _) = fit(&set(scans), &FitSettings::default()).unwrap();
+        let t = tree(&model, 5);
+        assert!(sane(&t));
+        let interp = &model.interpolants[0];
+        for e in compare_with_interpolant(&t, interp, &judging_incidences(interp, t.rank())) {
+            assert!((0.0..1.0).contains(&e.tree_total), "{e:?}");
+        }
+    }
+
+    #[test]
+    fn an_all_zero_component_gives_a_zero_tree_of_one_leaf_per_node() {
+        let (model, _) = fit(
+            &iso_plan(Component::InteriorReflection, &|_, _| 0.0, false),
+            &FitSettings::default(),
+        )
+        .unwrap();
+        let t = tree(&model, 6);
+        assert!(t.values().iter().all(|v| *v == 0.0));
+        // Nothing varies: the tree stops at the depth below which it always splits.
+        assert!(t.leaf_and_value_counts().1 <= 8usize.pow(3));
+    }
+
+    #[test]
+    fn a_peak_narrower_than_the_finest_cell_over_a_1e7_range_keeps_its_flux() {
+        let scans = [0.0, 30.0, 60.0]
+            .iter()
+            .map(|&t| {
+                let mut s = scan(Component::InteriorToExterior, t, 0.0, &film, None);
+                let inc = Direction::from_angles_deg(t, 0.0).unwrap();
+                let (ts, ps) = inc.through().to_angles_deg();
+                for a in -20..=20 {
+                    for b in -20..=20 {
+                        let th = (ts + a as f64 * 0.05).min(180.0);
+                        let ph = ps + b as f64 * 0.05 / (180.0 - th).to_radians().sin().max(1e-3);
+                        let d = Direction::from_angles_deg(th, ph).unwrap();
+                        s.points.push(ScanPoint {
+                            theta_out_deg: th,
+                            phi_out_deg: crate::geom::wrap_phi_deg(ph),
+                            bsdf_per_sr: film(&inc, &d),
+                            xz_per_sr: None,
+                        });
+                    }
+                }
+                s
+            })
+            .collect();
+        let (model, _) = fit(&set(scans), &FitSettings::default()).unwrap();
+        // k = 5 cells are 3.1 degrees wide, six times the 0.5 degree peak.
+        let t = tree(&model, 5);
+        assert!(sane(&t));
+        let view = ComponentView::Tree(&t);
+        for theta in [0.0, 30.0, 60.0] {
+            let inc = Direction::from_angles_deg(theta, 0.0).unwrap();
+            let got = analyse_through(&view, &inc).through.expect("extracted");
+            assert!((got / 0.85 - 1.0).abs() < 0.02, "theta {theta}: {got}");
+        }
+        // The background, 10^-6 of the peak's amplitude, is kept beside it.
+        let background = 0.85 / (2.0 * PI * (0.5f64 / 2.3548).to_radians().powi(2)) * 1e-6;
+        let min = view.lambertian() / PI;
+        assert!((min / background - 1.0).abs() < 0.1, "{min} against {background}");
+    }
+
+    #[test]
+    fn an_anisotropic_star_gives_a_rank_4_tree_with_the_model_totals() {
+        let scans: Vec<IncidentScan> = [(0.0, 0.0), (30.0, 0.0), (30.0, 45.0), (30.0, 90.0), (60.0, 0.0), (60.0, 45.0), (60.0, 90.0)]
+            .iter()
+            .map(|&(t, p)| scan(Component::InteriorReflection, t, p, &star, None))
+            .collect();
+        let settings = FitSettings {
+            symmetry: Some(crate::fit::symmetry::Symmetry::Quadrilateral),
+            ..FitSettings::default()
+        };
+        let (model, _) = fit(&set(scans), &settings).unwrap();
+        let t = tree(&model, 4);
+        assert_eq!(t.rank(), Rank::Four);
+        assert!(sane(&t));
+        let interp = &model.interpolants[0];
+        let view = ComponentView::Tree(&t);
+        let cells: Vec<Direction> = judging_incidences(interp, Rank::Four)
+            .iter()
+            .map(|d| view.sampled_incidence(d))
+            .collect();
+        for e in compare_with_interpolant(&t, interp, &cells) {
+            assert!(
+                (e.tree_total - e.model_total).abs() < 0.005 * e.model_total + 2e-4,
+                "{e:?}"
+            );
+        }
+    }
+}

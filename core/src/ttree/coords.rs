@@ -46,6 +46,15 @@ pub fn incident_from_position(rank: Rank, side: Side, pos: &[f64]) -> Direction 
     Direction::from_xyz(x, y, z).unwrap_or(Direction::FRONT_NORMAL)
 }
 
+/// The centre of the incident cell of width `width` that holds `incident` (same side): the
+/// incidence whose values a tree sampled at cell centres holds for it.
+pub fn incident_cell_centre(rank: Rank, incident: &Direction, width: f64) -> Direction {
+    let side = incident.side().unwrap_or(Side::Front);
+    let pos = tree_position(rank, incident, &incident.through());
+    let snap = |x: f64| (((x / width).floor() + 0.5) * width).min(1.0 - 0.5 * width);
+    incident_from_position(rank, side, &[snap(pos[0]), snap(pos[1])])
+}
+
 /// The exit direction at exit-square position (a, b), on `side` (rank 4, or rank 3 relative to
 /// the turned frame).
 pub fn exit_from_square(a: f64, b: f64, side: Side) -> Direction {

@@ -28,6 +28,12 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+/// Radiance's Lambertian extraction range for trees (`bsdf_t.c`): [0.01/pi, 1.5/pi) 1/sr.
+const LAMBERTIAN_LOW_PER_SR: f64 = 0.01 / std::f64::consts::PI;
+const LAMBERTIAN_HIGH_PER_SR: f64 = 1.5 / std::f64::consts::PI;
+
+const FWHM_PER_SIGMA: f64 = 2.354_820_045;
+
 /// Finest resolution accepted (2^9 cells per side: 2^36 cells for rank 4 if it were dense).
 pub const MAX_LOG2_RES: u8 = 9;
 pub const MIN_LOG2_RES: u8 = 1;
@@ -37,8 +43,10 @@ pub const MIN_LOG2_RES: u8 = 1;
 pub enum PeakPlacement {
     /// The Gaussian integrated over each exit cell, whatever extraction would make of it.
     Exact,
-    /// As exact, then the flux of cells `aBSDF` would not count as peak is moved into those it
-    /// counts, when they already hold most of it; a broad lobe stays exact.
+    /// A peak no wider than two finest cells goes into the cell of its direction (two on a cell
+    /// edge); a wider one is integrated, then the flux of cells `aBSDF` would not count as peak
+    /// is moved into those it counts, when they already hold most of it; a broad lobe stays
+    /// exact.
     Extractable,
 }
 
@@ -62,6 +70,10 @@ pub struct TreeSettings {
     pub relative_tolerance: f64,
     /// ...plus this (1/sr), so that near-zero regions stay coarse.
     pub absolute_tolerance_per_sr: f64,
+    /// And split it when the mean over its exit box of one incident child differs from the
+    /// node's mean by more than this fraction: that difference is what merging adds to the
+    /// totals of those incidences.
+    pub total_tolerance: Option<f64>,
     /// Nodes above this depth are always split: coarse samples could miss a feature.
     pub min_depth: u8,
     /// After building, merge like `rttree_reduce -t pct`: the lowest blocks whose variation is
@@ -76,8 +88,9 @@ impl Default for TreeSettings {
     fn default() -> Self {
         TreeSettings {
             log2_res: 6,
-            relative_tolerance: 0.02,
-            absolute_tolerance_per_sr: 1e-4,
+            relative_tolerance: 0.15,
+            absolute_tolerance_per_sr: 1e-3,
+            total_tolerance: None,
             min_depth: 3,
             cull_pct: None,
             peak: PeakPlacement::Extractable,
@@ -135,6 +148,13 @@ struct Builder<'a> {
     /// Per depth, per incident box: does the scene reach it (None: everything counts).
     reached: Option<(Vec<Vec<bool>>, u8)>,
     evaluations: AtomicU64,
+    /// Level of the peak's cells: k, or k + 1 when they must be extractable. Cells one level
+    /// finer than all others are the only ones of the smallest size, so `aBSDF` classes every
+    /// other cell as surround and finds the peak whatever its contrast.
+    peak_depth: u8,
+    /// The BSDF level (1/sr) Radiance will take out as Lambertian (estimated from the blends).
+    lambertian_per_sr: f64,
+    relocate_residual: bool,
 }
 
 /// Number of incident boxes per side at `depth` (rank 3 counts the dead half too).
@@ -169,11 +189,14 @@ impl<'a> Builder<'a> {
         incident_from_position(self.rank, self.interp.component.incident_side(), &p)
     }
 
-    fn blend_with_factor(&self, d: &Direction) -> (Blend, f64) {
+    /// The blend at `d`, the factor that brings its residual's exit integral to the blend's
+    /// residual total, and the smallest residual value seen (after the factor).
+    fn blend_with_factor(&self, d: &Direction) -> (Blend, f64, f64) {
         let b = self.interp.blend(d);
         let side = self.interp.component.exit_side();
         let n = NORMALISE_POINTS;
         let mut raw = 0.0;
+        let mut min = f64::INFINITY;
         for i in 0..n {
             for j in 0..n {
                 let e = exit_from_square(
@@ -181,7 +204,9 @@ impl<'a> Builder<'a> {
                     (j as f64 + 0.5) / n as f64,
                     side,
                 );
-                raw += self.interp.residual_raw(&b, &e);
+                let v = self.interp.residual_raw(&b, &e);
+                raw += v;
+                min = min.min(v);
             }
         }
         // Mean over the square times pi: the directional-hemispherical total.
@@ -191,7 +216,7 @@ impl<'a> Builder<'a> {
         } else {
             0.0
         };
-        (b, factor)
+        (b, factor, min * factor)
     }
 
     /// The peak's flux in the finest exit cells for one incident cell.
@@ -199,7 +224,7 @@ impl<'a> Builder<'a> {
         if blend.peak_fraction <= 0.0 {
             return Vec::new();
         }
-        let n = boxes_per_side(self.k);
+        let n = boxes_per_side(self.peak_depth);
         let side = self.interp.component.exit_side();
         let cell_of = |d: &Direction| -> u32 {
             let d = if d.side() == Some(side) {
@@ -213,7 +238,15 @@ impl<'a> Builder<'a> {
             (ia * n + ib) as u32
         };
         let mut fractions: Vec<(u32, f64)> = Vec::new();
-        let sigma = blend.peak_sigma_rad;
+        let mut sigma = blend.peak_sigma_rad;
+        // A peak no wider than two cells is drawn as a delta when it must be extractable:
+        // spread over a few cells, some of them fall outside the cells a view ray looks up.
+        let cell_rad = (std::f64::consts::PI).sqrt() / n as f64;
+        if self.settings.peak == PeakPlacement::Extractable
+            && sigma * FWHM_PER_SIGMA <= 2.0 * cell_rad
+        {
+            sigma = 0.0;
+        }
         if sigma <= 0.0 {
             // A delta. On a cell edge (rank 3 puts it on b = 1/2, where a lookup falls on
             // either side by rounding) it is shared by the two cells.
@@ -283,6 +316,52 @@ impl<'a> Builder<'a> {
         }
     }
 
+    /// Adds the peak's flux to the finest cells of a block (child means, branch order). In
+    /// each incident cell, the residual of the peak's cells above the Lambertian level that
+    /// Radiance will extract moves to the block's other exit cells of that incidence: so the
+    /// extracted through value is the peak's flux alone, and the totals stay.
+    fn add_peak(&self, coords: &[(usize, usize, usize, usize)], means: &mut [f64]) {
+        let n = boxes_per_side(self.peak_depth);
+        let mut groups: Vec<(usize, Vec<usize>)> = Vec::new();
+        for (c, &(cia, cib, _, _)) in coords.iter().enumerate() {
+            if self.is_dead(self.peak_depth, cia) {
+                continue;
+            }
+            let inc = self.inc_index(self.peak_depth, cia, cib);
+            match groups.iter_mut().find(|g| g.0 == inc) {
+                Some(g) => g.1.push(c),
+                None => groups.push((inc, vec![c])),
+            }
+        }
+        for (inc, members) in groups {
+            let flux_at = |c: usize| -> f64 {
+                let (_, _, cea, ceb) = coords[c];
+                let cell = (cea * n + ceb) as u32;
+                self.peaks[inc]
+                    .iter()
+                    .filter(|p| p.0 == cell)
+                    .map(|p| p.1)
+                    .sum()
+            };
+            let (with, without): (Vec<usize>, Vec<usize>) =
+                members.iter().partition(|&&c| flux_at(c) > 0.0);
+            if self.relocate_residual && !with.is_empty() && !without.is_empty() {
+                let mut excess = 0.0;
+                for &c in &with {
+                    let e = (means[c] - self.lambertian_per_sr).max(0.0);
+                    means[c] -= e;
+                    excess += e;
+                }
+                for &c in &without {
+                    means[c] += excess / without.len() as f64;
+                }
+            }
+            for &c in &with {
+                means[c] += flux_at(c);
+            }
+        }
+    }
+
     /// Builds the node at `depth` over incident box (ia, ib) and exit box (ea, eb).
     fn build(&self, depth: u8, ia: usize, ib: usize, ea: usize, eb: usize) -> Node {
         if self.is_dead(depth, ia) {
@@ -340,29 +419,47 @@ impl<'a> Builder<'a> {
             let flat = {
                 let mad = points.iter().map(|v| (v - mean).abs()).sum::<f64>()
                     / points.len().max(1) as f64;
+                // Each incident child's mean over the exit box: a merged node gives all
+                // incidences in it one value, which moves their totals by the difference.
+                let inc_children = 1usize << inc_dims;
+                let mut inc_dev: f64 = 0.0;
+                for ic in 0..inc_children {
+                    let (sum, count) = (0..children)
+                        .filter(|c| c & (inc_children - 1) == ic)
+                        .filter(|&c| !self.is_dead(child_depth, child_coords[c].0))
+                        .fold((0.0, 0usize), |(s, n), c| (s + means[c], n + 1));
+                    if count > 0 {
+                        inc_dev = inc_dev.max((sum / count as f64 - mean).abs());
+                    }
+                }
                 mad <= self.settings.relative_tolerance * mean
                     + self.settings.absolute_tolerance_per_sr
+                    && self.settings.total_tolerance.is_none_or(|t| {
+                        inc_dev <= t * mean + 0.1 * self.settings.absolute_tolerance_per_sr
+                    })
             };
             if stop_for_scene || (depth >= self.settings.min_depth && flat) {
                 return leaf(mean);
             }
         }
-        if child_depth == self.k {
-            // The children are finest cells: one block of 2^rank values, C order.
+        // A child is a cell of its own when it is at the finest level, or at the tree's level
+        // and free of the peak (peak cells go one level finer, see `peak_depth`).
+        let child_peak: Vec<bool> = child_coords
+            .iter()
+            .map(|&(cia, cib, cea, ceb)| {
+                !self.is_dead(child_depth, cia)
+                    && self.has_peak(child_depth, self.inc_index(child_depth, cia, cib), [cea, ceb])
+            })
+            .collect();
+        let terminal =
+            |c: usize| child_depth >= self.peak_depth || (child_depth >= self.k && !child_peak[c]);
+        if (0..children).all(terminal) {
+            if child_depth == self.peak_depth && peak_here {
+                self.add_peak(&child_coords, &mut means);
+            }
             let mut values = vec![0.0; children];
-            for (c, (cia, cib, cea, ceb)) in child_coords.iter().enumerate() {
-                let mut v = means[c];
-                if peak_here && !self.is_dead(child_depth, *cia) {
-                    let n = boxes_per_side(self.k);
-                    let cell = (*cea * n + *ceb) as u32;
-                    let finest = self.inc_index(child_depth, *cia, *cib);
-                    v += self.peaks[finest]
-                        .iter()
-                        .filter(|p| p.0 == cell)
-                        .map(|p| p.1)
-                        .sum::<f64>();
-                }
-                values[c_order(c, self.rank.dims())] = v;
+            for (c, v) in means.iter().enumerate() {
+                values[c_order(c, self.rank.dims())] = *v;
             }
             return Node::Leaf {
                 log2_res: 1,
@@ -370,6 +467,9 @@ impl<'a> Builder<'a> {
             };
         }
         let build_child = |c: usize| {
+            if terminal(c) {
+                return leaf(means[c]);
+            }
             let (cia, cib, cea, ceb) = child_coords[c];
             self.build(child_depth, cia, cib, cea, ceb)
         };
@@ -521,28 +621,73 @@ pub fn generate_tree_of_rank(
         peaks: Vec::new(),
         reached: None,
         evaluations: AtomicU64::new(0),
+        // Only transmission has a through component for aBSDF; k = 9 is the limit.
+        peak_depth: if settings.peak == PeakPlacement::Extractable
+            && interp.component.is_transmission()
+            && k < MAX_LOG2_RES
+        {
+            k + 1
+        } else {
+            k
+        },
+        lambertian_per_sr: 0.0,
+        relocate_residual: settings.peak == PeakPlacement::Extractable,
     };
-    // Blends at every incident box centre of every level.
-    let mut blends = Vec::with_capacity(k as usize + 1);
-    for depth in 0..=k {
-        let level: Vec<(Blend, f64)> = (0..b.incident_count(depth))
-            .into_par_iter()
-            .map(|i| b.blend_with_factor(&b.incident_direction(depth, i)))
-            .collect();
+    // Blends at every incident box centre of every level. Below k the residual factor of
+    // the level-k ancestor is kept: the exit integral does not change within a cell.
+    let mut blends: Vec<Vec<(Blend, f64)>> = Vec::with_capacity(b.peak_depth as usize + 1);
+    let mut min_residual = f64::INFINITY;
+    for depth in 0..=b.peak_depth {
+        let level: Vec<(Blend, f64)> = if depth <= k {
+            let level: Vec<(Blend, f64, f64)> = (0..b.incident_count(depth))
+                .into_par_iter()
+                .map(|i| b.blend_with_factor(&b.incident_direction(depth, i)))
+                .collect();
+            if depth == k {
+                min_residual = level.iter().map(|x| x.2).fold(f64::INFINITY, f64::min);
+            }
+            level.into_iter().map(|(bl, f, _)| (bl, f)).collect()
+        } else {
+            let shift = depth - k;
+            let coarse = &blends[k as usize];
+            (0..b.incident_count(depth))
+                .into_par_iter()
+                .map(|i| {
+                    let parent = match rank {
+                        Rank::Four => {
+                            let m = boxes_per_side(depth);
+                            let pm = boxes_per_side(k);
+                            ((i / m) >> shift) * pm + ((i % m) >> shift)
+                        }
+                        Rank::Three => i >> shift,
+                    };
+                    (
+                        interp.blend(&b.incident_direction(depth, i)),
+                        coarse[parent].1,
+                    )
+                })
+                .collect()
+        };
         blends.push(level);
     }
     b.blends = blends;
+    // What Radiance will extract as Lambertian: the smallest value, when in its range.
+    b.lambertian_per_sr = if (LAMBERTIAN_LOW_PER_SR..LAMBERTIAN_HIGH_PER_SR).contains(&min_residual) {
+        min_residual
+    } else {
+        0.0
+    };
     b.evaluations.fetch_add(
         b.blends.iter().map(|l| l.len() as u64).sum::<u64>()
             * (NORMALISE_POINTS * NORMALISE_POINTS) as u64,
         Ordering::Relaxed,
     );
     // Peak cells of the finest incident cells, and their bounding boxes up the levels.
-    b.peaks = b.blends[k as usize]
+    b.peaks = b.blends[b.peak_depth as usize]
         .par_iter()
         .map(|blend| b.peak_cells(&blend.0))
         .collect();
-    let n = boxes_per_side(k);
+    let n = boxes_per_side(b.peak_depth);
     let finest_boxes: Vec<PeakBox> = b
         .peaks
         .iter()
@@ -562,7 +707,7 @@ pub fn generate_tree_of_rank(
         })
         .collect();
     let mut peak_boxes = vec![finest_boxes];
-    for depth in (0..k).rev() {
+    for depth in (0..b.peak_depth).rev() {
         let finer = peak_boxes.last().expect("one level");
         let level: Vec<PeakBox> = (0..b.incident_count(depth))
             .map(|i| {

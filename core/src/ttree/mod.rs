@@ -16,7 +16,7 @@ pub mod cull;
 pub mod generate;
 mod text;
 
-pub use coords::{exit_from_square, incident_from_position, tree_position};
+pub use coords::{exit_from_square, incident_cell_centre, incident_from_position, tree_position};
 pub use generate::{PeakPlacement, TreeSettings, TreeStats, generate_tree, tree_document};
 pub use text::TreeParseError;
 

@@ -50,6 +50,9 @@ pub struct BenchArgs {
     /// With --radiance, run bsdf2ttree -g k at these k (it takes minutes per set at k = 6).
     #[arg(long, value_delimiter = ',', default_value = "6")]
     radiance_ttree: Vec<u8>,
+    /// With --radiance and --ttree, leave out Radiance's bsdf2klems (minutes per set).
+    #[arg(long)]
+    trees_only: bool,
 }
 
 const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::InteriorReflection];
@@ -287,10 +290,6 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 m_p = m_p.max(m.unwrap_or(0.0));
                 sirs.push(sir);
             }
-            let rxml = dir.join("radiance.xml");
-            let mut cmd = Command::new(bin.join("bsdf2klems"));
-            cmd.args(&sirs).env("PATH", &path).env("RAYPATH", &raypath);
-            let (t_b, m_b) = timed(cmd, Some(&rxml))?;
             if !args.ttree.is_empty() {
                 for &k in &args.radiance_ttree {
                     let out = dir.join(format!("radiance-k{k}.xml"));
@@ -307,6 +306,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                     )?);
                 }
             }
+            if args.trees_only && !args.ttree.is_empty() {
+                eprintln!("{name}: done");
+                continue;
+            }
+            let rxml = dir.join("radiance.xml");
+            let mut cmd = Command::new(bin.join("bsdf2klems"));
+            cmd.args(&sirs).env("PATH", &path).env("RAYPATH", &raypath);
+            let (t_b, m_b) = timed(cmd, Some(&rxml))?;
             let scores = truths
                 .iter()
                 .map(|(c, t)| Ok((*c, score_klems(&klems_of(&rxml, *c)?, t, 75.0), None)))

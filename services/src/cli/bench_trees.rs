@@ -27,8 +27,9 @@ pub struct TreeRow {
     /// Per component: largest |total - truth| for theta <= 75 deg and beyond.
     pub totals: Vec<(Component, f64, f64)>,
     /// Incidences with a true through component >= 0.0005, how many aBSDF extracts, and the
-    /// largest relative error of what it extracts.
-    pub through: (usize, usize, f64),
+    /// largest relative error of what it extracts against the truth at the incidence and at
+    /// the incidence of the file's cell.
+    pub through: (usize, usize, f64, f64),
 }
 
 /// Incidences on the incident side of `c`: theta 0 to 85 by 5 deg, azimuths by 30 deg.
@@ -96,7 +97,7 @@ pub fn score(
     }
     let tf = Component::InteriorToExterior;
     let view = ComponentView::of(&doc, tf).context("no tf")?;
-    let (mut expected, mut extracted, mut worst) = (0, 0, 0.0f64);
+    let (mut expected, mut extracted, mut worst, mut worst_at_cell) = (0, 0, 0.0f64, 0.0f64);
     for inc in through_incidences {
         let want = sample.specular_fraction(tf, inc);
         if want < 0.0005 {
@@ -106,6 +107,9 @@ pub fn score(
         if let Some(got) = analyse_through(&view, inc).through {
             extracted += 1;
             worst = worst.max((got / want - 1.0).abs());
+            // The file holds the value of its cell's own incidence.
+            let at_cell = sample.specular_fraction(tf, &view.sampled_incidence(inc));
+            worst_at_cell = worst_at_cell.max((got / at_cell - 1.0).abs());
         }
     }
     Ok(TreeRow {
@@ -117,7 +121,7 @@ pub fn score(
         bytes: std::fs::metadata(xml)?.len(),
         values,
         totals,
-        through: (expected, extracted, worst),
+        through: (expected, extracted, worst, worst_at_cell),
     })
 }
 
@@ -162,7 +166,7 @@ pub fn table(rows: &[TreeRow]) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "| set | tool | k | seconds | peak MiB | file MB | values | max dT tf in range / beyond | max dT rf in range / beyond | through extracted | through max rel. error |"
+        "| set | tool | k | seconds | peak MiB | file MB | values | max dT tf in range / beyond | max dT rf in range / beyond | through extracted | through max rel. error at the incidence / at its cell |"
     );
     let _ = writeln!(md, "|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|");
     for r in rows {
@@ -187,7 +191,7 @@ pub fn table(rows: &[TreeRow]) -> String {
             r.through.1,
             r.through.0,
             if r.through.1 > 0 {
-                format!("{:.1} %", 100.0 * r.through.2)
+                format!("{:.1} % / {:.1} %", 100.0 * r.through.2, 100.0 * r.through.3)
             } else {
                 "-".into()
             }

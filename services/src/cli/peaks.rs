@@ -83,18 +83,22 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
         view.min_proj_sa(),
         view.lambertian()
     );
-    println!(" theta    phi   extracted   peak flux  cells  surround/sr   model d-d   note");
+    println!(
+        " theta    phi   extracted   peak flux  cells  surround/sr   model d-d  at the cell   note"
+    );
     let mut rows = Vec::new();
     let (mut expected, mut got) = (0, 0);
     for inc in &incidences {
         let r = analyse_through(&view, inc);
         let model_dd = interp.map(|i| i.blend(inc).peak_fraction);
+        // What the model says at the incidence the file's cell stands for.
+        let cell_dd = interp.map(|i| i.blend(&view.sampled_incidence(inc)).peak_fraction);
         if model_dd.is_some_and(|f| f >= 0.0005) {
             expected += 1;
             got += usize::from(r.through.is_some());
         }
         println!(
-            "{:6.1} {:6.1}  {:>10}  {:10.5}  {:5}  {:11.4}  {:>10}   {}",
+            "{:6.1} {:6.1}  {:>10}  {:10.5}  {:5}  {:11.4}  {:>10}  {:>11}   {}",
             inc.theta_deg(),
             inc.phi_deg(),
             r.through.map_or("-".into(), |t| format!("{t:.5}")),
@@ -102,9 +106,10 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
             r.peak_cells,
             r.surround_per_sr,
             model_dd.map_or("-".into(), |f| format!("{f:.5}")),
+            cell_dd.map_or("-".into(), |f| format!("{f:.5}")),
             r.missed.map_or(String::new(), |m| format!("{m:?}")),
         );
-        rows.push(serde_json::json!({"analysis": r, "model_direct_direct": model_dd}));
+        rows.push(serde_json::json!({"analysis": r, "model_direct_direct": model_dd, "model_direct_direct_at_cell": cell_dd}));
     }
     if interp.is_some() {
         println!(

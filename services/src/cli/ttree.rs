@@ -41,6 +41,9 @@ pub struct TtreeArgs {
     /// ...plus this much BSDF (1/sr).
     #[arg(long, default_value_t = TreeSettings::default().absolute_tolerance_per_sr)]
     absolute_tolerance: f64,
+    /// ...and where merging would move an incidence's total by more than this fraction.
+    #[arg(long)]
+    total_tolerance: Option<f64>,
     /// Then merge like Radiance's `rttree_reduce -t PCT` (e.g. 90).
     #[arg(long)]
     cull_pct: Option<f64>,
@@ -94,6 +97,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
         log2_res: args.k,
         relative_tolerance: args.tolerance,
         absolute_tolerance_per_sr: args.absolute_tolerance,
+        total_tolerance: args.total_tolerance,
         cull_pct: args.cull_pct,
         peak: match args.peak {
             PeakChoice::Exact => PeakPlacement::Exact,
