@@ -9,5 +9,6 @@ pub mod measure;
 pub mod numbers;
 pub mod pabopto;
 pub mod qa;
+pub mod scene;
 pub mod ttree;
 pub mod xml;

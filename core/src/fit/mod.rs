@@ -411,8 +411,12 @@ impl Interpolant {
 
     /// The BSDF (1/sr) for a pair of directions, peak included (as measured, beam and all).
     pub fn evaluate(&self, incident: &Direction, exit: &Direction) -> f64 {
-        let b = self.blend(incident);
-        let residual = self.residual_raw(&b, exit) * b.residual_scale;
+        self.evaluate_blended(&self.blend(incident), exit)
+    }
+
+    /// `evaluate` with the incident direction's blend made once, for many exit directions.
+    pub fn evaluate_blended(&self, b: &Blend, exit: &Direction) -> f64 {
+        let residual = self.residual_raw(b, exit) * b.residual_scale;
         let peak = if b.peak_fraction > 0.0 && b.peak_measured_sigma_rad > 0.0 {
             let p = peak::Peak {
                 fraction: b.peak_fraction,
