@@ -12,6 +12,7 @@ pub mod config;
 pub mod events;
 pub mod instruments;
 pub mod plan;
+pub mod plot;
 pub mod scheduler;
 pub mod serve;
 pub mod store;

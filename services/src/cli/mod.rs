@@ -5,7 +5,9 @@ mod check;
 mod convert;
 mod fit;
 mod klems;
+mod plot;
 mod scan;
+mod scene;
 mod serve;
 mod token;
 
@@ -37,6 +39,8 @@ enum Command {
     Fit(fit::FitArgs),
     Klems(klems::KlemsArgs),
     Bench(bench::BenchArgs),
+    Plot(plot::PlotArgs),
+    Scene(scene::SceneArgs),
     /// Runs the scan service (HTTP API, scheduler, instrument actors).
     Serve(serve::ServeArgs),
     /// Bearer tokens.
@@ -52,6 +56,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Fit(a) => fit::run(a),
         Command::Klems(a) => klems::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Plot(a) => plot::run(a),
+        Command::Scene(a) => scene::run(a),
         Command::Serve(a) => serve::run(a),
         Command::Token(a) => token::run(a),
         Command::Scan(a) => scan::run(a),
