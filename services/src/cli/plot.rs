@@ -301,6 +301,9 @@ fn hemisphere(a: HemisphereArgs) -> anyhow::Result<ExitCode> {
             )
         })?;
         let label = format!("{} ({})", file_label(path), doc.kind_label());
+        if !doc.material.name.is_empty() {
+            sample = sample.or(Some(doc.material.name.clone()));
+        }
         panels.push(panel(label, exit_side, a.dsf, |e| {
             document_value(&block.data, &incident, e)
         }));
@@ -315,15 +318,16 @@ fn hemisphere(a: HemisphereArgs) -> anyhow::Result<ExitCode> {
             a.phi
         ),
         subtitle: format!(
-            "{}; log colour scale, {} decades",
+            "{}; log colour scale over {} decade{}",
             sample.as_deref().unwrap_or("unnamed sample"),
-            a.decades
+            a.decades,
+            if a.decades == 1.0 { "" } else { "s" }
         ),
         quantity: quantity.into(),
         panels,
         decades: a.decades,
         footer: format!(
-            "exit hemisphere on the {} side seen from the room (x right, y up); rings: exit theta 30, 60 deg; grey: no reading",
+            "exit hemisphere on the {} side, seen from the room: x right, y up, azimuths in deg at the rim\nwhite rings: exit theta 30 and 60 deg; grey: no reading nearby",
             side_name(exit_side)
         ),
     };

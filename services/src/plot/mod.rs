@@ -49,6 +49,7 @@ pub struct HemisphereFigure {
     pub panels: Vec<HemispherePanel>,
     /// The colour scale spans this many decades below the largest value.
     pub decades: f64,
+    /// Notes under the panels, one or two lines.
     pub footer: String,
 }
 
@@ -97,11 +98,12 @@ impl LogScale {
     }
 }
 
-fn format_decade(k: i64) -> String {
+/// `m` x 10^k as a colour-bar label: 1, 10, 2e-3, ...
+fn format_tick_label(m: f64, k: i64) -> String {
     match k {
-        0 => "1".into(),
-        1 => "10".into(),
-        _ => format!("1e{k}"),
+        0 => format!("{m:.0}"),
+        1 => format!("{:.0}", 10.0 * m),
+        _ => format!("{m:.0}e{k}"),
     }
 }
 
@@ -110,7 +112,16 @@ pub fn render_hemispheres(fig: &HemisphereFigure) -> (Canvas, Vec<PanelPlace>, L
     let r = DISK_RADIUS_PX as i64;
     let panel_w = 2 * r + 2 * PANEL_PAD;
     let n = fig.panels.len().max(1) as i64;
-    let width = n * panel_w + RIGHT;
+    let width = (n * panel_w + RIGHT)
+        .max(24 + Canvas::text_width(&fig.title, 2))
+        .max(24 + Canvas::text_width(&fig.subtitle, 1))
+        .max(
+            fig.footer
+                .lines()
+                .map(|l| 24 + Canvas::text_width(l, 1))
+                .max()
+                .unwrap_or(0),
+        );
     let height = TOP + 24 + 2 * r + 2 * PANEL_PAD + BOTTOM;
     let mut c = Canvas::new(width as u32, height as u32, WHITE);
     let scale = LogScale::of(&fig.panels, fig.decades);
@@ -120,7 +131,12 @@ pub fn render_hemispheres(fig: &HemisphereFigure) -> (Canvas, Vec<PanelPlace>, L
     for (k, p) in fig.panels.iter().enumerate() {
         let x0 = k as i64 * panel_w + PANEL_PAD;
         let y0 = TOP + 24 + PANEL_PAD;
-        c.text(x0 + r, TOP, &p.title, 2, Align::Centre, BLACK);
+        let title_scale = if Canvas::text_width(&p.title, 2) > panel_w - 8 {
+            1
+        } else {
+            2
+        };
+        c.text(x0 + r, TOP, &p.title, title_scale, Align::Centre, BLACK);
         let side = 2 * r as usize;
         for j in 0..side {
             for i in 0..side {
@@ -189,9 +205,23 @@ pub fn render_hemispheres(fig: &HemisphereFigure) -> (Canvas, Vec<PanelPlace>, L
     );
     c.text(bx, by - 18, &fig.quantity, 1, Align::Left, BLACK);
     let (lo, hi) = (scale.lo, scale.hi);
-    let mut k = lo.ceil() as i64;
-    while (k as f64) <= hi + 1e-9 {
-        let y = by as f64 + (hi - k as f64) / (hi - lo) * bh as f64;
+    // Decades; on a short scale also 2 and 5 times each.
+    let mantissas: &[f64] = if hi - lo < 2.0 {
+        &[1.0, 2.0, 5.0]
+    } else {
+        &[1.0]
+    };
+    let mut ticks = Vec::new();
+    for k in (lo.floor() as i64)..=(hi.ceil() as i64) {
+        for &m in mantissas {
+            let at = k as f64 + m.log10();
+            if at >= lo - 1e-9 && at <= hi + 1e-9 {
+                ticks.push((at, format_tick_label(m, k)));
+            }
+        }
+    }
+    for (at, label) in ticks {
+        let y = by as f64 + (hi - at) / (hi - lo) * bh as f64;
         c.line(
             ((bx + BAR_W) as f64, y),
             ((bx + BAR_W + 5) as f64, y),
@@ -199,17 +229,11 @@ pub fn render_hemispheres(fig: &HemisphereFigure) -> (Canvas, Vec<PanelPlace>, L
             0,
             1,
         );
-        c.text(
-            bx + BAR_W + 8,
-            y as i64 - 4,
-            &format_decade(k),
-            1,
-            Align::Left,
-            BLACK,
-        );
-        k += 1;
+        c.text(bx + BAR_W + 8, y as i64 - 4, &label, 1, Align::Left, BLACK);
     }
-    c.text(12, height - 22, &fig.footer, 1, Align::Left, GREY);
+    for (k, line) in fig.footer.lines().enumerate() {
+        c.text(12, height - 30 + 12 * k as i64, line, 1, Align::Left, GREY);
+    }
     (c, places, scale)
 }
 
