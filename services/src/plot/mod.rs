@@ -311,7 +311,16 @@ fn square(c: &mut Canvas, x: i64, y: i64, colour: Rgb) {
 /// Draws a line figure (y from 0 to a round number above the largest value).
 pub fn render_lines(fig: &LineFigure) -> Canvas {
     let (l, t, w, h) = PLOT_AREA;
-    let mut c = Canvas::new((l + w + 230) as u32, (t + h + 70) as u32, WHITE);
+    let legend_w = fig
+        .series
+        .iter()
+        .map(|s| 42 + Canvas::text_width(&s.label, 1))
+        .max()
+        .unwrap_or(0);
+    let width = (l + w + 16 + legend_w + 12)
+        .max(24 + Canvas::text_width(&fig.title, 2))
+        .max(24 + Canvas::text_width(&fig.subtitle, 1));
+    let mut c = Canvas::new(width as u32, (t + h + 70) as u32, WHITE);
     c.text(12, 10, &fig.title, 2, Align::Left, BLACK);
     c.text(12, 34, &fig.subtitle, 1, Align::Left, GREY);
     let y_max_data = fig
