@@ -228,6 +228,17 @@ fn the_through_peak_is_brightest_at_the_through_direction_in_every_panel() {
     ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("lit from the room side"));
+    let out = gonio(&[
+        "plot",
+        "totals",
+        "--file",
+        xml.to_str().unwrap(),
+        "--phi",
+        "NaN",
+        "-o",
+        totals.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(3), "an error, not a panic");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

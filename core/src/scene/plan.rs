@@ -68,6 +68,8 @@ pub enum ProposeError {
     },
     #[error("max_theta_deg = {0}: expected 1..=89")]
     BadMaxTheta(f64),
+    #[error("max_error = {0}: expected a positive number")]
+    BadMaxError(f64),
 }
 
 /// The proposed plan and what it achieves.
@@ -297,6 +299,9 @@ pub fn propose_plan(
     check_step("phi_step_deg", settings.phi_step_deg)?;
     if !(settings.max_theta_deg.is_finite() && (1.0..=89.0).contains(&settings.max_theta_deg)) {
         return Err(ProposeError::BadMaxTheta(settings.max_theta_deg));
+    }
+    if !(settings.max_error.is_finite() && settings.max_error > 0.0) {
+        return Err(ProposeError::BadMaxError(settings.max_error));
     }
     let set: &DirectionSet = scene.set(side);
     if set.dirs.is_empty() {

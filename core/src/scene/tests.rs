@@ -372,6 +372,14 @@ fn an_isotropic_sample_needs_rings_only() {
         propose_plan(&s, Side::Back, &PlanSettings::default(), &[]),
         Err(ProposeError::NoSpacing)
     );
+    let nan = PlanSettings {
+        max_error: f64::NAN,
+        ..settings.clone()
+    };
+    assert!(matches!(
+        propose_plan(&s, Side::Back, &nan, &[]),
+        Err(ProposeError::BadMaxError(_))
+    ));
 }
 
 #[test]

@@ -375,6 +375,9 @@ fn theta_from_normal_deg(theta_deg: f64) -> f64 {
 }
 
 fn totals(a: TotalsArgs) -> anyhow::Result<ExitCode> {
+    if !a.phi.is_finite() {
+        bail!("--phi {}: expected a finite azimuth in degrees", a.phi);
+    }
     let doc = load_document(&a.file)?;
     let c = match &a.component {
         Some(n) => component(n)?,
