@@ -10,5 +10,6 @@ pub mod numbers;
 pub mod pabopto;
 pub mod peak;
 pub mod qa;
+pub mod scene;
 pub mod ttree;
 pub mod xml;

@@ -7,7 +7,9 @@ mod convert;
 mod fit;
 mod klems;
 mod peaks;
+mod plot;
 mod scan;
+mod scene;
 mod serve;
 mod token;
 mod ttree;
@@ -43,6 +45,8 @@ enum Command {
     /// Through extraction as Radiance's aBSDF does it, per incidence.
     Peaks(peaks::PeaksArgs),
     Bench(bench::BenchArgs),
+    Plot(plot::PlotArgs),
+    Scene(scene::SceneArgs),
     /// Runs the scan service (HTTP API, scheduler, instrument actors).
     Serve(serve::ServeArgs),
     /// Bearer tokens.
@@ -60,6 +64,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Ttree(a) => ttree::run(a),
         Command::Peaks(a) => peaks::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Plot(a) => plot::run(a),
+        Command::Scene(a) => scene::run(a),
         Command::Serve(a) => serve::run(a),
         Command::Token(a) => token::run(a),
         Command::Scan(a) => scan::run(a),
