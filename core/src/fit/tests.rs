@@ -627,11 +627,18 @@ mod trees {
     use crate::ttree::generate::{compare_with_interpolant, judging_incidences};
     use crate::ttree::{Rank, TensorTree, TreeSettings, generate_tree};
 
-    fn tree(model: &Model, k: u8) -> TensorTree {
-        let settings = TreeSettings {
+    /// Totals held to 0.5 % per merged node (the default merges on the spread alone).
+    fn accurate(k: u8) -> TreeSettings {
+        TreeSettings {
             log2_res: k,
+            relative_tolerance: 0.05,
+            total_tolerance: Some(0.005),
             ..TreeSettings::default()
-        };
+        }
+    }
+
+    fn tree(model: &Model, k: u8) -> TensorTree {
+        let settings = accurate(k);
         generate_tree(&model.interpolants[0], &settings).0
     }
 
@@ -648,25 +655,19 @@ mod trees {
         .unwrap();
         let interp = &model.interpolants[0];
         for k in [5, 6, 7] {
-            let (t, stats) = generate_tree(
-                interp,
-                &TreeSettings {
-                    log2_res: k,
-                    ..TreeSettings::default()
-                },
-            );
+            let (t, stats) = generate_tree(interp, &accurate(k));
             assert_eq!(t.rank(), Rank::Three);
             assert!(sane(&t));
             // Never dense: the leaves are a part of the 2^(3k - 1) cells that shrinks with k.
             let share = stats.values as f64 / stats.dense_values as f64;
-            assert!(share < [0.5, 0.25, 0.1][k as usize - 5], "k = {k}: {stats:?}");
+            assert!(
+                share < [0.5, 0.35, 0.25][k as usize - 5],
+                "k = {k}: {stats:?}"
+            );
             let view = ComponentView::Tree(&t);
             for theta in [0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 80.0, 85.0] {
                 let inc = Direction::from_angles_deg(theta, 0.0).unwrap();
                 let r = analyse_through(&view, &inc);
-                let got = r
-                    .through
-                    .unwrap_or_else(|| panic!("k = {k}, theta {theta}: {r:?}"));
                 // The file holds the through value of its cell's incidence: the truth within the
                 // measured incidences (to 75 degrees), the model's trend beyond.
                 let cell = view.sampled_incidence(&inc);
@@ -675,6 +676,14 @@ mod trees {
                 } else {
                     interp.blend(&cell).peak_fraction
                 };
+                if want < 0.0005 {
+                    // Below what aBSDF keeps.
+                    assert!(r.through.is_none_or(|t| t < 0.001), "k = {k}, theta {theta}: {r:?}");
+                    continue;
+                }
+                let got = r
+                    .through
+                    .unwrap_or_else(|| panic!("k = {k}, theta {theta}: {r:?}"));
                 assert!(
                     (got / want - 1.0).abs() < 0.05,
                     "k = {k}, theta {theta}: {got} against {want}: {r:?}"
@@ -771,15 +780,26 @@ mod trees {
         // The background, 10^-6 of the peak's amplitude, is kept beside it.
         let background = 0.85 / (2.0 * PI * (0.5f64 / 2.3548).to_radians().powi(2)) * 1e-6;
         let min = view.lambertian() / PI;
-        assert!((min / background - 1.0).abs() < 0.1, "{min} against {background}");
+        assert!(
+            (min / background - 1.0).abs() < 0.1,
+            "{min} against {background}"
+        );
     }
 
     #[test]
     fn an_anisotropic_star_gives_a_rank_4_tree_with_the_model_totals() {
-        let scans: Vec<IncidentScan> = [(0.0, 0.0), (30.0, 0.0), (30.0, 45.0), (30.0, 90.0), (60.0, 0.0), (60.0, 45.0), (60.0, 90.0)]
-            .iter()
-            .map(|&(t, p)| scan(Component::InteriorReflection, t, p, &star, None))
-            .collect();
+        let scans: Vec<IncidentScan> = [
+            (0.0, 0.0),
+            (30.0, 0.0),
+            (30.0, 45.0),
+            (30.0, 90.0),
+            (60.0, 0.0),
+            (60.0, 45.0),
+            (60.0, 90.0),
+        ]
+        .iter()
+        .map(|&(t, p)| scan(Component::InteriorReflection, t, p, &star, None))
+        .collect();
         let settings = FitSettings {
             symmetry: Some(crate::fit::symmetry::Symmetry::Quadrilateral),
             ..FitSettings::default()

@@ -33,6 +33,8 @@ const LAMBERTIAN_LOW_PER_SR: f64 = 0.01 / std::f64::consts::PI;
 const LAMBERTIAN_HIGH_PER_SR: f64 = 1.5 / std::f64::consts::PI;
 
 const FWHM_PER_SIGMA: f64 = 2.354_820_045;
+/// Peaks up to this FWHM count as a through component (a fabric's openness seen by a beam).
+const DELTA_FWHM_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 
 /// Finest resolution accepted (2^9 cells per side: 2^36 cells for rank 4 if it were dense).
 pub const MAX_LOG2_RES: u8 = 9;
@@ -43,8 +45,8 @@ pub const MIN_LOG2_RES: u8 = 1;
 pub enum PeakPlacement {
     /// The Gaussian integrated over each exit cell, whatever extraction would make of it.
     Exact,
-    /// A peak no wider than two finest cells goes into the cell of its direction (two on a cell
-    /// edge); a wider one is integrated, then the flux of cells `aBSDF` would not count as peak
+    /// A peak no wider than 3 degrees (or two finest cells) goes into the cell of its direction
+    /// (two on a cell edge); a wider one is integrated, then the flux of cells `aBSDF` would not count as peak
     /// is moved into those it counts, when they already hold most of it; a broad lobe stays
     /// exact.
     Extractable,
@@ -148,7 +150,7 @@ struct Builder<'a> {
     /// Per depth, per incident box: does the scene reach it (None: everything counts).
     reached: Option<(Vec<Vec<bool>>, u8)>,
     evaluations: AtomicU64,
-    /// Level of the peak's cells: k, or k + 1 when they must be extractable. Cells one level
+    /// Level of the peak's cells: k, or finer (k + 1, rank 3 k + 2) when they must be extractable. Cells one level
     /// finer than all others are the only ones of the smallest size, so `aBSDF` classes every
     /// other cell as surround and finds the peak whatever its contrast.
     peak_depth: u8,
@@ -239,11 +241,12 @@ impl<'a> Builder<'a> {
         };
         let mut fractions: Vec<(u32, f64)> = Vec::new();
         let mut sigma = blend.peak_sigma_rad;
-        // A peak no wider than two cells is drawn as a delta when it must be extractable:
-        // spread over a few cells, some of them fall outside the cells a view ray looks up.
+        // A through peak (no wider than 3 degrees, or two cells) is drawn as a delta when it
+        // must be extractable: spread over a few cells, some of them fall outside the cells a
+        // view ray looks up, and aBSDF renders it as a delta anyway.
         let cell_rad = (std::f64::consts::PI).sqrt() / n as f64;
         if self.settings.peak == PeakPlacement::Extractable
-            && sigma * FWHM_PER_SIGMA <= 2.0 * cell_rad
+            && sigma * FWHM_PER_SIGMA <= (2.0 * cell_rad).max(DELTA_FWHM_RAD)
         {
             sigma = 0.0;
         }
@@ -448,7 +451,11 @@ impl<'a> Builder<'a> {
             .iter()
             .map(|&(cia, cib, cea, ceb)| {
                 !self.is_dead(child_depth, cia)
-                    && self.has_peak(child_depth, self.inc_index(child_depth, cia, cib), [cea, ceb])
+                    && self.has_peak(
+                        child_depth,
+                        self.inc_index(child_depth, cia, cib),
+                        [cea, ceb],
+                    )
             })
             .collect();
         let terminal =
@@ -539,9 +546,10 @@ fn normalise(a: [f64; 3]) -> [f64; 3] {
     [a[0] / n, a[1] / n, a[2] / n]
 }
 
-/// `aBSDF` looks within 2.4 search radii (one radius is about one finest cell) of the through
-/// direction, so a peak cell farther than 2 cells from the brightest is not seen.
-const EXTRACTION_REACH_CELLS: usize = 2;
+/// `aBSDF` looks up 29 directions within 2.4 search radii (one radius is about one finest
+/// cell) of the through direction; wherever the direction falls in its cell, they hit all 8
+/// neighbours of that cell, but not always the cells beyond.
+const EXTRACTION_REACH_CELLS: usize = 1;
 /// Below this share of the flux in the cells extraction keeps, the peak is a broad lobe.
 const EXTRACTABLE_SHARE: f64 = 0.5;
 
@@ -621,14 +629,13 @@ pub fn generate_tree_of_rank(
         peaks: Vec::new(),
         reached: None,
         evaluations: AtomicU64::new(0),
-        // Only transmission has a through component for aBSDF; k = 9 is the limit.
-        peak_depth: if settings.peak == PeakPlacement::Extractable
-            && interp.component.is_transmission()
-            && k < MAX_LOG2_RES
-        {
-            k + 1
-        } else {
-            k
+        // Only transmission has a through component for aBSDF. Rank 3 shares the peak between
+        // the two cells on either side of its axis, so it goes two levels finer (cheap: one
+        // incident dimension); rank 4 one level, up to k = 9.
+        peak_depth: match (settings.peak, interp.component.is_transmission(), rank) {
+            (PeakPlacement::Extractable, true, Rank::Three) => k + 2,
+            (PeakPlacement::Extractable, true, Rank::Four) if k < MAX_LOG2_RES => k + 1,
+            _ => k,
         },
         lambertian_per_sr: 0.0,
         relocate_residual: settings.peak == PeakPlacement::Extractable,
@@ -672,7 +679,8 @@ pub fn generate_tree_of_rank(
     }
     b.blends = blends;
     // What Radiance will extract as Lambertian: the smallest value, when in its range.
-    b.lambertian_per_sr = if (LAMBERTIAN_LOW_PER_SR..LAMBERTIAN_HIGH_PER_SR).contains(&min_residual) {
+    b.lambertian_per_sr = if (LAMBERTIAN_LOW_PER_SR..LAMBERTIAN_HIGH_PER_SR).contains(&min_residual)
+    {
         min_residual
     } else {
         0.0
@@ -1040,6 +1048,47 @@ pub fn judging_incidences(interp: &Interpolant, rank: Rank) -> Vec<Direction> {
         }
     }
     out
+}
+
+/// Two trees of one component at the same incidences: totals and how far apart their exit
+/// distributions are (sum over a 16 x 16 grid of exit boxes of |a - b| flux).
+pub fn compare_trees(
+    a: &TensorTree,
+    b: &TensorTree,
+    incidences: &[Direction],
+) -> Vec<(f64, f64, f64)> {
+    let pi = std::f64::consts::PI;
+    incidences
+        .par_iter()
+        .map(|inc| {
+            let m = COMPARE_BOXES;
+            let w = 1.0 / m as f64;
+            let (mut ta, mut tb, mut l1) = (0.0, 0.0, 0.0);
+            for bi in 0..m * m {
+                let flux = |t: &TensorTree| {
+                    let pos = super::tree_position(t.rank(), inc, &inc.through());
+                    let n = t.rank().incident_dims();
+                    let d = t.rank().dims();
+                    let mut lo = [0.0; 4];
+                    let mut hi = [0.0; 4];
+                    for i in 0..n {
+                        lo[i] = pos[i];
+                        hi[i] = (pos[i] + 1e-9).min(1.0);
+                    }
+                    lo[n] = (bi / m) as f64 * w;
+                    hi[n] = lo[n] + w;
+                    lo[n + 1] = (bi % m) as f64 * w;
+                    hi[n + 1] = lo[n + 1] + w;
+                    t.box_mean(&lo[..d], &hi[..d]) * pi * w * w
+                };
+                let (fa, fb) = (flux(a), flux(b));
+                ta += fa;
+                tb += fb;
+                l1 += (fa - fb).abs();
+            }
+            (ta, tb, l1)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -50,15 +50,24 @@ pub struct BenchArgs {
     /// With --radiance, run bsdf2ttree -g k at these k (it takes minutes per set at k = 6).
     #[arg(long, value_delimiter = ',', default_value = "6")]
     radiance_ttree: Vec<u8>,
+    /// Measure and build tb and rb (light from outside) instead of tf and rf.
+    #[arg(long)]
+    exterior: bool,
+    /// Build the trees with this scene profile (`gonio ttree --scene`).
+    #[arg(long)]
+    scene: Option<PathBuf>,
     /// With --radiance and --ttree, leave out Radiance's bsdf2klems (minutes per set).
     #[arg(long)]
     trees_only: bool,
 }
 
 const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::InteriorReflection];
+/// With --exterior: light from outside, as the sun of a scene profile.
+const EXTERIOR_COMPONENTS: [Component; 2] =
+    [Component::ExteriorToInterior, Component::ExteriorReflection];
 
-fn set_of(name: &str) -> anyhow::Result<(RollerShadeFabric, ScanPlan)> {
-    let comps = COMPONENTS.to_vec();
+fn set_of(name: &str, components: [Component; 2]) -> anyhow::Result<(RollerShadeFabric, ScanPlan)> {
+    let comps = components.to_vec();
     Ok(match name {
         "iso6" => (
             RollerShadeFabric::with_star(StarSymmetry::Isotropic),
@@ -156,18 +165,23 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     let basis = KlemsBasis::full();
     let mut rows: Vec<Row> = Vec::new();
     let mut tree_rows: Vec<bench_trees::TreeRow> = Vec::new();
+    let components = if args.exterior {
+        EXTERIOR_COMPONENTS
+    } else {
+        COMPONENTS
+    };
     let radiance = if args.radiance {
         Some(radiance_dirs()?)
     } else {
         None
     };
     for name in &args.sets {
-        let (sample, plan) = set_of(name)?;
+        let (sample, plan) = set_of(name, components)?;
         let dir = args.dir.join(name);
         let _ = std::fs::remove_dir_all(&dir);
         let set = scan_sample(&sample, &plan);
         let mut files: Vec<(Component, Vec<PathBuf>)> = Vec::new();
-        for c in COMPONENTS {
+        for c in components {
             let sub = gonio_core::measure::MeasurementSet {
                 sample_name: set.sample_name.clone(),
                 scans: set
@@ -182,7 +196,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 write_pabopto_set(&sub, &dir.join(c.radiance_name()), ValueFormat::Bsdf)?,
             ));
         }
-        let truths: Vec<(Component, KlemsMatrix)> = COMPONENTS
+        let truths: Vec<(Component, KlemsMatrix)> = components
             .iter()
             .map(|&c| (c, true_klems(&sample, c, &basis)))
             .collect();
@@ -243,19 +257,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         let through_incidences: Vec<Direction> = set
             .scans
             .iter()
-            .filter(|s| s.component == Component::InteriorToExterior)
+            .filter(|s| s.component == components[0])
             .filter_map(|s| s.incident().ok())
             .collect();
         for &k in &args.ttree {
             let out = dir.join(format!("gonio-k{k}.xml"));
-            let timing = bench_trees::run_gonio(&gonio, &model, k, &out)?;
+            let timing = bench_trees::run_gonio(&gonio, &model, k, args.scene.as_deref(), &out)?;
             tree_rows.push(bench_trees::score(
-                name,
-                "gonio",
-                k,
+                (name, "gonio", k),
                 &out,
                 timing,
                 &sample,
+                components,
                 &through_incidences,
             )?);
         }
@@ -295,13 +308,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                     let out = dir.join(format!("radiance-k{k}.xml"));
                     let (t, m) = bench_trees::run_radiance(bin, &path, &raypath, &sirs, k, &out)?;
                     tree_rows.push(bench_trees::score(
-                        name,
-                        "Radiance",
-                        k,
+                        (name, "Radiance", k),
                         &out,
                         // pabopto2bsdf is part of Radiance's path to a tree as to a Klems table.
                         (t_p + t, Some(m_p.max(m.unwrap_or(0.0)))),
                         &sample,
+                        components,
                         &through_incidences,
                     )?);
                 }
@@ -397,7 +409,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
 
 /// gonio's error against run time over its accuracy settings, in process.
 fn sweep(name: &str) -> anyhow::Result<String> {
-    let (sample, plan) = set_of(name)?;
+    let (sample, plan) = set_of(name, COMPONENTS)?;
     let set = scan_sample(&sample, &plan);
     let basis = KlemsBasis::full();
     let c = Component::InteriorToExterior;

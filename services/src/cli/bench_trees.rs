@@ -67,19 +67,18 @@ fn tree_total(t: &TensorTree, inc: &Direction) -> f64 {
 
 /// Scores a tree file against the truth.
 pub fn score(
-    set: &str,
-    tool: &'static str,
-    log2_res: u8,
+    (set, tool, log2_res): (&str, &'static str, u8),
     xml: &Path,
     timing: (f64, Option<f64>),
     sample: &dyn AnalyticBsdf,
+    components: [Component; 2],
     through_incidences: &[Direction],
 ) -> anyhow::Result<TreeRow> {
     let text = std::fs::read_to_string(xml).with_context(|| format!("{}", xml.display()))?;
     let doc = read_bsdf_xml(&text).with_context(|| format!("{}", xml.display()))?;
     let mut totals = Vec::new();
     let mut values = 0;
-    for c in [Component::InteriorToExterior, Component::InteriorReflection] {
+    for c in components {
         let Some(ScatteringData::Tree(t)) = doc.block("Visible", c).map(|b| &b.data) else {
             bail!("{}: no Visible {c} tree", xml.display());
         };
@@ -95,8 +94,8 @@ pub fn score(
         }
         totals.push((c, inr, beyond));
     }
-    let tf = Component::InteriorToExterior;
-    let view = ComponentView::of(&doc, tf).context("no tf")?;
+    let tf = components[0];
+    let view = ComponentView::of(&doc, tf).with_context(|| format!("no {tf}"))?;
     let (mut expected, mut extracted, mut worst, mut worst_at_cell) = (0, 0, 0.0f64, 0.0f64);
     for inc in through_incidences {
         let want = sample.specular_fraction(tf, inc);
@@ -130,6 +129,7 @@ pub fn run_gonio(
     gonio: &Path,
     model: &Path,
     k: u8,
+    scene: Option<&Path>,
     out: &Path,
 ) -> anyhow::Result<(f64, Option<f64>)> {
     let mut cmd = Command::new(gonio);
@@ -139,6 +139,9 @@ pub fn run_gonio(
         .arg(k.to_string())
         .arg("-o")
         .arg(out);
+    if let Some(s) = scene {
+        cmd.arg("--scene").arg(s).arg("--no-full-comparison");
+    }
     timed(cmd, None)
 }
 
@@ -166,15 +169,16 @@ pub fn table(rows: &[TreeRow]) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "| set | tool | k | seconds | peak MiB | file MB | values | max dT tf in range / beyond | max dT rf in range / beyond | through extracted | through max rel. error at the incidence / at its cell |"
+        "| set | tool | k | seconds | peak MiB | file MB | values | max dT transmission, in range / beyond | max dT reflection, in range / beyond | through extracted | through max rel. error at the incidence / at its cell |"
     );
     let _ = writeln!(md, "|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|");
     for r in rows {
-        let t = |c: Component| {
+        let t = |i: usize| {
             r.totals
-                .iter()
-                .find(|x| x.0 == c)
-                .map_or("-".into(), |x| format!("{:.4} / {:.4}", x.1, x.2))
+                .get(i)
+                .map_or("-".into(), |x: &(Component, f64, f64)| {
+                    format!("{} {:.4} / {:.4}", x.0.radiance_name(), x.1, x.2)
+                })
         };
         let _ = writeln!(
             md,
@@ -186,12 +190,16 @@ pub fn table(rows: &[TreeRow]) -> String {
             r.rss_mib.map_or("-".into(), |m| format!("{m:.1}")),
             r.bytes as f64 / 1e6,
             r.values,
-            t(Component::InteriorToExterior),
-            t(Component::InteriorReflection),
+            t(0),
+            t(1),
             r.through.1,
             r.through.0,
             if r.through.1 > 0 {
-                format!("{:.1} % / {:.1} %", 100.0 * r.through.2, 100.0 * r.through.3)
+                format!(
+                    "{:.1} % / {:.1} %",
+                    100.0 * r.through.2,
+                    100.0 * r.through.3
+                )
             } else {
                 "-".into()
             }

@@ -7,10 +7,13 @@ use clap::{Args, ValueEnum};
 use gonio_core::component::Component;
 use gonio_core::fit::read_model;
 use gonio_core::qa::{QaSettings, check_document};
+use gonio_core::scene::Scene;
 use gonio_core::ttree::generate::{
     IncidenceError, MAX_LOG2_RES, MIN_LOG2_RES, compare_with_interpolant, judging_incidences,
 };
-use gonio_core::ttree::{PeakPlacement, TreeSettings, tree_document};
+use gonio_core::ttree::generate::{IncidentRegion, compare_trees};
+use gonio_core::ttree::{PeakPlacement, TensorTree, TreeSettings, tree_document};
+use gonio_core::xml::BsdfDocument;
 use gonio_core::xml::{ScatteringData, write_bsdf_xml};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -58,6 +61,16 @@ pub struct TtreeArgs {
     device_type: Option<String>,
     #[arg(long)]
     thickness_mm: Option<f64>,
+    /// A scene profile (TOML): only its components are built, and only the incident cells its
+    /// directions reach (with its margin) at full resolution.
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// Resolution of the incident cells the scene does not reach.
+    #[arg(long, default_value_t = 3)]
+    coarse_k: u8,
+    /// With --scene, leave out building the full tree for comparison.
+    #[arg(long)]
+    no_full_comparison: bool,
     /// Write the build statistics, errors and QA report as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -93,6 +106,35 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             args.model.display()
         );
     }
+    let scene = match &args.scene {
+        Some(p) => Some(Scene::load(p).with_context(|| format!("{}", p.display()))?),
+        None => None,
+    };
+    if let Some(sc) = &scene {
+        // The scene's components, as far as the model has them (and the user asked).
+        let wanted: Vec<Component> = sc
+            .components
+            .iter()
+            .copied()
+            .filter(|c| components.is_empty() || components.contains(c))
+            .collect();
+        components = wanted;
+        if !model
+            .interpolants
+            .iter()
+            .any(|i| components.contains(&i.component))
+        {
+            bail!(
+                "{}: the model holds none of the scene's components ({})",
+                args.model.display(),
+                sc.components
+                    .iter()
+                    .map(|c| c.radiance_name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
     let settings = TreeSettings {
         log2_res: args.k,
         relative_tolerance: args.tolerance,
@@ -103,6 +145,21 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             PeakChoice::Exact => PeakPlacement::Exact,
             PeakChoice::Extractable => PeakPlacement::Extractable,
         },
+        regions: scene
+            .iter()
+            .flat_map(|sc| {
+                components.iter().map(move |&c| {
+                    (
+                        c,
+                        IncidentRegion {
+                            directions: sc.incident_directions(c),
+                            margin_rad: sc.margin_deg.to_radians(),
+                            coarse_log2_res: args.coarse_k,
+                        },
+                    )
+                })
+            })
+            .collect(),
         ..TreeSettings::default()
     };
     let material = model_material(
@@ -111,8 +168,57 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
         args.device_type.clone(),
         args.thickness_mm,
     );
-    let (doc, stats) = tree_document(&model, &components, &settings, material);
+    let (doc, stats) = tree_document(&model, &components, &settings, material.clone());
     let built_s = t0.elapsed().as_secs_f64();
+    let mut scene_report = None;
+    if let (Some(sc), false) = (&scene, args.no_full_comparison) {
+        let t_full = Instant::now();
+        let full_settings = TreeSettings {
+            regions: Vec::new(),
+            ..settings.clone()
+        };
+        let all: Vec<Component> = model.interpolants.iter().map(|i| i.component).collect();
+        let (full, full_stats) = tree_document(&model, &all, &full_settings, material);
+        let full_s = t_full.elapsed().as_secs_f64();
+        let full_values: usize = full_stats.iter().map(|s| s.values).sum();
+        let values: usize = stats.iter().map(|s| s.values).sum();
+        let mut per_component = Vec::new();
+        for s in &stats {
+            let (Some(a), Some(b)) = (tree_of(&doc, s.component), tree_of(&full, s.component))
+            else {
+                continue;
+            };
+            let dirs = sc.incident_directions(s.component);
+            // At most 400 of the scene's directions, evenly through the list.
+            let step = dirs.len().div_ceil(400).max(1);
+            let sample: Vec<_> = dirs.iter().step_by(step).copied().collect();
+            let d = compare_trees(a, b, &sample);
+            let max_total = d.iter().map(|x| (x.0 - x.1).abs()).fold(0.0, f64::max);
+            let max_l1 = d.iter().map(|x| x.2).fold(0.0, f64::max);
+            println!(
+                "  scene {:?}: {} at {} scene directions against the full tree: largest total difference {:.5}, largest L1 flux difference {:.5}; {} of the finest incident cells reached",
+                sc.name,
+                s.component,
+                sample.len(),
+                max_total,
+                max_l1,
+                s.incident_cells_reached.unwrap_or(0)
+            );
+            per_component.push(serde_json::json!({"component": s.component, "directions": sample.len(), "max_total_difference": max_total, "max_l1_flux_difference": max_l1}));
+        }
+        println!(
+            "  scene {:?}: {} values against {} for every component in full ({:.1} % saved), built in {:.2} s against {:.2} s",
+            sc.name,
+            values,
+            full_values,
+            100.0 * (1.0 - values as f64 / full_values.max(1) as f64),
+            built_s,
+            full_s
+        );
+        scene_report = Some(
+            serde_json::json!({"scene": sc.name, "values": values, "full_values": full_values, "build_s": built_s, "full_build_s": full_s, "components": per_component}),
+        );
+    }
     let mut errors: Vec<(Component, Vec<IncidenceError>)> = Vec::new();
     for s in &stats {
         let interp = model.interpolant(s.component).expect("built from it");
@@ -189,6 +295,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             "trees": stats,
             "errors": errors.iter().map(|(c, e)| serde_json::json!({"component": c, "incidences": e})).collect::<Vec<_>>(),
             "qa": qa,
+            "scene": scene_report,
         });
         std::fs::write(p, serde_json::to_string_pretty(&json)?)
             .with_context(|| format!("{}: cannot write", p.display()))?;
@@ -198,4 +305,15 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
     } else {
         EXIT_CHECKS_FAILED
     }))
+}
+
+fn tree_of(doc: &BsdfDocument, c: Component) -> Option<&TensorTree> {
+    doc.data
+        .spectra()
+        .iter()
+        .flat_map(|w| w.blocks.iter())
+        .find_map(|b| match &b.data {
+            ScatteringData::Tree(t) if b.component == c => Some(t),
+            _ => None,
+        })
 }
