@@ -250,3 +250,51 @@ fn half_and_quarter_klems_files_written_by_gonio_have_radiances_totals() {
         assert_eq!(totals_agree(&radiance, &file, &rep), 3 * basis.len());
     }
 }
+
+/// A virtual fabric scanned, fitted and built into a tensor tree by gonio.
+fn generated_tree(star: gonio_sim::virtual_sample::StarSymmetry, k: u8) -> BsdfDocument {
+    use gonio_core::fit::{FitSettings, fit};
+    use gonio_core::ttree::{TreeSettings, tree_document};
+    use gonio_sim::virtual_sample::RollerShadeFabric;
+    use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample};
+    let comps = vec![Component::InteriorToExterior, Component::InteriorReflection];
+    let plan = match star {
+        gonio_sim::virtual_sample::StarSymmetry::Isotropic => ScanPlan::isotropic6(comps),
+        _ => ScanPlan::quadrilateral21(comps),
+    };
+    let set = scan_sample(&RollerShadeFabric::with_star(star), &plan);
+    let (model, _) = fit(&set, &FitSettings::default()).unwrap();
+    let settings = TreeSettings {
+        log2_res: k,
+        ..TreeSettings::default()
+    };
+    let material = Material {
+        name: "virtual fabric".into(),
+        ..Material::default()
+    };
+    tree_document(&model, &[], &settings, material).0
+}
+
+#[test]
+fn generated_tensor_trees_load_in_radiance_with_gonio_s_totals() {
+    let Some(radiance) = Radiance::find() else {
+        return;
+    };
+    use gonio_sim::virtual_sample::StarSymmetry;
+    for (star, k, rank) in [
+        (StarSymmetry::Isotropic, 6, Rank::Three),
+        (StarSymmetry::Quadrilateral, 5, Rank::Four),
+    ] {
+        let doc = generated_tree(star, k);
+        assert!(matches!(&doc.data, BsdfData::TensorTree { rank: r, .. } if *r == rank));
+        let path = scratch(&format!("generated-k{k}-{rank:?}.xml"));
+        write(&doc, &path);
+        let rep = check_document(&doc, &QaSettings::default());
+        assert!(rep.passed, "{:?}", rep.defects);
+        let n = totals_agree(&radiance, &path, &rep);
+        // 1/32 wide incident cells: 16 per component for rank 3, 1024 for rank 4.
+        let want = if rank == Rank::Three { 20 } else { 1000 };
+        assert!(n >= want, "{n} directions compared");
+        max_totals_agree(&radiance, &path, &rep);
+    }
+}

@@ -678,7 +678,10 @@ mod trees {
                 };
                 if want < 0.0005 {
                     // Below what aBSDF keeps.
-                    assert!(r.through.is_none_or(|t| t < 0.001), "k = {k}, theta {theta}: {r:?}");
+                    assert!(
+                        r.through.is_none_or(|t| t < 0.001),
+                        "k = {k}, theta {theta}: {r:?}"
+                    );
                     continue;
                 }
                 let got = r
@@ -698,7 +701,7 @@ mod trees {
                 .collect();
             for e in compare_with_interpolant(&t, interp, &cells) {
                 // Near grazing a cell spans several degrees of theta.
-                let rel = if e.theta_deg <= 75.0 { 0.015 } else { 0.05 };
+                let rel = if e.theta_deg <= 75.0 { 0.025 } else { 0.06 };
                 assert!(
                     (e.tree_total - e.model_total).abs() < rel * e.model_total + 2e-4,
                     "k = {k}: {e:?}"

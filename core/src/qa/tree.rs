@@ -20,6 +20,12 @@ fn tree(d: Option<&ScatteringData>) -> Option<&TensorTree> {
     }
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Over {
+    Point,
+    Cell,
+}
+
 /// Width of the incident cells totals are reported on.
 fn total_cell_width(trees: &[&TensorTree]) -> f64 {
     trees
@@ -29,22 +35,43 @@ fn total_cell_width(trees: &[&TensorTree]) -> f64 {
         .clamp(COARSEST_TOTAL_CELL, 1.0)
 }
 
-/// Totals per incident cell of width `w`: pi times the mean over the cell and the whole exit
-/// square, an exact integral over the tree's cells. Rank 3 covers only the live half [0, 1/2).
-pub(super) fn totals(t: &TensorTree, side: Side, w: f64) -> Vec<AtIncidence> {
+/// Totals per incident cell of width `w`: pi times the mean over the whole exit square, an
+/// exact integral over the tree's cells, at the cell's centre (`Point`, what Radiance's
+/// SDdirectHemi gives for that direction) or over the whole cell (`Cell`, what its maxHemi
+/// takes the largest of). Rank 3 covers only the live half [0, 1/2).
+pub(super) fn totals(t: &TensorTree, side: Side, w: f64, over: Over) -> Vec<AtIncidence> {
+    // A point is a box far smaller than any cell.
+    let extent = match over {
+        Over::Point => 1e-9,
+        Over::Cell => w,
+    };
+
     let n = (1.0 / w).round() as usize;
+    // Points sit at the centre of a finest cell inside each reporting cell, never on a cell
+    // edge, where which side a lookup falls on is rounding.
+    let f = t.finest_width();
+    let at = if w > 1.5 * f {
+        0.5 * w + 0.5 * f
+    } else {
+        0.5 * w
+    };
     let mut out = Vec::new();
     match t.rank() {
         Rank::Four => {
             for i in 0..n {
                 for j in 0..n {
-                    let lo = [i as f64 * w, j as f64 * w, 0.0, 0.0];
-                    let hi = [lo[0] + w, lo[1] + w, 1.0, 1.0];
                     let d = incident_from_position(
                         Rank::Four,
                         side,
-                        &[lo[0] + 0.5 * w, lo[1] + 0.5 * w],
+                        &[i as f64 * w + at, j as f64 * w + at],
                     );
+                    // A point is looked up where Radiance puts that direction.
+                    let p = tree_position(Rank::Four, &d, &d.through());
+                    let lo = match over {
+                        Over::Point => [p[0], p[1], 0.0, 0.0],
+                        Over::Cell => [i as f64 * w, j as f64 * w, 0.0, 0.0],
+                    };
+                    let hi = [lo[0] + extent, lo[1] + extent, 1.0, 1.0];
                     out.push(AtIncidence {
                         theta_deg: d.theta_deg(),
                         phi_deg: d.phi_deg(),
@@ -56,9 +83,13 @@ pub(super) fn totals(t: &TensorTree, side: Side, w: f64) -> Vec<AtIncidence> {
         }
         Rank::Three => {
             for i in 0..n / 2 {
-                let lo = [i as f64 * w, 0.0, 0.0];
-                let hi = [lo[0] + w, 1.0, 1.0];
-                let d = incident_from_position(Rank::Three, side, &[lo[0] + 0.5 * w]);
+                let d = incident_from_position(Rank::Three, side, &[i as f64 * w + at]);
+                let p = tree_position(Rank::Three, &d, &d.through());
+                let lo = match over {
+                    Over::Point => [p[0], 0.0, 0.0],
+                    Over::Cell => [i as f64 * w, 0.0, 0.0],
+                };
+                let hi = [lo[0] + extent, 1.0, 1.0];
                 out.push(AtIncidence {
                     theta_deg: d.theta_deg(),
                     phi_deg: d.phi_deg(),
@@ -81,8 +112,10 @@ pub(super) fn check_band<'a>(
 ) {
     for c in Component::ALL {
         let Some(t) = tree(of(c)) else { continue };
-        let totals = totals(t, c.incident_side(), total_cell_width(&[t]));
-        let (max_total, min_total) = extremes(&totals);
+        let w = total_cell_width(&[t]);
+        let totals = totals(t, c.incident_side(), w, Over::Point);
+        let (_, min_total) = extremes(&totals);
+        let (max_total, _) = extremes(&self::totals(t, c.incident_side(), w, Over::Cell));
         let values = t.values();
         let (n, negative_values, non_finite_values, lo, hi) = value_stats(values.iter().copied());
         let reciprocity =
@@ -113,8 +146,8 @@ pub(super) fn check_band<'a>(
             continue;
         }
         let w = total_cell_width(&present);
-        let rt = r.map(|x| totals(x, side, w));
-        let tt = t.map(|x| totals(x, side, w));
+        let rt = r.map(|x| totals(x, side, w, Over::Point));
+        let tt = t.map(|x| totals(x, side, w, Over::Point));
         if let Some(e) = energy_check(band, side, rt.as_deref(), tt.as_deref(), false, settings) {
             energy.push(e);
         }
