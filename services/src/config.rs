@@ -4,6 +4,9 @@
 //! ```toml
 //! listen = "127.0.0.1:8570"
 //! database = "sqlite://gonio.db"
+//! signing_key = "/etc/gonio/lab.key"   # certificates; none: certification is refused
+//! workers = 1                          # in-process fit/generate workers
+//! job_lease_ms = 30000
 //!
 //! [[instrument]]
 //! id = "gonio-1"
@@ -24,6 +27,23 @@ pub struct Settings {
     pub database: String,
     #[serde(default, rename = "instrument")]
     pub instruments: Vec<InstrumentConfig>,
+    /// The lab's Ed25519 secret key (`gonio key generate`); without it nothing is certified.
+    #[serde(default)]
+    pub signing_key: Option<String>,
+    /// Fit and generate workers inside the service (0: only standalone `gonio worker`s).
+    #[serde(default = "default_workers")]
+    pub workers: usize,
+    /// How long a job's claim lasts without a heartbeat.
+    #[serde(default = "default_lease_ms")]
+    pub job_lease_ms: u64,
+}
+
+fn default_workers() -> usize {
+    1
+}
+
+fn default_lease_ms() -> u64 {
+    30_000
 }
 
 impl std::fmt::Debug for Settings {
@@ -37,6 +57,9 @@ impl std::fmt::Debug for Settings {
             .field("listen", &self.listen)
             .field("database", &db)
             .field("instruments", &self.instruments)
+            .field("signing_key", &self.signing_key)
+            .field("workers", &self.workers)
+            .field("job_lease_ms", &self.job_lease_ms)
             .finish()
     }
 }
@@ -69,6 +92,9 @@ impl Default for Settings {
                     settings: Default::default(),
                 },
             ],
+            signing_key: None,
+            workers: default_workers(),
+            job_lease_ms: default_lease_ms(),
         }
     }
 }

@@ -7,6 +7,8 @@
 
 pub mod api;
 pub mod auth;
+pub mod bsdf;
+pub mod certify;
 pub mod client;
 pub mod config;
 pub mod events;
@@ -15,3 +17,4 @@ pub mod plan;
 pub mod scheduler;
 pub mod serve;
 pub mod store;
+pub mod worker;

@@ -11,6 +11,8 @@ use crate::store::{Store, StoreError, StoreOptions};
 pub enum ServeError {
     #[error(transparent)]
     Store(#[from] StoreError),
+    #[error("signing key: {0}")]
+    Key(#[from] crate::certify::CertError),
     #[error("listening on {addr}: {source}")]
     Listen {
         addr: String,
@@ -24,6 +26,8 @@ pub enum ServeError {
 pub struct Service {
     pub app: App,
     pub listener: tokio::net::TcpListener,
+    /// In-process fit and generate workers, started by [`Service::run`].
+    pub workers: Vec<crate::worker::Worker>,
 }
 
 impl Service {
@@ -39,6 +43,22 @@ impl Service {
                 "interrupted scan found; it resumes from its last checkpoint"
             );
         }
+        let key = match &settings.signing_key {
+            Some(p) => Some(std::sync::Arc::new(crate::certify::LabKey::read(
+                std::path::Path::new(p),
+            )?)),
+            None => None,
+        };
+        let workers = (0..settings.workers)
+            .map(|i| {
+                let mut options = crate::worker::WorkerOptions::new(&format!("serve-{i}"));
+                options.lease = std::time::Duration::from_millis(settings.job_lease_ms.max(100));
+                crate::worker::Worker {
+                    store: store.clone(),
+                    options,
+                }
+            })
+            .collect();
         let hub = EventHub::default();
         let lab = Lab::start(store.clone(), hub.clone(), settings.instruments.clone()).await?;
         let listener = tokio::net::TcpListener::bind(&settings.listen)
@@ -48,8 +68,14 @@ impl Service {
                 source,
             })?;
         Ok(Service {
-            app: App { store, hub, lab },
+            app: App {
+                store,
+                hub,
+                lab,
+                key,
+            },
             listener,
+            workers,
         })
     }
 
@@ -61,9 +87,28 @@ impl Service {
         self,
         shutdown: impl std::future::Future<Output = ()> + Send + 'static,
     ) -> std::io::Result<()> {
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let tasks: Vec<_> = self
+            .workers
+            .into_iter()
+            .map(|w| {
+                let stopped = stopped.clone();
+                tokio::spawn(w.run(stopped, |e| {
+                    if let crate::worker::WorkerEvent::Finished { job, outcome, elapsed } = e {
+                        tracing::info!(job = job.id, kind = %job.kind, ?outcome, ?elapsed, "job finished");
+                    }
+                }))
+            })
+            .collect();
         let router = api::router(self.app);
-        axum::serve(self.listener, router)
+        let served = axum::serve(self.listener, router)
             .with_graceful_shutdown(shutdown)
-            .await
+            .await;
+        let _ = stop.send(true);
+        for t in tasks {
+            // A job in progress is left to its lease: another worker redoes it.
+            t.abort();
+        }
+        served
     }
 }

@@ -160,7 +160,7 @@ pub async fn json(
 }
 
 /// The measured points grouped per (incident direction, component), in measured order.
-fn groups(points: &[BsdfPoint]) -> Vec<(u32, f64, f64, Component, Vec<ScanPoint>)> {
+pub(crate) fn groups(points: &[BsdfPoint]) -> Vec<(u32, f64, f64, Component, Vec<ScanPoint>)> {
     let mut out: Vec<(u32, f64, f64, Component, Vec<ScanPoint>)> = vec![];
     for p in points {
         let (Some(si), Some(so)) = (

@@ -3,6 +3,7 @@
 
 mod data;
 mod instruments;
+pub mod models;
 mod plans;
 pub mod problem;
 mod samples;
@@ -17,6 +18,7 @@ use axum::Router;
 use axum::extract::{FromRef, FromRequestParts};
 use axum::http::request::Parts;
 use axum::routing::get;
+pub(crate) use data::groups as incident_groups;
 pub use problem::{ApiError, ApiJson, Problem};
 use utoipa::OpenApi;
 
@@ -26,6 +28,8 @@ pub struct App {
     pub store: Store,
     pub hub: EventHub,
     pub lab: Lab,
+    /// The lab's signing key for certificates; none: certification is refused (503).
+    pub key: Option<std::sync::Arc<crate::certify::LabKey>>,
 }
 
 /// The caller, authenticated from `Authorization: Bearer ...` (or, for the event stream, which
@@ -90,6 +94,9 @@ where
         scans::abort, scans::runs, scans::events, scans::queue, scans::move_in_queue, scans::history,
         data::json, data::pabopto_list, data::pabopto_file, data::csv, data::artifact,
         tokens::create,
+        models::create, models::list, models::get_one, models::gmod, models::bsdf, models::jobs,
+        models::job, models::file, models::file_xml, models::certify, models::certificate,
+        models::certificates,
     ),
     components(schemas(
         Problem, crate::plan::FieldError, crate::plan::ScanRequest, crate::plan::PlanRequest,
@@ -102,6 +109,10 @@ where
         crate::store::BsdfPoint, crate::store::MeterReading,
         scans::Operation, scans::ScanPage, scans::MoveRequest, tokens::TokenRequest,
         tokens::TokenCreated, crate::auth::Scope, data::ScanData, data::PaboptoEntry,
+        models::ModelRequest, models::ModelCreated, models::ModelView, models::FileView,
+        models::JobAccepted, models::CertifiedEntry, crate::store::JobRecord,
+        crate::store::ModelRecord, crate::store::BsdfFileRecord,
+        crate::certify::CertificateFile, crate::certify::SignatureBlock,
     )),
     modifiers(&BearerAuth),
     security(("bearer" = [])),
@@ -172,7 +183,8 @@ pub fn router(app: App) -> Router {
         .merge(plans::routes())
         .merge(scans::routes())
         .merge(data::routes())
-        .merge(tokens::routes());
+        .merge(tokens::routes())
+        .merge(models::routes());
     Router::new()
         .nest("/v1", v1)
         .route("/openapi.json", get(openapi_json))

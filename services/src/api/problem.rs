@@ -42,6 +42,14 @@ pub enum ApiError {
     BadParameter(FieldError),
     #[error("expected Content-Type: application/json")]
     UnsupportedMediaType,
+    /// A certification the file's QA gate does not allow; each failed check in words.
+    #[error("the file may not be certified: {}", .0.join("; "))]
+    CertificationRefused(Vec<String>),
+    /// A job that ended in failure, with its reason.
+    #[error("job {job} failed: {reason}")]
+    JobFailed { job: i64, reason: String },
+    #[error("{0}")]
+    NotConfigured(String),
     #[error(transparent)]
     Store(StoreError),
     #[error("{0}")]
@@ -93,6 +101,19 @@ impl ApiError {
                 StatusCode::UNSUPPORTED_MEDIA_TYPE,
                 "unsupported-media-type",
                 "Unsupported media type",
+            ),
+            ApiError::CertificationRefused(_) => (
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "certification-refused",
+                "Certification refused",
+            ),
+            ApiError::JobFailed { .. } => {
+                (StatusCode::UNPROCESSABLE_ENTITY, "job-failed", "Job failed")
+            }
+            ApiError::NotConfigured(_) => (
+                StatusCode::SERVICE_UNAVAILABLE,
+                "not-configured",
+                "Not configured",
             ),
             ApiError::Store(_) | ApiError::Internal(_) => (
                 StatusCode::INTERNAL_SERVER_ERROR,

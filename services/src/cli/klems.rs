@@ -3,12 +3,11 @@
 use super::{EXIT_CHECKS_FAILED, EXIT_OK};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use gonio_core::fit::{Model, read_model};
+use gonio_core::fit::read_model;
 use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
 use gonio_core::qa::{QaSettings, check_document};
-use gonio_core::xml::{
-    BsdfData, BsdfDocument, DataBlock, Length, LengthUnit, Material, WavelengthData, write_bsdf_xml,
-};
+use gonio_core::xml::{Length, LengthUnit, Material, write_bsdf_xml};
+use gonio_service::bsdf::klems_document;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -51,37 +50,6 @@ pub struct KlemsArgs {
     /// Write the Klems statistics and QA report as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
-}
-
-/// The document for a set of Klems tables of one model (Visible band).
-pub fn klems_document(
-    model: &Model,
-    tables: Vec<(
-        gonio_core::component::Component,
-        gonio_core::klems::KlemsMatrix,
-    )>,
-    basis: &KlemsBasis,
-    material: Material,
-) -> BsdfDocument {
-    let blocks = tables
-        .into_iter()
-        .map(|(c, m)| DataBlock::klems(c, m))
-        .collect();
-    BsdfDocument {
-        comments: vec![format!(
-            "Produced by gonio {} from a fitted model of {}",
-            env!("CARGO_PKG_VERSION"),
-            model.sample_name.as_deref().unwrap_or("an unnamed sample")
-        )],
-        window_element_type: "System".into(),
-        material,
-        geometry: None,
-        data: BsdfData::Klems {
-            bases: vec![basis.clone()],
-            spectra: vec![WavelengthData::visible(blocks)],
-        },
-        extra: vec![],
-    }
 }
 
 pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {

@@ -3,11 +3,15 @@
 mod bench;
 mod check;
 mod convert;
+mod demo;
 mod fit;
+mod key;
 mod klems;
 mod scan;
 mod serve;
 mod token;
+mod verify;
+mod worker;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -43,6 +47,14 @@ enum Command {
     Token(token::TokenArgs),
     /// Client of the scan service.
     Scan(scan::ScanArgs),
+    /// A standalone fit/generate worker on the service's database.
+    Worker(worker::WorkerArgs),
+    /// The lab's signing key.
+    Key(key::KeyArgs),
+    /// Checks a BSDF file against its certificate, offline.
+    Verify(verify::VerifyArgs),
+    /// Scan, fit, generate, certify and verify on the simulated lab, with no configuration.
+    Demo(demo::DemoArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -55,5 +67,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Serve(a) => serve::run(a),
         Command::Token(a) => token::run(a),
         Command::Scan(a) => scan::run(a),
+        Command::Worker(a) => worker::run(a),
+        Command::Key(a) => key::run(a),
+        Command::Verify(a) => verify::run(a),
+        Command::Demo(a) => demo::run(a),
     }
 }

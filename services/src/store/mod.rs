@@ -10,9 +10,11 @@
 //! while it writes. PostgreSQL uses one pool and claims queued scans with `FOR UPDATE SKIP LOCKED`.
 
 pub mod chunks;
+mod jobs;
 mod records;
 
 pub use chunks::{BsdfPoint, ChunkError, ChunkPoints, MeterReading};
+pub use jobs::*;
 pub use records::*;
 
 use sqlx::any::{AnyPoolOptions, AnyRow};
@@ -39,6 +41,9 @@ pub enum StoreError {
     /// A run that no longer owns its scan tried to write (it was stopped, or recovered).
     #[error("run {run} no longer owns scan {scan}")]
     Fenced { scan: i64, run: i64 },
+    /// A worker that no longer holds its job (lease lost, job claimed again) tried to write.
+    #[error("job {job}: fencing token {fence} no longer holds it")]
+    JobFenced { job: i64, fence: i64 },
     #[error("chunk {seq} of scan {scan}: {source}")]
     Chunk {
         scan: i64,
