@@ -349,12 +349,6 @@ pub async fn bsdf(
             )));
         }
     }
-    if request.basis == crate::bsdf::Basis::Ttree && !crate::bsdf::TTREE_AVAILABLE {
-        return Err(ApiError::BadParameter(crate::plan::FieldError::new(
-            "basis",
-            "tensor trees are not available in this build",
-        )));
-    }
     let job = app
         .store
         .enqueue_generate(

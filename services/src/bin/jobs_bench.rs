@@ -83,8 +83,17 @@ fn main() -> anyhow::Result<()> {
                     .stdout(Stdio::piped())
                     .stderr(Stdio::null())
                     .spawn()?;
+                // The first line says it is polling; the rest is drained, never left to block
+                // (or break) the worker's writes.
+                let mut out = BufReader::new(child.stdout.take().expect("stdout"));
                 let mut line = String::new();
-                BufReader::new(child.stdout.take().expect("stdout")).read_line(&mut line)?;
+                out.read_line(&mut line)?;
+                std::thread::spawn(move || {
+                    let mut sink = String::new();
+                    while out.read_line(&mut sink).is_ok_and(|n| n > 0) {
+                        sink.clear();
+                    }
+                });
                 children.push(child);
             }
             let t0 = Instant::now();

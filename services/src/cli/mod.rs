@@ -1,15 +1,18 @@
 //! Subcommands.
 
 mod bench;
+mod bench_trees;
 mod check;
 mod convert;
 mod demo;
 mod fit;
 mod key;
 mod klems;
+mod peaks;
 mod scan;
 mod serve;
 mod token;
+mod ttree;
 mod verify;
 mod worker;
 
@@ -40,6 +43,9 @@ enum Command {
     Convert(convert::ConvertArgs),
     Fit(fit::FitArgs),
     Klems(klems::KlemsArgs),
+    Ttree(ttree::TtreeArgs),
+    /// Through extraction as Radiance's aBSDF does it, per incidence.
+    Peaks(peaks::PeaksArgs),
     Bench(bench::BenchArgs),
     /// Runs the scan service (HTTP API, scheduler, instrument actors).
     Serve(serve::ServeArgs),
@@ -63,6 +69,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Convert(a) => convert::run(a),
         Command::Fit(a) => fit::run(a),
         Command::Klems(a) => klems::run(a),
+        Command::Ttree(a) => ttree::run(a),
+        Command::Peaks(a) => peaks::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Serve(a) => serve::run(a),
         Command::Token(a) => token::run(a),

@@ -42,11 +42,15 @@ pub fn run(a: WorkerArgs) -> anyhow::Result<ExitCode> {
         let worker = Worker { store, options };
         let stop_at_max = stop.clone();
         let task = tokio::spawn(worker.run(stopped, move |e| {
+            // A closed stdout must not stop the worker: its lines are for whoever watches.
+            let mut out = std::io::stdout().lock();
             match e {
-                WorkerEvent::Claimed(j) => println!(
+                WorkerEvent::Claimed(j) => writeln!(
+                    out,
                     "claimed job {} ({} {}) fence {} attempt {}",
                     j.id, j.kind, j.request_key, j.fence, j.attempts
-                ),
+                )
+                .unwrap_or(()),
                 WorkerEvent::Finished {
                     job,
                     outcome,
@@ -57,19 +61,21 @@ pub fn run(a: WorkerArgs) -> anyhow::Result<ExitCode> {
                         Outcome::Failed(r) => format!("failed: {r}"),
                         Outcome::Fenced => "fenced (lease lost; nothing written)".into(),
                     };
-                    println!(
+                    writeln!(
+                        out,
                         "job {} fence {} {what} in {:.3} s",
                         job.id,
                         job.fence,
                         elapsed.as_secs_f64()
-                    );
+                    )
+                    .unwrap_or(());
                     done += 1;
                     if max.is_some_and(|m| done >= m) {
                         let _ = stop_at_max.send(true);
                     }
                 }
             }
-            let _ = std::io::stdout().flush();
+            let _ = out.flush();
         }));
         tokio::select! {
             _ = tokio::signal::ctrl_c() => { let _ = stop.send(true); }
