@@ -486,7 +486,8 @@ fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, Gene
         passed: peaks_bad.is_empty(),
         detail: if peaks_bad.is_empty() {
             format!(
-                "{peaks_checked} measured peaks are the tree's largest value at their incidence"
+                "{peaks_checked} measured peaks: the brightest cell keeps at least {} % of each",
+                PEAK_CELL_FRACTION * 100.0
             )
         } else {
             peaks_bad.join("; ")
