@@ -4,7 +4,9 @@ mod bench;
 mod bench_trees;
 mod check;
 mod convert;
+mod demo;
 mod fit;
+mod key;
 mod klems;
 mod peaks;
 mod plot;
@@ -13,6 +15,8 @@ mod scene;
 mod serve;
 mod token;
 mod ttree;
+mod verify;
+mod worker;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -53,6 +57,14 @@ enum Command {
     Token(token::TokenArgs),
     /// Client of the scan service.
     Scan(scan::ScanArgs),
+    /// A standalone fit/generate worker on the service's database.
+    Worker(worker::WorkerArgs),
+    /// The lab's signing key.
+    Key(key::KeyArgs),
+    /// Checks a BSDF file against its certificate, offline.
+    Verify(verify::VerifyArgs),
+    /// Scan, fit, generate, certify and verify on the simulated lab, with no configuration.
+    Demo(demo::DemoArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -69,5 +81,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Serve(a) => serve::run(a),
         Command::Token(a) => token::run(a),
         Command::Scan(a) => scan::run(a),
+        Command::Worker(a) => worker::run(a),
+        Command::Key(a) => key::run(a),
+        Command::Verify(a) => verify::run(a),
+        Command::Demo(a) => demo::run(a),
     }
 }
