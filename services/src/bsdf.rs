@@ -2,6 +2,7 @@
 //! document, its QA report, its errors against the measured points, and the certification
 //! gate (what must hold before a reviewer may sign the file).
 
+use gonio_core::peak::{ComponentView, analyse_through};
 use gonio_core::component::Component;
 use gonio_core::fit::Model;
 use gonio_core::fit::scan::specular;
@@ -23,6 +24,8 @@ pub const TOTALS_TOLERANCE_REL: f64 = 0.05;
 /// Trees: the brightest finest cell at a measured incidence must hold this much of the
 /// measured peak's flux.
 pub const PEAK_CELL_FRACTION: f64 = 0.25;
+/// What aBSDF extracts from a tree may differ from the model's direct-direct fraction by this.
+pub const THROUGH_TOLERANCE: f64 = 0.05;
 /// Values that mark metadata as not filled in.
 pub const PLACEHOLDERS: [&str; 7] = [
     "manufacturer",
@@ -445,9 +448,36 @@ fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, Gene
             });
             if let Some(peak) = &sc.peak
                 && peak.fraction > 0.01
+                && it.component.is_transmission()
             {
-                // A tree keeps its peak when its brightest cell at this incidence still holds a
-                // good part of the measured peak flux (a smeared peak spreads it thin).
+                // Transmission: Radiance's aBSDF must extract the through component, with the
+                // model's direct-direct fraction at the incidence of the cell it reads.
+                peaks_checked += 1;
+                let view = ComponentView::Tree(&tree);
+                let inc = if sc.incident.side() == Some(it.component.incident_side()) {
+                    sc.incident
+                } else {
+                    sc.incident.flip_side()
+                };
+                let want = it.blend(&view.sampled_incidence(&inc)).peak_fraction;
+                let got = analyse_through(&view, &inc);
+                match got.through {
+                    Some(t) if (t / want - 1.0).abs() <= THROUGH_TOLERANCE => {}
+                    _ => peaks_bad.push(format!(
+                        "{} at ({:.1}, {:.1}): aBSDF would extract {} where the model's direct-direct fraction is {:.4}",
+                        it.component,
+                        sc.incident.theta_deg(),
+                        sc.incident.phi_deg(),
+                        got.through
+                            .map_or_else(|| format!("nothing ({:?})", got.missed), |t| format!("{t:.4}")),
+                        want
+                    )),
+                }
+            } else if let Some(peak) = &sc.peak
+                && peak.fraction > 0.01
+            {
+                // Reflection: the brightest cell at this incidence still holds a good part of
+                // the measured peak flux (a smeared peak spreads it thin).
                 peaks_checked += 1;
                 let side: Side = it.component.exit_side();
                 let n = 1usize << settings.log2_res;
@@ -486,7 +516,8 @@ fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, Gene
         passed: peaks_bad.is_empty(),
         detail: if peaks_bad.is_empty() {
             format!(
-                "{peaks_checked} measured peaks: the brightest cell keeps at least {} % of each",
+                "{peaks_checked} measured peaks: aBSDF extracts each through peak within {} %, and a reflection peak's brightest cell keeps at least {} %",
+                THROUGH_TOLERANCE * 100.0,
                 PEAK_CELL_FRACTION * 100.0
             )
         } else {
