@@ -2,11 +2,11 @@
 //! document, its QA report, its errors against the measured points, and the certification
 //! gate (what must hold before a reviewer may sign the file).
 
-use gonio_core::peak::{ComponentView, analyse_through};
 use gonio_core::component::Component;
 use gonio_core::fit::Model;
 use gonio_core::fit::scan::specular;
 use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, PatchIndex, generate_klems};
+use gonio_core::peak::{ComponentView, analyse_through};
 use gonio_core::qa::{QaReport, QaSettings, check_document};
 use gonio_core::xml::{
     BsdfData, BsdfDocument, DataBlock, Length, LengthUnit, Material, WavelengthData, write_bsdf_xml,
