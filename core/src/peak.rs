@@ -396,9 +396,10 @@ pub fn recommend(purpose: Purpose, fraction: f64, sigma_rad: f64) -> Recommendat
                     purpose,
                     log2_res: Some(9),
                     reason: format!(
-                        "through component {fraction:.4} narrower ({fwhm_deg:.2} deg FWHM) than \
-                         the finest cells (k = 9: {:.2} deg); no tree draws it: render with \
-                         peak extraction (aBSDF) instead, or accept a peak spread over one cell",
+                        "through component {fraction:.4} too narrow ({fwhm_deg:.2} deg FWHM) \
+                         for two cells per FWHM even at k = 9 ({:.2} deg cells); no tree draws \
+                         it: render with peak extraction (aBSDF) instead, or accept a peak \
+                         drawn by one or two cells",
                         deg(9)
                     ),
                 },
