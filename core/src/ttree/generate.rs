@@ -194,31 +194,7 @@ impl<'a> Builder<'a> {
     /// The blend at `d`, the factor that brings its residual's exit integral to the blend's
     /// residual total, and the smallest residual value seen (after the factor).
     fn blend_with_factor(&self, d: &Direction) -> (Blend, f64, f64) {
-        let b = self.interp.blend(d);
-        let side = self.interp.component.exit_side();
-        let n = NORMALISE_POINTS;
-        let mut raw = 0.0;
-        let mut min = f64::INFINITY;
-        for i in 0..n {
-            for j in 0..n {
-                let e = exit_from_square(
-                    (i as f64 + 0.5) / n as f64,
-                    (j as f64 + 0.5) / n as f64,
-                    side,
-                );
-                let v = self.interp.residual_raw(&b, &e);
-                raw += v;
-                min = min.min(v);
-            }
-        }
-        // Mean over the square times pi: the directional-hemispherical total.
-        let raw_total = raw / (n * n) as f64 * std::f64::consts::PI;
-        let factor = if raw_total > 0.0 {
-            b.residual_total / raw_total
-        } else {
-            0.0
-        };
-        (b, factor, min * factor)
+        residual_factor(self.interp, self.interp.blend(d))
     }
 
     /// The peak's flux in the finest exit cells for one incident cell.
@@ -487,6 +463,36 @@ impl<'a> Builder<'a> {
         };
         Node::Branch(nodes)
     }
+}
+
+/// A blend, the factor that brings its residual's exit integral (a midpoint rule over the exit
+/// square) to the blend's residual total, and the smallest residual value seen (after the
+/// factor).
+fn residual_factor(interp: &Interpolant, b: Blend) -> (Blend, f64, f64) {
+    let side = interp.component.exit_side();
+    let n = NORMALISE_POINTS;
+    let mut raw = 0.0;
+    let mut min = f64::INFINITY;
+    for i in 0..n {
+        for j in 0..n {
+            let e = exit_from_square(
+                (i as f64 + 0.5) / n as f64,
+                (j as f64 + 0.5) / n as f64,
+                side,
+            );
+            let v = interp.residual_raw(&b, &e);
+            raw += v;
+            min = min.min(v);
+        }
+    }
+    // Mean over the square times pi: the directional-hemispherical total.
+    let raw_total = raw / (n * n) as f64 * std::f64::consts::PI;
+    let factor = if raw_total > 0.0 {
+        b.residual_total / raw_total
+    } else {
+        0.0
+    };
+    (b, factor, min * factor)
 }
 
 /// Position in a leaf's C-order grid (dimension 0 slowest) of branch child `c` (bit d = upper
@@ -931,25 +937,7 @@ pub fn compare_with_interpolant(
             let frame_inc =
                 incident_from_position(tree.rank(), interp.component.incident_side(), &pos);
             let fb = {
-                let b = interp.blend(&frame_inc);
-                let n = NORMALISE_POINTS;
-                let mut raw = 0.0;
-                for i in 0..n {
-                    for j in 0..n {
-                        let e = exit_from_square(
-                            (i as f64 + 0.5) / n as f64,
-                            (j as f64 + 0.5) / n as f64,
-                            side,
-                        );
-                        raw += interp.residual_raw(&b, &e);
-                    }
-                }
-                let raw_total = raw / (n * n) as f64 * pi;
-                let f = if raw_total > 0.0 {
-                    b.residual_total / raw_total
-                } else {
-                    0.0
-                };
+                let (b, f, _) = residual_factor(interp, interp.blend(&frame_inc));
                 (b, f)
             };
             let m = COMPARE_BOXES;
