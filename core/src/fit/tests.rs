@@ -402,9 +402,10 @@ fn film(inc: &Direction, out: &Direction) -> f64 {
     amp * (-0.5 * (alpha / sigma).powi(2)).exp() + 0.85 / (2.0 * PI * sigma * sigma) * 1e-6
 }
 
-#[test]
-fn a_peak_narrower_than_any_patch_over_a_1e7_range_keeps_its_flux() {
-    let scans = [0.0, 30.0, 60.0]
+/// The film scanned at 0, 30 and 60 degrees, with a finer patch around the peak: 0.05 degree
+/// steps over +-1 degree.
+fn film_scans() -> Vec<IncidentScan> {
+    [0.0, 30.0, 60.0]
         .iter()
         .map(|&t| {
             let mut s = scan(Component::InteriorToExterior, t, 0.0, &film, None);
@@ -426,7 +427,12 @@ fn a_peak_narrower_than_any_patch_over_a_1e7_range_keeps_its_flux() {
             }
             s
         })
-        .collect();
+        .collect()
+}
+
+#[test]
+fn a_peak_narrower_than_any_patch_over_a_1e7_range_keeps_its_flux() {
+    let scans = film_scans();
     let (model, reports) = fit(&set(scans), &FitSettings::default()).unwrap();
     for s in &reports[0].scans {
         let got = s.peak_fraction.unwrap();
@@ -748,28 +754,7 @@ mod trees {
 
     #[test]
     fn a_peak_narrower_than_the_finest_cell_over_a_1e7_range_keeps_its_flux() {
-        let scans = [0.0, 30.0, 60.0]
-            .iter()
-            .map(|&t| {
-                let mut s = scan(Component::InteriorToExterior, t, 0.0, &film, None);
-                let inc = Direction::from_angles_deg(t, 0.0).unwrap();
-                let (ts, ps) = inc.through().to_angles_deg();
-                for a in -20..=20 {
-                    for b in -20..=20 {
-                        let th = (ts + a as f64 * 0.05).min(180.0);
-                        let ph = ps + b as f64 * 0.05 / (180.0 - th).to_radians().sin().max(1e-3);
-                        let d = Direction::from_angles_deg(th, ph).unwrap();
-                        s.points.push(ScanPoint {
-                            theta_out_deg: th,
-                            phi_out_deg: crate::geom::wrap_phi_deg(ph),
-                            bsdf_per_sr: film(&inc, &d),
-                            xz_per_sr: None,
-                        });
-                    }
-                }
-                s
-            })
-            .collect();
+        let scans = film_scans();
         let (model, _) = fit(&set(scans), &FitSettings::default()).unwrap();
         // k = 5 cells are 3.1 degrees wide, six times the 0.5 degree peak.
         let t = tree(&model, 5);
