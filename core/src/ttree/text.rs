@@ -140,12 +140,18 @@ impl TensorTree {
     /// Appends the tree text: a branch is `{`, its children one per line, `}`; a leaf is its
     /// values on one line. No indentation: it would be a fifth of a large file.
     pub fn write_text(&self, out: &mut String) {
-        fn go(n: &Node, out: &mut String) {
+        self.write_text_with(out, &mut |_| {});
+    }
+
+    /// As [`TensorTree::write_text`], calling `after_node` after each node's text, so a caller
+    /// can move the text out as it grows instead of holding the whole tree's text.
+    pub fn write_text_with(&self, out: &mut String, after_node: &mut dyn FnMut(&mut String)) {
+        fn go(n: &Node, out: &mut String, after: &mut dyn FnMut(&mut String)) {
             match n {
                 Node::Branch(children) => {
                     out.push_str("{\n");
                     for c in children {
-                        go(c, out);
+                        go(c, out, after);
                     }
                     out.push_str("}\n");
                 }
@@ -158,8 +164,9 @@ impl TensorTree {
                     out.push_str(" }\n");
                 }
             }
+            after(out);
         }
-        go(&self.root, out);
+        go(&self.root, out, after_node);
     }
 
     pub fn to_text(&self) -> String {

@@ -11,17 +11,35 @@ use std::io::{self, Write};
 /// The XSD's ScatteringDataType values; anything else is written as BTDF.
 const SCATTERING_TYPES: [&str; 3] = ["BTDF", "Fractional Diffuse", "Fractional Specular"];
 
-struct Out {
+/// Text goes to the writer in pieces of about this size, so a large tree is never held whole.
+const SPILL_BYTES: usize = 1 << 20;
+
+struct Out<'a> {
     s: String,
+    sink: &'a mut dyn Write,
+    error: Option<io::Error>,
 }
 
-impl Out {
+/// Moves the text to the writer once it is large (the first error is kept).
+fn spill(s: &mut String, sink: &mut dyn Write, error: &mut Option<io::Error>) {
+    if s.len() >= SPILL_BYTES {
+        if error.is_none()
+            && let Err(e) = sink.write_all(s.as_bytes())
+        {
+            *error = Some(e);
+        }
+        s.clear();
+    }
+}
+
+impl Out<'_> {
     fn line(&mut self, depth: usize, text: &str) {
         for _ in 0..depth {
             self.s.push('\t');
         }
         self.s.push_str(text);
         self.s.push('\n');
+        spill(&mut self.s, self.sink, &mut self.error);
     }
     fn leaf(&mut self, depth: usize, tag: &str, text: &str) {
         self.line(depth, &format!("<{tag}>{}</{tag}>", escape(text)));
@@ -34,7 +52,9 @@ impl Out {
 /// Writes the document. Tensor trees and Klems matrices both go through here.
 pub fn write_bsdf_xml(doc: &BsdfDocument, w: &mut impl Write) -> io::Result<()> {
     let mut o = Out {
-        s: String::with_capacity(1 << 16),
+        s: String::with_capacity(SPILL_BYTES + (1 << 16)),
+        sink: w,
+        error: None,
     };
     o.line(0, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     for c in &doc.comments {
@@ -69,7 +89,10 @@ pub fn write_bsdf_xml(doc: &BsdfDocument, w: &mut impl Write) -> io::Result<()> 
         o.raw(1, e);
     }
     o.line(0, "</WindowElement>");
-    w.write_all(o.s.as_bytes())
+    if let Some(e) = o.error {
+        return Err(e);
+    }
+    o.sink.write_all(o.s.as_bytes())
 }
 
 fn length_text(l: &Length) -> (&'static str, String) {
@@ -222,10 +245,14 @@ fn write_wavelength_data(o: &mut Out, wd: &WavelengthData) {
                 let n_in = m.incident_basis().len();
                 for row in m.values_per_sr().chunks(n_in) {
                     push_row(&mut o.s, row);
+                    spill(&mut o.s, o.sink, &mut o.error);
                 }
             }
             ScatteringData::Incomplete { values, .. } => push_row(&mut o.s, values),
-            ScatteringData::Tree(t) => t.write_text(&mut o.s),
+            ScatteringData::Tree(t) => {
+                let (sink, error) = (&mut *o.sink, &mut o.error);
+                t.write_text_with(&mut o.s, &mut |s| spill(s, sink, error));
+            }
         }
         o.line(5, "</ScatteringData>");
         o.line(4, "</WavelengthDataBlock>");
