@@ -246,22 +246,31 @@ pub fn klems_document(
 
 /// The material of a model's files: what the scans' headers carried.
 pub fn material_of(model: &Model) -> Material {
+    model_material(model, None, None, None)
+}
+
+/// The Material of a file made from a model: the given values first, then what the scans'
+/// headers carried.
+pub fn model_material(
+    model: &Model,
+    manufacturer: Option<String>,
+    device_type: Option<String>,
+    thickness_mm: Option<f64>,
+) -> Material {
     Material {
         name: model
             .sample_name
             .clone()
             .unwrap_or_else(|| "unnamed sample".into()),
-        manufacturer: model.meta("manufacturer").map(str::to_string),
+        manufacturer: manufacturer.or_else(|| model.meta("manufacturer").map(str::to_string)),
         product_name: model.meta("product_name").map(str::to_string),
         device_type: Some(
-            model
-                .meta("device_type")
-                .map(str::to_string)
+            device_type
+                .or_else(|| model.meta("device_type").map(str::to_string))
                 .unwrap_or_else(|| "Other".into()),
         ),
-        thickness: model
-            .meta("thickness_mm")
-            .and_then(|v| v.parse().ok())
+        thickness: thickness_mm
+            .or_else(|| model.meta("thickness_mm").and_then(|v| v.parse().ok()))
             .map(|v| Length {
                 value: v,
                 unit: LengthUnit::Millimeter,
@@ -411,32 +420,39 @@ fn totals_check(totals: &[TotalError]) -> GateCheck {
 /// A tensor tree of every component, at resolution 2^k, culled if asked.
 fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, GenerateError> {
     use gonio_core::geom::Side;
-    use gonio_core::ttree::generate::{compare_with_interpolant, generate_tree_of_rank, rank_for};
-    use gonio_core::ttree::{Rank, TreeSettings, exit_from_square, tree_position};
+    use gonio_core::ttree::generate::compare_with_interpolant;
+    use gonio_core::ttree::{
+        TensorTree, TreeSettings, exit_from_square, tree_document, tree_position,
+    };
+    use gonio_core::xml::ScatteringData;
     let settings = TreeSettings {
         log2_res: request.k.unwrap_or(6) as u8,
         cull_pct: request.cull,
         ..TreeSettings::default()
     };
-    // One file has one rank: an isotropic component of an anisotropic set is built as rank 4.
-    let rank = if model
-        .interpolants
-        .iter()
-        .any(|it| rank_for(it) == Rank::Four)
-    {
-        Rank::Four
-    } else {
-        Rank::Three
+    let (doc, tree_stats) = tree_document(model, &[], &settings, material_of(model));
+    let rank = match &doc.data {
+        BsdfData::TensorTree { rank, .. } => *rank,
+        BsdfData::Klems { .. } => unreachable!("tree_document writes trees"),
     };
-    let mut blocks = Vec::new();
+    let trees: Vec<&TensorTree> = doc
+        .data
+        .spectra()
+        .iter()
+        .flat_map(|w| w.blocks.iter())
+        .filter_map(|b| match &b.data {
+            ScatteringData::Tree(t) => Some(t),
+            _ => None,
+        })
+        .collect();
     let mut stats = Vec::new();
     let mut totals = Vec::new();
     let mut peaks_bad = Vec::new();
     let mut peaks_checked = 0usize;
-    for it in &model.interpolants {
-        let (tree, st) = generate_tree_of_rank(it, rank, &settings);
+    // tree_document builds every component, in the model's order.
+    for ((it, st), tree) in model.interpolants.iter().zip(&tree_stats).zip(trees) {
         let incidences: Vec<_> = it.scans.iter().map(|sc| sc.incident).collect();
-        let compared = compare_with_interpolant(&tree, it, &incidences);
+        let compared = compare_with_interpolant(tree, it, &incidences);
         for (sc, c) in it.scans.iter().zip(&compared) {
             totals.push(TotalError {
                 component: it.component.radiance_name().into(),
@@ -453,7 +469,7 @@ fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, Gene
                 // Transmission: Radiance's aBSDF must extract the through component, with the
                 // model's direct-direct fraction at the incidence of the cell it reads.
                 peaks_checked += 1;
-                let view = ComponentView::Tree(&tree);
+                let view = ComponentView::Tree(tree);
                 let inc = if sc.incident.side() == Some(it.component.incident_side()) {
                     sc.incident
                 } else {
@@ -508,7 +524,6 @@ fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, Gene
             }
         }
         stats.push(serde_json::json!({"component": it.component, "stats": st}));
-        blocks.push(DataBlock::tree(it.component, tree));
     }
     let mut checks = vec![totals_check(&totals)];
     checks.push(GateCheck {
@@ -524,24 +539,7 @@ fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, Gene
             peaks_bad.join("; ")
         },
     });
-    let material = material_of(model);
-    checks.push(metadata_check(&material));
-    let doc = BsdfDocument {
-        comments: vec![format!(
-            "Produced by gonio {} from a fitted model of {}: tensor tree, 2^{} cells per side",
-            env!("CARGO_PKG_VERSION"),
-            model.sample_name.as_deref().unwrap_or("an unnamed sample"),
-            settings.log2_res
-        )],
-        window_element_type: "System".into(),
-        material,
-        geometry: None,
-        data: BsdfData::TensorTree {
-            rank,
-            spectra: vec![WavelengthData::visible(blocks)],
-        },
-        extra: vec![],
-    };
+    checks.push(metadata_check(&doc.material));
     finish(doc, checks, totals, serde_json::Value::Array(stats))
 }
 

@@ -692,7 +692,12 @@ pub fn generate_tree_of_rank(
         0.0
     };
     b.evaluations.fetch_add(
-        b.blends.iter().map(|l| l.len() as u64).sum::<u64>()
+        // Only the levels down to k are normalised; finer ones inherit the factor.
+        b.blends
+            .iter()
+            .take(k as usize + 1)
+            .map(|l| l.len() as u64)
+            .sum::<u64>()
             * (NORMALISE_POINTS * NORMALISE_POINTS) as u64,
         Ordering::Relaxed,
     );

@@ -1,13 +1,13 @@
 //! `gonio klems`: a Klems BSDF file from a fitted model.
 
-use super::{EXIT_CHECKS_FAILED, EXIT_OK};
+use super::{EXIT_CHECKS_FAILED, EXIT_OK, print_qa};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use gonio_core::fit::{Model, read_model};
+use gonio_core::fit::read_model;
 use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
 use gonio_core::qa::{QaSettings, check_document};
-use gonio_core::xml::{Length, LengthUnit, Material, write_bsdf_xml};
-use gonio_service::bsdf::klems_document;
+use gonio_core::xml::write_bsdf_xml;
+use gonio_service::bsdf::{klems_document, model_material};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -50,35 +50,6 @@ pub struct KlemsArgs {
     /// Write the Klems statistics and QA report as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
-}
-
-/// The Material of a file made from a model: flags first, then what the scans' headers carried.
-pub fn model_material(
-    model: &Model,
-    manufacturer: Option<String>,
-    device_type: Option<String>,
-    thickness_mm: Option<f64>,
-) -> Material {
-    Material {
-        name: model
-            .sample_name
-            .clone()
-            .unwrap_or_else(|| "unnamed sample".into()),
-        manufacturer: manufacturer.or_else(|| model.meta("manufacturer").map(str::to_string)),
-        product_name: model.meta("product_name").map(str::to_string),
-        device_type: Some(
-            device_type
-                .or_else(|| model.meta("device_type").map(str::to_string))
-                .unwrap_or_else(|| "Other".into()),
-        ),
-        thickness: thickness_mm
-            .or_else(|| model.meta("thickness_mm").and_then(|v| v.parse().ok()))
-            .map(|v| Length {
-                value: v,
-                unit: LengthUnit::Millimeter,
-            }),
-        ..Material::default()
-    }
 }
 
 pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
@@ -140,17 +111,7 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
     write_bsdf_xml(&doc, &mut f)
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
     let qa = check_document(&doc, &QaSettings::default());
-    for c in &qa.components {
-        if let (Some(max), Some(min)) = (c.max_total, c.min_total) {
-            println!(
-                "  {}: totals {:.4} .. {:.4}",
-                c.component, min.value, max.value
-            );
-        }
-    }
-    for d in &qa.defects {
-        println!("  defect: {d}");
-    }
+    print_qa(&qa);
     println!(
         "wrote {} in {:.3} s: QA {}",
         args.output.display(),

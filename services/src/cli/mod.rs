@@ -67,6 +67,21 @@ enum Command {
     Demo(demo::DemoArgs),
 }
 
+/// The per-component totals and the defects of a QA report, as `klems` and `ttree` print them.
+fn print_qa(qa: &gonio_core::qa::QaReport) {
+    for c in &qa.components {
+        if let (Some(max), Some(min)) = (c.max_total, c.min_total) {
+            println!(
+                "  {}: totals {:.4} .. {:.4}",
+                c.component, min.value, max.value
+            );
+        }
+    }
+    for d in &qa.defects {
+        println!("  defect: {d}");
+    }
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Check(a) => check::run(a),

@@ -1,7 +1,6 @@
 //! `gonio ttree`: a Radiance tensor-tree BSDF file from a fitted model.
 
-use super::klems::model_material;
-use super::{EXIT_CHECKS_FAILED, EXIT_OK};
+use super::{EXIT_CHECKS_FAILED, EXIT_OK, print_qa};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use gonio_core::component::Component;
@@ -15,6 +14,7 @@ use gonio_core::ttree::generate::{IncidentRegion, compare_trees};
 use gonio_core::ttree::{PeakPlacement, TensorTree, TreeSettings, tree_document};
 use gonio_core::xml::BsdfDocument;
 use gonio_core::xml::{ScatteringData, write_bsdf_xml};
+use gonio_service::bsdf::model_material;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -270,17 +270,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
     drop(f);
     let bytes = std::fs::metadata(&args.output)?.len();
     let qa = check_document(&doc, &QaSettings::default());
-    for c in &qa.components {
-        if let (Some(max), Some(min)) = (c.max_total, c.min_total) {
-            println!(
-                "  {}: totals {:.4} .. {:.4}",
-                c.component, min.value, max.value
-            );
-        }
-    }
-    for d in &qa.defects {
-        println!("  defect: {d}");
-    }
+    print_qa(&qa);
     println!(
         "wrote {} ({:.2} MB) in {:.2} s (built in {:.2} s): QA {}",
         args.output.display(),
