@@ -50,12 +50,7 @@ struct Cell {
 impl ComponentView<'_> {
     /// The view of a document's block for a component (Visible band).
     pub fn of(doc: &BsdfDocument, c: Component) -> Option<ComponentView<'_>> {
-        let band = doc
-            .data
-            .spectra()
-            .iter()
-            .find(|w| w.band.name == "Visible")?;
-        match &band.blocks.iter().find(|b| b.component == c)?.data {
+        match &doc.block("Visible", c)?.data {
             ScatteringData::Klems(m) => Some(ComponentView::Klems(m)),
             ScatteringData::Tree(t) => Some(ComponentView::Tree(t)),
             ScatteringData::Incomplete { .. } => None,

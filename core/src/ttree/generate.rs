@@ -23,7 +23,7 @@
 use super::{Node, Rank, TensorTree, exit_from_square, incident_from_position};
 use crate::component::Component;
 use crate::fit::{Blend, Interpolant};
-use crate::geom::{Direction, disk_to_square, square_to_disk};
+use crate::geom::{Direction, disk_to_square};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -842,19 +842,6 @@ pub fn rank_for(interp: &Interpolant) -> Rank {
     } else {
         Rank::Four
     }
-}
-
-/// The exit square position of an exit direction (for callers that walk trees by direction).
-pub fn exit_square(d: &Direction) -> (f64, f64) {
-    disk_to_square(d.x(), d.y())
-}
-
-/// The exit direction at the centre of finest cell (a, b) of a 2^k grid.
-pub fn exit_cell_centre(k: u8, a: usize, b: usize, side: crate::geom::Side) -> Direction {
-    let w = 1.0 / boxes_per_side(k) as f64;
-    let (x, y) = square_to_disk((a as f64 + 0.5) * w, (b as f64 + 0.5) * w);
-    let z = side.z_sign() * (1.0 - x * x - y * y).max(0.0).sqrt();
-    Direction::from_xyz(x, y, z).unwrap_or(Direction::FRONT_NORMAL)
 }
 
 /// A tree document of every component of a model that `settings` keeps (Visible band).

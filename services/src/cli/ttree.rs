@@ -222,16 +222,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
     let mut errors: Vec<(Component, Vec<IncidenceError>)> = Vec::new();
     for s in &stats {
         let interp = model.interpolant(s.component).expect("built from it");
-        let tree = doc
-            .data
-            .spectra()
-            .iter()
-            .flat_map(|w| w.blocks.iter())
-            .find_map(|b| match &b.data {
-                ScatteringData::Tree(t) if b.component == s.component => Some(t),
-                _ => None,
-            })
-            .expect("built");
+        let tree = tree_of(&doc, s.component).expect("built");
         let e = compare_with_interpolant(tree, interp, &judging_incidences(interp, tree.rank()));
         let max_total = e
             .iter()
@@ -298,12 +289,8 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn tree_of(doc: &BsdfDocument, c: Component) -> Option<&TensorTree> {
-    doc.data
-        .spectra()
-        .iter()
-        .flat_map(|w| w.blocks.iter())
-        .find_map(|b| match &b.data {
-            ScatteringData::Tree(t) if b.component == c => Some(t),
-            _ => None,
-        })
+    match &doc.block("Visible", c)?.data {
+        ScatteringData::Tree(t) => Some(t),
+        _ => None,
+    }
 }
