@@ -5,7 +5,7 @@
 
 Prints a Markdown table (mean, standard deviation and minimum wall time over N runs, and peak
 resident memory from /usr/bin/time) ready for docs/BENCHMARKS.md. Needs a release build
-(`cargo build --release -p gonio-service`) and the oracle (`scripts/install-oracles.sh`).
+(`cargo build --release -p gonio`) and the oracle (`scripts/install-oracles.sh`).
 """
 import argparse
 import os
@@ -47,7 +47,7 @@ def main():
     files = a.files or [os.path.join(ROOT, "tests", "fixtures", "xml", "klems_aniso_high.xml")]
     gonio = os.path.join(ROOT, "target", "release", "gonio")
     if not os.access(gonio, os.X_OK):
-        sys.exit("build first: cargo build --release -p gonio-service")
+        sys.exit("build first: cargo build --release -p gonio")
     check_bsdf, libdir = radiance()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.runs} runs each, after one warm-up run\n")
     print("| file | tool | mean ms | sd ms | min ms | peak RSS MiB |")

@@ -1,0 +1,415 @@
+//! The bench suite behind `gonio bench`: error against run time on virtual samples whose BSDF is known, with
+//! Radiance's pabopto2bsdf + bsdf2klems (from the pyradiance wheel) side by side in the same
+//! run, on the same pab-opto files, scored against the same truth.
+//!
+//! Both tools run as processes under /usr/bin/time, so the wall time and the peak resident
+//! memory include reading the files, as a user would see them.
+
+use anyhow::{Context, bail};
+use clap::Args;
+use gonio_core::component::Component;
+use gonio_core::fit::{FitSettings, fit};
+use gonio_core::geom::Direction;
+use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, generate_klems};
+use gonio_core::pabopto::ValueFormat;
+use gonio_core::xml::{ScatteringData, read_bsdf_xml};
+use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample, write_pabopto_set};
+use gonio_sim::virtual_sample::truth::{KlemsScore, score_klems, true_klems};
+use gonio_sim::virtual_sample::{AnalyticBsdf, RollerShadeFabric, StarSymmetry};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+use std::time::Instant;
+
+use crate::timing::timed;
+use crate::trees as bench_trees;
+
+/// Benchmark fit + Klems against the truth of virtual fabrics, optionally side by side with
+/// Radiance, and sweep gonio's accuracy settings.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Sets to run: iso6 (isotropic fabric, 6 incidences), quad21 (quadrilateral star, 21),
+    /// aniso41 (anisotropic star, 41).
+    #[arg(long, value_delimiter = ',', default_value = "iso6,quad21,aniso41")]
+    sets: Vec<String>,
+    /// Run Radiance's pabopto2bsdf + bsdf2klems on the same files (needs the pyradiance wheel:
+    /// scripts/install-oracles.sh).
+    #[arg(long)]
+    radiance: bool,
+    /// Sweep gonio's accuracy settings (raster size, quadrature tolerance) on the first set.
+    #[arg(long)]
+    sweep: bool,
+    /// Working folder for the scans and the tables (kept for inspection).
+    #[arg(long, default_value = "target/bench")]
+    dir: PathBuf,
+    /// Also write the Markdown tables to this file.
+    #[arg(long)]
+    markdown: Option<PathBuf>,
+    /// Also build tensor trees at these k with `gonio ttree` (e.g. 6,7).
+    #[arg(long, value_delimiter = ',')]
+    ttree: Vec<u8>,
+    /// With --radiance, run bsdf2ttree -g k at these k (it takes minutes per set at k = 6).
+    #[arg(long, value_delimiter = ',', default_value = "6")]
+    radiance_ttree: Vec<u8>,
+    /// Measure and build tb and rb (light from outside) instead of tf and rf.
+    #[arg(long)]
+    exterior: bool,
+    /// Build the trees with this scene profile (`gonio ttree --scene`).
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// With --radiance and --ttree, leave out Radiance's bsdf2klems (minutes per set).
+    #[arg(long)]
+    trees_only: bool,
+}
+
+const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::InteriorReflection];
+/// With --exterior: light from outside, as the sun of a scene profile.
+const EXTERIOR_COMPONENTS: [Component; 2] =
+    [Component::ExteriorToInterior, Component::ExteriorReflection];
+
+fn set_of(name: &str, components: [Component; 2]) -> anyhow::Result<(RollerShadeFabric, ScanPlan)> {
+    let comps = components.to_vec();
+    Ok(match name {
+        "iso6" => (
+            RollerShadeFabric::with_star(StarSymmetry::Isotropic),
+            ScanPlan::isotropic6(comps),
+        ),
+        "quad21" => (
+            RollerShadeFabric::with_star(StarSymmetry::Quadrilateral),
+            ScanPlan::quadrilateral21(comps),
+        ),
+        "aniso41" => (
+            RollerShadeFabric::with_star(StarSymmetry::Anisotropic),
+            ScanPlan::anisotropic41(comps),
+        ),
+        other => bail!("unknown set {other:?}: iso6, quad21 or aniso41"),
+    })
+}
+
+fn radiance_dirs() -> anyhow::Result<(PathBuf, PathBuf)> {
+    let python = std::env::var("GONIO_PYTHON").unwrap_or_else(|_| "python3".into());
+    let out = Command::new(python)
+        .args([
+            "-c",
+            "import pyradiance, os; print(os.path.dirname(pyradiance.__file__))",
+        ])
+        .output()?;
+    if !out.status.success() {
+        bail!("the pyradiance wheel is not installed: run scripts/install-oracles.sh");
+    }
+    let root = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
+    Ok((root.join("bin"), root.join("lib")))
+}
+
+fn klems_of(xml: &Path, c: Component) -> anyhow::Result<KlemsMatrix> {
+    let doc = read_bsdf_xml(&std::fs::read_to_string(xml)?)
+        .with_context(|| format!("{}", xml.display()))?;
+    match doc.block("Visible", c).map(|b| &b.data) {
+        Some(ScatteringData::Klems(m)) => Ok(m.clone()),
+        _ => bail!("{}: no Visible {c} Klems block", xml.display()),
+    }
+}
+
+struct Row {
+    set: String,
+    tool: &'static str,
+    seconds: f64,
+    stages: String,
+    rss_mib: Option<f64>,
+    scores: Vec<(Component, KlemsScore, Option<f64>)>,
+}
+
+pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
+    let gonio = std::env::current_exe()?;
+    let basis = KlemsBasis::full();
+    let mut rows: Vec<Row> = Vec::new();
+    let mut tree_rows: Vec<bench_trees::TreeRow> = Vec::new();
+    let components = if args.exterior {
+        EXTERIOR_COMPONENTS
+    } else {
+        COMPONENTS
+    };
+    let radiance = if args.radiance {
+        Some(radiance_dirs()?)
+    } else {
+        None
+    };
+    for name in &args.sets {
+        let (sample, plan) = set_of(name, components)?;
+        let dir = args.dir.join(name);
+        let _ = std::fs::remove_dir_all(&dir);
+        let set = scan_sample(&sample, &plan);
+        let mut files: Vec<(Component, Vec<PathBuf>)> = Vec::new();
+        for c in components {
+            let sub = gonio_core::measure::MeasurementSet {
+                sample_name: set.sample_name.clone(),
+                scans: set
+                    .scans
+                    .iter()
+                    .filter(|s| s.component == c)
+                    .cloned()
+                    .collect(),
+            };
+            files.push((
+                c,
+                write_pabopto_set(&sub, &dir.join(c.radiance_name()), ValueFormat::Bsdf)?,
+            ));
+        }
+        let truths: Vec<(Component, KlemsMatrix)> = components
+            .iter()
+            .map(|&c| (c, true_klems(&sample, c, &basis)))
+            .collect();
+        eprintln!(
+            "{name}: {} scans, {} readings",
+            set.scans.len(),
+            set.point_count()
+        );
+
+        // gonio: fit, then Klems, as two processes.
+        let model = dir.join("model.gmod");
+        let report = dir.join("fit.json");
+        let xml = dir.join("gonio.xml");
+        let mut fit_cmd = Command::new(&gonio);
+        fit_cmd
+            .arg("fit")
+            .args(files.iter().flat_map(|(_, f)| f.iter()))
+            .arg("-o")
+            .arg(&model)
+            .arg("--report")
+            .arg(&report);
+        let (t_fit, m_fit) = timed(fit_cmd, None)?;
+        let mut k_cmd = Command::new(&gonio);
+        k_cmd.arg("klems").arg(&model).arg("-o").arg(&xml);
+        let (t_k, m_k) = timed(k_cmd, None)?;
+        let fit_reports: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&report)?)?;
+        let mut scores = Vec::new();
+        for (c, truth) in &truths {
+            let s = score_klems(&klems_of(&xml, *c)?, truth, 75.0);
+            // Direct-direct fraction at each measured incidence, against the truth.
+            let direct = fit_reports
+                .as_array()
+                .and_then(|a| {
+                    a.iter()
+                        .find(|r| r["component"] == serde_json::to_value(c).unwrap())
+                })
+                .map(|r| {
+                    r["scans"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .filter_map(|s| {
+                            let inc = Direction::from_angles_deg(
+                                s["theta_in_deg"].as_f64()?,
+                                s["phi_in_deg"].as_f64()?,
+                            )
+                            .ok()?;
+                            let want = sample.specular_fraction(*c, &inc);
+                            (want > 0.0).then(|| {
+                                (s["peak_fraction"].as_f64().unwrap_or(0.0) / want - 1.0).abs()
+                            })
+                        })
+                        .fold(0.0, f64::max)
+                });
+            scores.push((*c, s, direct.filter(|_| c.is_transmission())));
+        }
+        let through_incidences: Vec<Direction> = set
+            .scans
+            .iter()
+            .filter(|s| s.component == components[0])
+            .filter_map(|s| s.incident().ok())
+            .collect();
+        for &k in &args.ttree {
+            let out = dir.join(format!("gonio-k{k}.xml"));
+            let timing = bench_trees::run_gonio(&gonio, &model, k, args.scene.as_deref(), &out)?;
+            tree_rows.push(bench_trees::score(
+                (name, "gonio", k),
+                &out,
+                timing,
+                &sample,
+                components,
+                &through_incidences,
+            )?);
+        }
+        rows.push(Row {
+            set: name.clone(),
+            tool: "gonio",
+            seconds: t_fit + t_k,
+            stages: format!("fit {t_fit:.2} + klems {t_k:.2}"),
+            rss_mib: m_fit.zip(m_k).map(|(a, b)| a.max(b)),
+            scores,
+        });
+
+        if let Some((bin, lib)) = &radiance {
+            let path = format!(
+                "{}:{}",
+                bin.display(),
+                std::env::var("PATH").unwrap_or_default()
+            );
+            let raypath = format!(".:{}", lib.display());
+            let mut sirs = Vec::new();
+            let (mut t_p, mut m_p) = (0.0, 0.0f64);
+            for (c, f) in &files {
+                let sir = dir.join(format!("{}.sir", c.radiance_name()));
+                let mut cmd = Command::new(bin.join("pabopto2bsdf"));
+                cmd.arg("-n")
+                    .arg("2")
+                    .args(f)
+                    .env("PATH", &path)
+                    .env("RAYPATH", &raypath);
+                let (t, m) = timed(cmd, Some(&sir))?;
+                t_p += t;
+                m_p = m_p.max(m.unwrap_or(0.0));
+                sirs.push(sir);
+            }
+            if !args.ttree.is_empty() {
+                for &k in &args.radiance_ttree {
+                    let out = dir.join(format!("radiance-k{k}.xml"));
+                    let (t, m) = bench_trees::run_radiance(bin, &path, &raypath, &sirs, k, &out)?;
+                    tree_rows.push(bench_trees::score(
+                        (name, "Radiance", k),
+                        &out,
+                        // pabopto2bsdf is part of Radiance's path to a tree as to a Klems table.
+                        (t_p + t, Some(m_p.max(m.unwrap_or(0.0)))),
+                        &sample,
+                        components,
+                        &through_incidences,
+                    )?);
+                }
+            }
+            if args.trees_only && !args.ttree.is_empty() {
+                eprintln!("{name}: done");
+                continue;
+            }
+            let rxml = dir.join("radiance.xml");
+            let mut cmd = Command::new(bin.join("bsdf2klems"));
+            cmd.args(&sirs).env("PATH", &path).env("RAYPATH", &raypath);
+            let (t_b, m_b) = timed(cmd, Some(&rxml))?;
+            let scores = truths
+                .iter()
+                .map(|(c, t)| Ok((*c, score_klems(&klems_of(&rxml, *c)?, t, 75.0), None)))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            rows.push(Row {
+                set: name.clone(),
+                tool: "Radiance",
+                seconds: t_p + t_b,
+                stages: format!("pabopto2bsdf {t_p:.2} + bsdf2klems {t_b:.2}"),
+                rss_mib: Some(m_p.max(m_b.unwrap_or(0.0))),
+                scores,
+            });
+        }
+        eprintln!("{name}: done");
+    }
+
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "| set | tool | seconds | stages (s) | peak MiB | component | max dT in range | max dT beyond | mean dT | mean patch L1 | direct-direct max rel. error |"
+    );
+    let _ = writeln!(md, "|---|---|---:|---|---:|---|---:|---:|---:|---:|---:|");
+    for r in &rows {
+        for (c, s, direct) in &r.scores {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.2} | {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {} |",
+                r.set,
+                r.tool,
+                r.seconds,
+                r.stages,
+                r.rss_mib.map_or("-".into(), |m| format!("{m:.1}")),
+                c.radiance_name(),
+                s.max_total_error_in_range,
+                s.max_total_error_beyond,
+                s.mean_total_error,
+                s.mean_patch_l1,
+                direct.map_or("-".into(), |d| format!("{:.2} %", 100.0 * d))
+            );
+        }
+    }
+    if rows.iter().any(|r| r.tool == "Radiance") {
+        let _ = writeln!(
+            md,
+            "\n| set | speed-up (Radiance s / gonio s) | in-range dT ratio tf (gonio / Radiance) | in-range dT ratio rf |"
+        );
+        let _ = writeln!(md, "|---|---:|---:|---:|");
+        for g in rows.iter().filter(|r| r.tool == "gonio") {
+            if let Some(rad) = rows.iter().find(|r| r.tool == "Radiance" && r.set == g.set) {
+                let ratio = |k: usize| {
+                    g.scores[k].1.max_total_error_in_range
+                        / rad.scores[k].1.max_total_error_in_range.max(1e-12)
+                };
+                let _ = writeln!(
+                    md,
+                    "| {} | {:.0}x | {:.2} | {:.2} |",
+                    g.set,
+                    rad.seconds / g.seconds,
+                    ratio(0),
+                    ratio(1)
+                );
+            }
+        }
+    }
+    if !tree_rows.is_empty() {
+        let _ = writeln!(md, "\n{}", bench_trees::table(&tree_rows));
+    }
+    if args.sweep {
+        let _ = writeln!(
+            md,
+            "\n{}",
+            sweep(args.sets.first().map(String::as_str).unwrap_or("iso6"))?
+        );
+    }
+    print!("{md}");
+    if let Some(p) = &args.markdown {
+        std::fs::write(p, &md).with_context(|| format!("{}: cannot write", p.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// gonio's error against run time over its accuracy settings, in process.
+fn sweep(name: &str) -> anyhow::Result<String> {
+    let (sample, plan) = set_of(name, COMPONENTS)?;
+    let set = scan_sample(&sample, &plan);
+    let basis = KlemsBasis::full();
+    let c = Component::InteriorToExterior;
+    let truth = true_klems(&sample, c, &basis);
+    let mut md = String::new();
+    let _ = writeln!(md, "Sweep on {name}, component tf:\n");
+    let _ = writeln!(
+        md,
+        "| raster | flux tolerance | fit s | Klems s | max dT in range | mean dT | mean patch L1 |"
+    );
+    let _ = writeln!(md, "|---:|---:|---:|---:|---:|---:|---:|");
+    for grid_n in [64usize, 128, 256] {
+        let t0 = Instant::now();
+        let (model, _) = fit(
+            &set,
+            &FitSettings {
+                grid_n,
+                holdout_every: 0,
+                ..FitSettings::default()
+            },
+        )?;
+        let t_fit = t0.elapsed().as_secs_f64();
+        let it = model.interpolant(c).context("tf interpolant")?;
+        for tol in [1e-3, 2e-4, 5e-5] {
+            let t1 = Instant::now();
+            let (m, _) = generate_klems(
+                it,
+                &basis,
+                &KlemsSettings {
+                    flux_tolerance: tol,
+                    ..KlemsSettings::default()
+                },
+            );
+            let t_k = t1.elapsed().as_secs_f64();
+            let s = score_klems(&m, &truth, 75.0);
+            let _ = writeln!(
+                md,
+                "| {grid_n} | {tol:.0e} | {t_fit:.3} | {t_k:.3} | {:.4} | {:.4} | {:.4} |",
+                s.max_total_error_in_range, s.mean_total_error, s.mean_patch_l1
+            );
+        }
+    }
+    Ok(md)
+}

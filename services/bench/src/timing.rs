@@ -1,0 +1,49 @@
+//! Commands timed as a user would see them: under /usr/bin/time (when there is one), so the wall
+//! time and the peak resident memory include reading the files.
+
+use anyhow::{Context, bail};
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+/// Wall seconds and peak resident MiB of a command, with stdout sent to `stdout_to`.
+pub fn timed(cmd: Command, stdout_to: Option<&Path>) -> anyhow::Result<(f64, Option<f64>)> {
+    let time = Path::new("/usr/bin/time");
+    let t0 = Instant::now();
+    let mut c = if time.exists() {
+        let mut c = Command::new(time);
+        c.arg("-f")
+            .arg("%e %M")
+            .arg(cmd.get_program())
+            .args(cmd.get_args());
+        for (k, v) in cmd.get_envs() {
+            if let Some(v) = v {
+                c.env(k, v);
+            }
+        }
+        c
+    } else {
+        cmd
+    };
+    let out = c.output().context("run the benchmarked command")?;
+    let wall = t0.elapsed().as_secs_f64();
+    if !out.status.success() {
+        bail!(
+            "{:?} failed: {}",
+            c.get_program(),
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        );
+    }
+    if let Some(p) = stdout_to {
+        std::fs::write(p, &out.stdout)?;
+    }
+    let rss = String::from_utf8_lossy(&out.stderr)
+        .lines()
+        .last()
+        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        .map(|kb| kb / 1024.0);
+    Ok((wall, rss.filter(|_| time.exists())))
+}

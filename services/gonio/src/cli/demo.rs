@@ -1,0 +1,359 @@
+//! `gonio demo`: the whole chain on the embedded defaults, in this process, on loopback and a
+//! temporary SQLite database: the service with its simulated lab, a scan of the virtual fabric,
+//! the fit, the files, their certificates, and an offline check of what was downloaded.
+
+use anyhow::{Context, bail};
+use clap::Args;
+use gonio_client::Client;
+use gonio_service::auth::{Scope, create_token};
+use gonio_service::config::Settings;
+use gonio_service::serve::Service;
+use gonio_sim::sample::{RollerShade, VirtualSample};
+use gonio_workers::certify::{CertificateFile, LabKey, read_public_key, verify};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Where the database, keys and downloaded files go (default: a new temporary folder).
+    #[arg(long)]
+    dir: Option<PathBuf>,
+    /// Incident polar angles of the scan (degrees, phi = 0).
+    #[arg(long, value_delimiter = ',', default_value = "0,15,30,45,60,75")]
+    theta_in_deg: Vec<f64>,
+    /// First-pass step over the exit sphere (degrees).
+    #[arg(long, default_value_t = 5.0)]
+    step_deg: f64,
+    /// Refinement around each peak the first pass finds: step and radius (degrees). The
+    /// simulated beam is 1 degree wide (FWHM), so the step must resolve it.
+    #[arg(long, default_value_t = 0.25)]
+    refine_step_deg: f64,
+    #[arg(long, default_value_t = 1.5)]
+    refine_radius_deg: f64,
+    /// How much faster than real time the simulated instruments run.
+    #[arg(long, default_value_t = 20_000.0)]
+    sim_speed: f64,
+    /// The tensor tree's k (2^k cells per side); 0: no tree.
+    #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u32).range(0..=8))]
+    ttree_k: u32,
+    /// Klems bases to make (klems-full, klems-half, klems-quarter).
+    #[arg(long, value_delimiter = ',', default_value = "klems-full")]
+    klems: Vec<String>,
+}
+
+/// Polls `f` every 50 ms until it answers, for at most `bound`.
+async fn until<T, F, Fut>(what: &str, bound: Duration, mut f: F) -> anyhow::Result<T>
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<Option<T>>>,
+{
+    let start = Instant::now();
+    loop {
+        if let Some(v) = f().await? {
+            return Ok(v);
+        }
+        if start.elapsed() > bound {
+            bail!("gave up waiting for {what} after {bound:?}");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+struct Stage {
+    name: String,
+    seconds: f64,
+}
+
+pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
+    let dir = match &a.dir {
+        Some(d) => d.clone(),
+        None => std::env::temp_dir().join(format!("gonio-demo-{}", std::process::id())),
+    };
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    let rt = tokio::runtime::Runtime::new()?;
+    let ok = rt.block_on(demo(&a, &dir))?;
+    Ok(ExitCode::from(if ok {
+        super::EXIT_OK
+    } else {
+        super::EXIT_CHECKS_FAILED
+    }))
+}
+
+async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
+    let t_all = Instant::now();
+    let mut stages: Vec<Stage> = vec![];
+    let mut stage = |name: &str, t: Instant| {
+        stages.push(Stage {
+            name: name.into(),
+            seconds: t.elapsed().as_secs_f64(),
+        })
+    };
+    // The service: embedded defaults, a temporary database, a fresh lab key.
+    let t = Instant::now();
+    let key = LabKey::generate()?;
+    let (secret, public) = (dir.join("lab.key"), dir.join("lab.pub"));
+    key.write(&secret, &public)?;
+    let mut settings = Settings {
+        listen: "127.0.0.1:0".into(),
+        database: format!("sqlite://{}", dir.join("gonio.db").display()),
+        signing_key: Some(secret.display().to_string()),
+        ..Settings::default()
+    };
+    for i in &mut settings.instruments {
+        i.settings.sim_speed = a.sim_speed;
+    }
+    let service = Service::start(&settings).await?;
+    let base = format!("http://{}", service.local_addr()?);
+    let store = service.app.store.clone();
+    let (_, operator) = create_token(&store, "demo operator", &[Scope::Operate]).await?;
+    let (_, reviewer) = create_token(&store, "demo reviewer", &[Scope::Certify]).await?;
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(service.run(async {
+        let _ = rx.await;
+    }));
+    let op = Client::new(&base, &operator);
+    let rev = Client::new(&base, &reviewer);
+    println!(
+        "gonio demo: service on {base}, database {}",
+        settings.database
+    );
+    stage("start service", t);
+
+    // The scan.
+    let t = Instant::now();
+    let sample = op
+        .post(
+            "/v1/samples",
+            &json!({"name": "Virtual roller-shade fabric 5 %", "manufacturer": "gonio simulated lab",
+                    "product": "RS-5 virtual", "thickness_mm": 0.6, "openness": 0.05,
+                    "device_type": "Woven shade"}),
+        )
+        .await?;
+    let incident: Vec<Value> = a
+        .theta_in_deg
+        .iter()
+        .map(|t| json!({"theta_deg": t, "phi_deg": 0.0}))
+        .collect();
+    let created = op
+        .post(
+            "/v1/scans",
+            &json!({"instrument": "gonio-1", "sample_id": sample["id"],
+                    "plan": {"bsdf": {"incident": incident, "coverage": "sphere", "step_deg": a.step_deg,
+                             "refinement": {"pattern": "square", "step_deg": a.refine_step_deg,
+                                            "radius_deg": a.refine_radius_deg},
+                             "chunk_points": 256}}}),
+        )
+        .await?;
+    let scan_id = created["scan"]["id"].as_i64().context("scan id")?;
+    let scan = until("the scan", Duration::from_secs(600), || async {
+        let s = op.get(&format!("/v1/scans/{scan_id}")).await?;
+        match s["state"].as_str() {
+            Some("completed") => Ok(Some(s)),
+            Some("queued" | "running") => Ok(None),
+            other => bail!("scan {scan_id} ended {other:?}: {}", s["reason"]),
+        }
+    })
+    .await?;
+    let points = scan["points_done"].as_i64().unwrap_or(0);
+    println!(
+        "scan {scan_id}: {points} points at {} incidences on the simulated goniophotometer",
+        a.theta_in_deg.len()
+    );
+    stage("scan", t);
+
+    // The fit.
+    let t = Instant::now();
+    let m = op
+        .post(
+            "/v1/models",
+            &json!({"scan_ids": [scan_id], "symmetry": "isotropic"}),
+        )
+        .await?;
+    let model_id = m["model"]["id"].as_i64().context("model id")?;
+    let model = until("the fit", Duration::from_secs(600), || async {
+        let v = op.get(&format!("/v1/models/{model_id}")).await?;
+        match v["model"]["state"].as_str() {
+            Some("ready") => Ok(Some(v)),
+            Some("fitting") => Ok(None),
+            other => bail!("model {model_id} {other:?}: {}", v["model"]["reason"]),
+        }
+    })
+    .await?;
+    println!(
+        "model {model_id}: fitted in {} ms",
+        model["model"]["fit_ms"].as_i64().unwrap_or(0)
+    );
+    stage("fit", t);
+
+    // The files: asked for, generated by the worker, then served from the stored artifact.
+    let mut requests: Vec<String> = a.klems.iter().map(|b| format!("basis={b}")).collect();
+    if a.ttree_k > 0 {
+        let k = a.ttree_k;
+        requests.push(format!("basis=ttree&k={k}"));
+    }
+    let http = reqwest::Client::new();
+    let truth = RollerShade::default();
+    let mut all_ok = true;
+    for query in &requests {
+        let t = Instant::now();
+        let url = format!("{base}/v1/models/{model_id}/bsdf?{query}");
+        let first = http.get(&url).bearer_auth(&operator).send().await?;
+        let first_status = first.status().as_u16();
+        let resp = until("the file", Duration::from_secs(600), || async {
+            let r = http.get(&url).bearer_auth(&operator).send().await?;
+            match r.status().as_u16() {
+                200 => Ok(Some(r)),
+                202 => Ok(None),
+                s => bail!("{query}: HTTP {s}: {}", r.text().await.unwrap_or_default()),
+            }
+        })
+        .await?;
+        let etag = resp
+            .headers()
+            .get("etag")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or_default()
+            .to_string();
+        let digest = resp
+            .headers()
+            .get("content-digest")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or_default()
+            .to_string();
+        let file_id: i64 = resp
+            .headers()
+            .get("gonio-file-id")
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.parse().ok())
+            .context("gonio-file-id")?;
+        let bytes = resp.bytes().await?.to_vec();
+        let sha = gonio_store::sha256_hex(&bytes);
+        let again = http
+            .get(&url)
+            .bearer_auth(&operator)
+            .header("if-none-match", &etag)
+            .send()
+            .await?
+            .status()
+            .as_u16();
+        stage(&format!("generate {query}"), t);
+        let t = Instant::now();
+        let report = op.get(&format!("/v1/files/{file_id}")).await?;
+        let (status, cert) = rev
+            .call(
+                reqwest::Method::POST,
+                &format!("/v1/files/{file_id}/certificate"),
+                None,
+                &[],
+            )
+            .await?;
+        let name = query.replace("basis=", "").replace(['&', '='], "-");
+        let xml_path = dir.join(format!("{name}.xml"));
+        let cert_path = dir.join(format!("{name}.cert.json"));
+        std::fs::write(&xml_path, &bytes)?;
+        println!(
+            "{query}: first request HTTP {first_status}, then 200 ({} bytes, ETag {}, {} the body's SHA-256; \
+             Content-Digest {digest}); If-None-Match: HTTP {again}",
+            bytes.len(),
+            &etag,
+            if etag == format!("\"{sha}\"") {
+                "="
+            } else {
+                "!="
+            },
+        );
+        for c in report["file"]["qa"]["gate"]["checks"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+        {
+            println!(
+                "  gate {:8} {}  {}",
+                c["name"].as_str().unwrap_or(""),
+                if c["passed"] == true { "pass" } else { "FAIL" },
+                c["detail"].as_str().unwrap_or("")
+            );
+        }
+        // Errors against the truth of the virtual fabric, at each measured incidence.
+        println!(
+            "  {:>4} {:>6} {:>10} {:>10} {:>10} {:>10}",
+            "", "theta", "truth", "readings", "file", "file-truth"
+        );
+        let mut worst = 0.0f64;
+        for e in report["file"]["errors"]["totals"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+        {
+            let th = e["theta_in_deg"].as_f64().unwrap_or(0.0);
+            let ph = e["phi_in_deg"].as_f64().unwrap_or(0.0);
+            let comp = e["component"].as_str().unwrap_or("");
+            let tot = truth.totals(gonio_drivers::gonio::kinematics::from_angles_deg(th, ph));
+            let true_total = if comp.starts_with('t') {
+                tot.transmission
+            } else {
+                tot.reflection
+            };
+            let file_total = e["file_total"].as_f64().unwrap_or(f64::NAN);
+            worst = worst.max((file_total - true_total).abs());
+            println!(
+                "  {:>4} {:6.1} {:10.4} {:10.4} {:10.4} {:+10.4}",
+                comp,
+                th,
+                true_total,
+                e["measured_total"].as_f64().unwrap_or(f64::NAN),
+                file_total,
+                file_total - true_total
+            );
+        }
+        println!("  largest |file - truth| of a hemispherical total: {worst:.4}");
+        if status.as_u16() != 201 {
+            println!(
+                "  certification refused: HTTP {status}: {}",
+                cert["detail"].as_str().unwrap_or("")
+            );
+            all_ok = false;
+            stage(&format!("certify {query}"), t);
+            continue;
+        }
+        std::fs::write(&cert_path, serde_json::to_string_pretty(&cert)?)?;
+        stage(&format!("certify {query}"), t);
+        // Offline: only the two files and the public key.
+        let t = Instant::now();
+        let file = std::fs::read(&xml_path)?;
+        let cert: CertificateFile = serde_json::from_str(&std::fs::read_to_string(&cert_path)?)?;
+        let lab = read_public_key(&public)?;
+        let v = verify(&file, &cert, &lab);
+        let mut tampered = file.clone();
+        if let Some(b) = tampered.iter_mut().rev().find(|b| b.is_ascii_digit()) {
+            *b = if *b == b'9' { b'8' } else { *b + 1 };
+        }
+        let vt = verify(&tampered, &cert, &lab);
+        println!(
+            "  certified and verified offline: {} ({}); a one-digit change fails: {}",
+            if v.ok() { "OK" } else { "FAILED" },
+            xml_path.display(),
+            if vt.ok() { "NO" } else { "yes" }
+        );
+        all_ok &= v.ok() && !vt.ok() && etag == format!("\"{sha}\"") && again == 304;
+        stage(&format!("verify {query}"), t);
+    }
+    let _ = tx.send(());
+    let _ = tokio::time::timeout(Duration::from_secs(10), server).await;
+    store.close().await;
+    println!("\nstage                          seconds");
+    for s in &stages {
+        println!("{:30} {:8.3}", s.name, s.seconds);
+    }
+    println!("{:30} {:8.3}", "total", t_all.elapsed().as_secs_f64());
+    println!(
+        "\nfiles in {} (verify again: gonio verify FILE.xml FILE.cert.json --public-key {})",
+        dir.display(),
+        public.display()
+    );
+    println!("demo {}", if all_ok { "passed" } else { "FAILED" });
+    Ok(all_ok)
+}

@@ -1,0 +1,107 @@
+//! The subcommands, one module each.
+
+mod check;
+mod convert;
+#[cfg(feature = "sim")]
+mod demo;
+mod fit;
+mod key;
+mod klems;
+mod peaks;
+mod plot;
+mod scan;
+mod scene;
+mod serve;
+mod token;
+mod ttree;
+mod verify;
+mod worker;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Every check passed.
+pub const EXIT_OK: u8 = 0;
+/// The files were read, and at least one check failed.
+pub const EXIT_CHECKS_FAILED: u8 = 1;
+/// A file could not be read (or written). Usage errors exit with 2, as clap does.
+pub const EXIT_UNREADABLE: u8 = 3;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "gonio",
+    version,
+    about = "From goniophotometer scans to certified BSDF files"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    Check(check::CheckArgs),
+    Convert(convert::ConvertArgs),
+    Fit(fit::FitArgs),
+    Klems(klems::KlemsArgs),
+    Ttree(ttree::TtreeArgs),
+    /// Through extraction as Radiance's aBSDF does it, per incidence.
+    Peaks(peaks::PeaksArgs),
+    #[cfg(feature = "sim")]
+    Bench(gonio_bench::BenchArgs),
+    Plot(plot::PlotArgs),
+    Scene(scene::SceneArgs),
+    /// Runs the scan service (HTTP API, scheduler, instrument actors).
+    Serve(serve::ServeArgs),
+    /// Bearer tokens.
+    Token(token::TokenArgs),
+    /// Client of the scan service.
+    Scan(scan::ScanArgs),
+    /// A standalone fit/generate worker on the service's database.
+    Worker(worker::WorkerArgs),
+    /// The lab's signing key.
+    Key(key::KeyArgs),
+    /// Checks a BSDF file against its certificate, offline.
+    Verify(verify::VerifyArgs),
+    /// Scan, fit, generate, certify and verify on the simulated lab, with no configuration.
+    #[cfg(feature = "sim")]
+    Demo(demo::DemoArgs),
+}
+
+/// The per-component totals and the defects of a QA report, as `klems` and `ttree` print them.
+fn print_qa(qa: &gonio_core::qa::QaReport) {
+    for c in &qa.components {
+        if let (Some(max), Some(min)) = (c.max_total, c.min_total) {
+            println!(
+                "  {}: totals {:.4} .. {:.4}",
+                c.component, min.value, max.value
+            );
+        }
+    }
+    for d in &qa.defects {
+        println!("  defect: {d}");
+    }
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Check(a) => check::run(a),
+        Command::Convert(a) => convert::run(a),
+        Command::Fit(a) => fit::run(a),
+        Command::Klems(a) => klems::run(a),
+        Command::Ttree(a) => ttree::run(a),
+        Command::Peaks(a) => peaks::run(a),
+        #[cfg(feature = "sim")]
+        Command::Bench(a) => gonio_bench::run(a),
+        Command::Plot(a) => plot::run(a),
+        Command::Scene(a) => scene::run(a),
+        Command::Serve(a) => serve::run(a),
+        Command::Token(a) => token::run(a),
+        Command::Scan(a) => scan::run(a),
+        Command::Worker(a) => worker::run(a),
+        Command::Key(a) => key::run(a),
+        Command::Verify(a) => verify::run(a),
+        #[cfg(feature = "sim")]
+        Command::Demo(a) => demo::run(a),
+    }
+}

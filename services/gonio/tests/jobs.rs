@@ -1,0 +1,472 @@
+//! Jobs with leases and fencing: real `gonio worker` processes on PostgreSQL, one killed mid-job;
+//! generated files over HTTP (202, then 200 with a strong ETag, Content-Digest, 304), the
+//! certification gate, and `gonio demo` end to end.
+
+mod support;
+
+use gonio_core::component::Component;
+use gonio_core::fit::{FitSettings, fit};
+use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample};
+use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
+use gonio_store::{NewBsdfFile, Store, StoreError, StoreOptions};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use support::*;
+
+/// A model of the virtual fabric fitted in this process, with the given metadata.
+fn fabric_model(metadata: &[(&str, &str)]) -> gonio_store::FittedModel {
+    let mut set = scan_sample(
+        &RollerShadeFabric::with_star(StarSymmetry::Isotropic),
+        &ScanPlan::isotropic6(vec![
+            Component::InteriorToExterior,
+            Component::InteriorReflection,
+        ]),
+    );
+    for s in &mut set.scans {
+        s.metadata
+            .extend(metadata.iter().map(|(k, v)| (k.to_string(), v.to_string())));
+    }
+    let (model, reports) = fit(&set, &FitSettings::default()).unwrap();
+    gonio_workers::worker::fitted_model(&model, &reports, set.point_count() as i64, 0).unwrap()
+}
+
+const GOOD_METADATA: [(&str, &str); 4] = [
+    ("manufacturer", "Example Fabrics"),
+    ("product_name", "SC-5"),
+    ("thickness_mm", "0.6"),
+    ("device_type", "Woven shade"),
+];
+
+/// A `gonio worker` process; its stdout lines come through a channel.
+struct WorkerProcess {
+    child: Child,
+    lines: std::sync::mpsc::Receiver<String>,
+}
+
+fn spawn_worker(url: &str, name: &str, pause_ms: Option<u64>) -> WorkerProcess {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_gonio"));
+    cmd.args([
+        "worker",
+        "--database",
+        url,
+        "--name",
+        name,
+        "--lease-ms",
+        "1500",
+        "--poll-ms",
+        "50",
+    ])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::null())
+    .env_remove(gonio_workers::worker::PAUSE_AFTER_CLAIM_VAR);
+    if let Some(p) = pause_ms {
+        cmd.env(gonio_workers::worker::PAUSE_AFTER_CLAIM_VAR, p.to_string());
+    }
+    let mut child = cmd.spawn().expect("start gonio worker");
+    let out = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                return;
+            }
+        }
+    });
+    WorkerProcess { child, lines: rx }
+}
+
+impl WorkerProcess {
+    /// The next line matching `f`, within the bound.
+    fn line(&self, f: impl Fn(&str) -> bool) -> String {
+        let start = std::time::Instant::now();
+        loop {
+            let left = BOUND.saturating_sub(start.elapsed());
+            match self.lines.recv_timeout(left) {
+                Ok(l) if f(&l) => return l,
+                Ok(_) => {}
+                Err(e) => panic!("no matching worker line: {e}"),
+            }
+        }
+    }
+}
+
+impl Drop for WorkerProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_killed_mid_job_loses_its_lease_and_another_redoes_it_once() {
+    let Some(url) = postgres_url("jobs-kill").await else {
+        eprintln!("skipped: the worker-kill test needs PostgreSQL ({POSTGRES_VAR})");
+        return;
+    };
+    let store = Store::connect(&url, &StoreOptions::default())
+        .await
+        .unwrap();
+    let model = store
+        .import_model(&fabric_model(&GOOD_METADATA))
+        .await
+        .unwrap();
+    let request = serde_json::json!({"basis": "klems-quarter"});
+    let job = store
+        .enqueue_generate(model.id, "basis=klems-quarter", &request)
+        .await
+        .unwrap();
+    // The first worker pauses after its claim (heartbeating), so it is killed mid-job.
+    let mut first = spawn_worker(&url, "first", Some(600_000));
+    let claimed = first.line(|l| l.starts_with(&format!("claimed job {} ", job.id)));
+    let first_fence: i64 = claimed
+        .split(" fence ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|f| f.parse().ok())
+        .unwrap();
+    let held = store.get_job(job.id).await.unwrap().unwrap();
+    assert_eq!(
+        (held.state.as_str(), held.fence),
+        ("running", first_fence),
+        "{held:?}"
+    );
+    let others = [
+        spawn_worker(&url, "second", None),
+        spawn_worker(&url, "third", None),
+    ];
+    for w in &others {
+        w.line(|l| l.contains("waiting for jobs"));
+    }
+    first.child.kill().unwrap(); // SIGKILL: no cleanup, the lease just stops being renewed
+    first.child.wait().unwrap();
+    let done = eventually("the job redone by another worker", || async {
+        let j = store.get_job(job.id).await.ok()??;
+        (j.state == "done").then_some(j)
+    })
+    .await;
+    assert!(done.fence > first_fence, "{done:?}");
+    assert_eq!(done.attempts, 2, "one claim by the killed worker, one redo");
+    let finisher: Vec<String> = others
+        .iter()
+        .filter_map(|w| {
+            w.lines
+                .try_iter()
+                .find(|l| l.starts_with(&format!("job {} fence {} done", job.id, done.fence)))
+        })
+        .collect();
+    assert_eq!(finisher.len(), 1, "exactly one worker finished it");
+    // Exactly one file, written under the redoing worker's token.
+    assert_eq!(store.count_bsdf_files(model.id).await.unwrap(), 1);
+    let file = store
+        .bsdf_file(model.id, "basis=klems-quarter")
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(file.fence, done.fence);
+    let bytes = store.bsdf_file_bytes(file.id).await.unwrap().unwrap();
+    assert_eq!(gonio_store::sha256_hex(&bytes), file.sha256);
+    // The killed worker's token is fenced: neither its heartbeat nor its result is accepted.
+    assert!(
+        !store
+            .heartbeat_job(job.id, first_fence, 1500)
+            .await
+            .unwrap()
+    );
+    let stale = NewBsdfFile {
+        bytes: b"<stale/>".to_vec(),
+        sha256: "0".repeat(64),
+        qa: serde_json::json!({}),
+        errors: serde_json::json!({}),
+        qa_passed: false,
+        run_ms: 0,
+    };
+    let mut as_held = done.clone();
+    as_held.state = "running".into();
+    match store.complete_generate(&as_held, first_fence, &stale).await {
+        Err(StoreError::JobFenced { job: j, fence }) => {
+            assert_eq!((j, fence), (job.id, first_fence))
+        }
+        other => panic!("a fenced write went through: {other:?}"),
+    }
+    assert_eq!(store.count_bsdf_files(model.id).await.unwrap(), 1);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_workers_claim_different_jobs_and_every_job_is_done_once() {
+    for (db, store) in stores("jobs-claims").await {
+        let model = store
+            .import_model(&fabric_model(&GOOD_METADATA))
+            .await
+            .unwrap();
+        let keys = ["basis=klems-quarter", "basis=klems-half"];
+        for k in keys {
+            let basis = k.trim_start_matches("basis=");
+            store
+                .enqueue_generate(model.id, k, &serde_json::json!({ "basis": basis }))
+                .await
+                .unwrap();
+        }
+        // Asking again finds the same job.
+        let again = store
+            .enqueue_generate(
+                model.id,
+                keys[0],
+                &serde_json::json!({"basis": "klems-quarter"}),
+            )
+            .await
+            .unwrap();
+        let a = store.claim_job("a", 60_000).await.unwrap().unwrap();
+        let b = store.claim_job("b", 60_000).await.unwrap().unwrap();
+        assert_ne!(a.id, b.id, "{db}");
+        assert!(
+            [a.id, b.id].contains(&again.id),
+            "{db}: one job per request"
+        );
+        assert!(
+            store.claim_job("c", 60_000).await.unwrap().is_none(),
+            "{db}"
+        );
+        for (job, owner) in [(a, "a"), (b, "b")] {
+            let w = gonio_workers::worker::Worker {
+                store: store.clone(),
+                options: gonio_workers::worker::WorkerOptions::new(owner),
+            };
+            assert_eq!(
+                w.execute(&job).await.unwrap(),
+                gonio_workers::worker::Outcome::Done,
+                "{db}"
+            );
+        }
+        assert_eq!(store.count_bsdf_files(model.id).await.unwrap(), 2, "{db}");
+    }
+}
+
+fn certify_settings(dir: &std::path::Path) -> String {
+    let key = gonio_workers::certify::LabKey::generate().unwrap();
+    key.write(&dir.join("lab.key"), &dir.join("lab.pub"))
+        .unwrap();
+    format!(
+        "signing_key = \"{}\"\njob_lease_ms = 5000\n{}",
+        dir.join("lab.key").display(),
+        gonio_instrument("gonio-1", "")
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() {
+    let dir = scratch("jobs-http");
+    let svc = start(
+        &format!("sqlite://{}", dir.join("gonio.db").display()),
+        &certify_settings(&dir),
+    )
+    .await;
+    let good = svc
+        .store
+        .import_model(&fabric_model(&GOOD_METADATA))
+        .await
+        .unwrap();
+    let placeholder = svc
+        .store
+        .import_model(&fabric_model(&[("manufacturer", "Unknown")]))
+        .await
+        .unwrap();
+    let http = reqwest::Client::new();
+    let read = &svc.tokens["read"];
+    let url = |id: i64, q: &str| format!("{}/v1/models/{id}/bsdf?{q}", svc.base);
+    let bad = http
+        .get(url(good.id, "basis=klems-full&k=6"))
+        .bearer_auth(read)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(bad.status(), 400);
+    assert_eq!(bad.headers()["content-type"], "application/problem+json");
+    let first = http
+        .get(url(good.id, "basis=klems-quarter"))
+        .bearer_auth(read)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(first.status(), 202);
+    assert!(
+        first.headers()["location"]
+            .to_str()
+            .unwrap()
+            .starts_with("/v1/jobs/")
+    );
+    assert!(first.headers().contains_key("retry-after"));
+    let resp = eventually("the file", || async {
+        let r = http
+            .get(url(good.id, "basis=klems-quarter"))
+            .bearer_auth(read)
+            .send()
+            .await
+            .ok()?;
+        (r.status() == 200).then_some(r)
+    })
+    .await;
+    let etag = resp.headers()["etag"].to_str().unwrap().to_string();
+    let digest = resp.headers()["content-digest"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    let file_id: i64 = resp.headers()["gonio-file-id"]
+        .to_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let body = resp.bytes().await.unwrap();
+    let sha = gonio_store::sha256_hex(&body);
+    assert_eq!(etag, format!("\"{sha}\""));
+    use sha2::Digest;
+    let raw = sha2::Sha256::digest(&body);
+    assert_eq!(
+        digest,
+        format!("sha-256=:{}:", gonio_service::api::models::base64(&raw))
+    );
+    let doc = gonio_core::xml::read_bsdf_xml(std::str::from_utf8(&body).unwrap()).unwrap();
+    assert_eq!(
+        doc.material.manufacturer.as_deref(),
+        Some("Example Fabrics")
+    );
+    let cond = http
+        .get(url(good.id, "basis=klems-quarter"))
+        .bearer_auth(read)
+        .header("if-none-match", &etag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(cond.status(), 304);
+    assert_eq!(cond.headers()["etag"].to_str().unwrap(), etag);
+    // The reviewer signs it; an operator may not; a second certificate is refused.
+    let path = format!("/v1/files/{file_id}/certificate");
+    let (s, _) = svc
+        .client("operate")
+        .call(reqwest::Method::POST, &path, None, &[])
+        .await
+        .unwrap();
+    assert_eq!(s, 403);
+    let (s, cert) = svc
+        .client("certify")
+        .call(reqwest::Method::POST, &path, None, &[])
+        .await
+        .unwrap();
+    assert_eq!(s, 201, "{cert}");
+    let cert: gonio_workers::certify::CertificateFile = serde_json::from_value(cert).unwrap();
+    let lab = gonio_workers::certify::read_public_key(&dir.join("lab.pub")).unwrap();
+    let v = gonio_workers::certify::verify(&body, &cert, &lab);
+    assert!(v.ok(), "{v:?}");
+    assert_eq!(cert.certificate["file"]["sha256"], sha);
+    assert_eq!(cert.certificate["provenance"]["software"]["name"], "gonio");
+    let (s, _) = svc
+        .client("certify")
+        .call(reqwest::Method::POST, &path, None, &[])
+        .await
+        .unwrap();
+    assert_eq!(s, 409);
+    let listed = svc.client("read").get("/v1/certificates").await.unwrap();
+    assert_eq!(listed.as_array().unwrap().len(), 1);
+    // A file whose metadata is a placeholder is generated, and refused certification.
+    let placeholder_file = eventually("the placeholder file", || async {
+        let r = http
+            .get(url(placeholder.id, "basis=klems-quarter"))
+            .bearer_auth(read)
+            .send()
+            .await
+            .ok()?;
+        (r.status() == 200).then(|| r.headers()["gonio-file-id"].to_str().unwrap().to_string())
+    })
+    .await;
+    let (s, refused) = svc
+        .client("certify")
+        .call(
+            reqwest::Method::POST,
+            &format!("/v1/files/{placeholder_file}/certificate"),
+            None,
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(s, 422, "{refused}");
+    assert!(
+        refused["detail"].as_str().unwrap().contains("metadata"),
+        "{refused}"
+    );
+    svc.stop().await;
+}
+
+fn gonio(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(args)
+        .output()
+        .expect("run gonio")
+}
+
+#[test]
+fn the_demo_runs_from_nothing_and_its_files_verify_offline_and_tampering_fails() {
+    let dir = scratch("demo");
+    let d = dir.to_str().unwrap();
+    let out = gonio(&[
+        "demo",
+        "--dir",
+        d,
+        "--theta-in-deg",
+        "0,30,60",
+        "--step-deg",
+        "10",
+        "--klems",
+        "klems-full",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("demo passed"), "{text}");
+    let xml = dir.join("klems-full.xml");
+    let cert = dir.join("klems-full.cert.json");
+    let key = dir.join("lab.pub");
+    let args = |x: &std::path::Path, c: &std::path::Path| {
+        vec![
+            "verify".to_string(),
+            x.display().to_string(),
+            c.display().to_string(),
+            "--public-key".into(),
+            key.display().to_string(),
+        ]
+    };
+    let run = |a: Vec<String>| {
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        gonio(&a)
+    };
+    let ok = run(args(&xml, &cert));
+    assert_eq!(
+        ok.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&ok.stdout)
+    );
+    // A changed file.
+    let mut bytes = std::fs::read(&xml).unwrap();
+    let at = bytes.iter().rposition(|b| b.is_ascii_digit()).unwrap();
+    bytes[at] = if bytes[at] == b'9' {
+        b'8'
+    } else {
+        bytes[at] + 1
+    };
+    let bad_xml = dir.join("tampered.xml");
+    std::fs::write(&bad_xml, &bytes).unwrap();
+    let out = run(args(&bad_xml, &cert));
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("SHA-256"));
+    // A changed certificate: its claims no longer match the signature.
+    let mut c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cert).unwrap()).unwrap();
+    c["certificate"]["certified_by"] = "someone else".into();
+    let bad_cert = dir.join("tampered.cert.json");
+    std::fs::write(&bad_cert, c.to_string()).unwrap();
+    let out = run(args(&xml, &bad_cert));
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("signature"));
+}

@@ -1,0 +1,409 @@
+//! The scan service end to end, over real HTTP on loopback and a real database (SQLite; and
+//! PostgreSQL when GONIO_TEST_POSTGRES_URL is set): submit a scan to the simulated
+//! goniophotometer, watch it complete over SSE, export its data; controls, faults, the queue.
+
+mod support;
+
+use futures::StreamExt;
+use gonio_store::ScanState;
+use serde_json::{Value, json};
+use support::*;
+
+async fn sample(c: &gonio_client::Client) -> i64 {
+    c.post(
+        "/v1/samples",
+        &json!({"name": "Grey screen 5%", "manufacturer": "Example Fabrics", "product": "SC-5",
+                "thickness_mm": 0.6, "openness": 0.05, "device_type": "Woven shade"}),
+    )
+    .await
+    .unwrap()["id"]
+        .as_i64()
+        .unwrap()
+}
+
+async fn wait_state(c: &gonio_client::Client, id: i64, want: ScanState) -> Value {
+    eventually(&format!("scan {id} {want}"), || async {
+        let s = c.get(&format!("/v1/scans/{id}")).await.ok()?;
+        (s["state"] == want.as_str()).then_some(s)
+    })
+    .await
+}
+
+async fn submit_watch_export(db: &str, url: &str) {
+    let svc = start(url, &gonio_instrument("gonio-1", "")).await;
+    let op = svc.client("operate");
+    let sample_id = sample(&op).await;
+    let dry = op
+        .post(
+            "/v1/plans/dry-run",
+            &json!({"name": "small", "plan": small_plan(), "instrument": "gonio-1"}),
+        )
+        .await
+        .unwrap();
+    let (status, created) = op
+        .call(
+            reqwest::Method::POST,
+            "/v1/scans",
+            Some(&json!({"instrument": "gonio-1", "sample_id": sample_id, "plan": small_plan()})),
+            &[("Idempotency-Key", "e2e-1")],
+        )
+        .await
+        .unwrap();
+    assert_eq!(status, 202, "{db}: {created}");
+    let id = created["scan"]["id"].as_i64().unwrap();
+    assert_eq!(created["scan"]["points_total"], dry["point_count"], "{db}");
+    // Watch over SSE until the stream ends (it ends when the scan is final).
+    let mut events = svc.client("read").events(id, 0).await.unwrap();
+    let mut seen = vec![];
+    let bounded = tokio::time::timeout(BOUND, async {
+        while let Some(e) = events.next().await {
+            seen.push(e.unwrap());
+        }
+    })
+    .await;
+    assert!(
+        bounded.is_ok(),
+        "{db}: the event stream ended within its bound"
+    );
+    let last = seen.last().unwrap();
+    assert_eq!(
+        (last.event.as_str(), last.data["state"].as_str()),
+        ("state", Some("completed")),
+        "{db}: {seen:?}"
+    );
+    let ids: Vec<i64> = seen.iter().filter_map(|e| e.id).collect();
+    assert_eq!(
+        ids,
+        (1..=ids.len() as i64).collect::<Vec<_>>(),
+        "{db}: every event, in order"
+    );
+    assert!(seen.iter().any(|e| e.event == "progress"), "{db}");
+    // Last-Event-ID replays exactly what came after it.
+    let replay: Vec<_> = svc
+        .client("read")
+        .events(id, 3)
+        .await
+        .unwrap()
+        .collect()
+        .await;
+    assert_eq!(replay.len(), seen.len() - 3, "{db}");
+    assert_eq!(replay[0].as_ref().unwrap().id, Some(4), "{db}");
+    // The data: JSON, and one pab-opto file per incident direction and component.
+    let data = op.get(&format!("/v1/scans/{id}/data")).await.unwrap();
+    let scan = &data["scan"];
+    assert_eq!(scan["state"], "completed", "{db}");
+    let n = data["bsdf_points"].as_array().unwrap().len() as i64;
+    assert_eq!(n, scan["points_done"].as_i64().unwrap(), "{db}");
+    assert!(n > 20, "{db}: {n} points");
+    let files = op
+        .get(&format!("/v1/scans/{id}/data/pabopto"))
+        .await
+        .unwrap();
+    let files = files.as_array().unwrap();
+    assert!(files.len() >= 2, "{db}: {files:?}");
+    let text = op
+        .get_text(files[0]["href"].as_str().unwrap())
+        .await
+        .unwrap();
+    let parsed =
+        gonio_core::pabopto::read_pabopto(&text, std::path::Path::new("export.dat")).unwrap();
+    assert_eq!(
+        parsed.sample_name.as_deref(),
+        Some("Grey screen 5%"),
+        "{db}"
+    );
+    assert_eq!(
+        parsed.scan.points.len() as u64,
+        files[0]["points"].as_u64().unwrap(),
+        "{db}"
+    );
+    // An export of a final scan is an immutable artifact with a strong ETag.
+    let http = reqwest::Client::new();
+    let url = format!("{}{}", svc.base, files[0]["href"].as_str().unwrap());
+    let r = http
+        .get(&url)
+        .bearer_auth(&svc.tokens["read"])
+        .send()
+        .await
+        .unwrap();
+    let etag = r.headers()["etag"].to_str().unwrap().to_string();
+    let location = r.headers()["content-location"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(
+        etag,
+        format!("\"{}\"", location.rsplit('/').next().unwrap()),
+        "{db}"
+    );
+    let r = http
+        .get(&url)
+        .bearer_auth(&svc.tokens["read"])
+        .header("if-none-match", &etag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 304, "{db}");
+    let artifact = op.get_text(&location).await.unwrap();
+    assert_eq!(artifact, text, "{db}");
+    // A retried create with the same key gets the same scan, not a second one.
+    let (status, again) = op
+        .call(
+            reqwest::Method::POST,
+            "/v1/scans",
+            Some(&json!({"instrument": "gonio-1", "sample_id": sample_id, "plan": small_plan()})),
+            &[("Idempotency-Key", "e2e-1")],
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        (status.as_u16(), again["scan"]["id"].as_i64()),
+        (202, Some(id)),
+        "{db}"
+    );
+    let runs = op.get(&format!("/v1/scans/{id}/runs")).await.unwrap();
+    assert_eq!(runs.as_array().unwrap().len(), 1, "{db}");
+    eprintln!(
+        "{db}: scan {id}: {n} points, {} events, {} pab-opto files",
+        seen.len(),
+        files.len()
+    );
+    svc.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_scan_of_the_simulated_goniophotometer_completes_and_exports() {
+    submit_watch_export("sqlite", &sqlite_url("e2e")).await;
+    if let Some(url) = postgres_url("e2e").await {
+        submit_watch_export("postgres", &url).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pause_resume_and_abort_at_checkpoints_and_a_device_fault_pauses_with_its_reason() {
+    let svc = start(
+        &sqlite_url("controls"),
+        &(gonio_instrument("gonio-1", "")
+            + &gonio_instrument("gonio-2", ", sim_fault_after_points = 10")),
+    )
+    .await;
+    let op = svc.client("operate");
+    let plan = json!({"bsdf": {"incident": [{"theta_deg": 0.0, "phi_deg": 0.0}, {"theta_deg": 30.0, "phi_deg": 0.0}, {"theta_deg": 60.0, "phi_deg": 0.0}],
+        "coverage": "sphere", "step_deg": 30.0, "chunk_points": 4}});
+    let a = op
+        .post("/v1/scans", &json!({"instrument": "gonio-1", "plan": plan}))
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    let f = op
+        .post("/v1/scans", &json!({"instrument": "gonio-2", "plan": plan}))
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    // Two instruments run at once; the faulty one pauses with the fault as its reason.
+    let paused = wait_state(&op, f, ScanState::Paused).await;
+    let reason = paused["reason"].as_str().unwrap();
+    assert!(reason.starts_with("device fault"), "{reason}");
+    assert!(paused["points_done"].as_i64().unwrap() >= 8, "{paused}");
+    // Pause the other at its next checkpoint, then resume it to completion.
+    eventually("scan a running", || async {
+        let s = op.get(&format!("/v1/scans/{a}")).await.ok()?;
+        (s["state"] == "running" || s["state"] == "completed").then_some(())
+    })
+    .await;
+    let r = op.post(&format!("/v1/scans/{a}/pause"), &json!({})).await;
+    if r.is_ok() {
+        let p = eventually("scan a paused or completed", || async {
+            let s = op.get(&format!("/v1/scans/{a}")).await.ok()?;
+            (s["state"] == "paused" || s["state"] == "completed").then_some(s)
+        })
+        .await;
+        if p["state"] == "paused" {
+            op.post(&format!("/v1/scans/{a}/resume"), &json!({}))
+                .await
+                .unwrap();
+        }
+    }
+    let done = wait_state(&op, a, ScanState::Completed).await;
+    // The fault was one-shot: resuming the faulty scan completes it, with nothing lost or doubled.
+    op.post(&format!("/v1/scans/{f}/resume"), &json!({}))
+        .await
+        .unwrap();
+    let fdone = wait_state(&op, f, ScanState::Completed).await;
+    assert_eq!(
+        fdone["points_done"], done["points_done"],
+        "the same plan gives the same points"
+    );
+    let data = op.get(&format!("/v1/scans/{f}/data")).await.unwrap();
+    let pts = data["bsdf_points"].as_array().unwrap();
+    let mut keys: Vec<(i64, String, String)> = pts
+        .iter()
+        .map(|p| {
+            (
+                p["incident_index"].as_i64().unwrap(),
+                p["theta_out_deg"].to_string(),
+                p["phi_out_deg"].to_string(),
+            )
+        })
+        .collect();
+    let total = keys.len();
+    keys.sort();
+    keys.dedup();
+    assert_eq!(keys.len(), total, "no point duplicated across the fault");
+    let runs = op.get(&format!("/v1/scans/{f}/runs")).await.unwrap();
+    assert_eq!(runs[0]["exit_status"], "paused");
+    // Stop a running scan at its next checkpoint: it ends `stopped`, its data kept.
+    let big = json!({"bsdf": {"incident": [{"theta_deg": 0.0, "phi_deg": 0.0}, {"theta_deg": 20.0, "phi_deg": 90.0},
+        {"theta_deg": 45.0, "phi_deg": 0.0}, {"theta_deg": 70.0, "phi_deg": 90.0}], "coverage": "sphere", "step_deg": 15.0, "chunk_points": 4}});
+    let b = op
+        .post("/v1/scans", &json!({"instrument": "gonio-1", "plan": big}))
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    eventually("scan b past its first checkpoint", || async {
+        let s = op.get(&format!("/v1/scans/{b}")).await.ok()?;
+        (s["chunks_done"].as_i64()? >= 1).then_some(())
+    })
+    .await;
+    let stopping = op.post(&format!("/v1/scans/{b}/stop"), &json!({})).await;
+    let ended = eventually("scan b ended", || async {
+        let s = op.get(&format!("/v1/scans/{b}")).await.ok()?;
+        (s["state"] == "stopped" || s["state"] == "completed").then_some(s)
+    })
+    .await;
+    eprintln!(
+        "scan b: {} at {} of {} points",
+        ended["state"], ended["points_done"], ended["points_total"]
+    );
+    if stopping.is_ok() && ended["state"] == "stopped" {
+        assert!(
+            ended["points_done"].as_i64() < ended["points_total"].as_i64(),
+            "{ended}"
+        );
+        let data = op.get(&format!("/v1/scans/{b}/data")).await.unwrap();
+        assert_eq!(
+            data["bsdf_points"].as_array().unwrap().len() as i64,
+            ended["points_done"].as_i64().unwrap()
+        );
+    }
+    // Abort a queued scan; no run is left running anywhere.
+    let q = op
+        .post("/v1/scans", &json!({"instrument": "gonio-1", "plan": plan}))
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    op.post(&format!("/v1/scans/{q}/abort"), &json!({}))
+        .await
+        .unwrap();
+    wait_state(&op, q, ScanState::Aborted).await;
+    let running = op.get("/v1/scans?state=running").await.unwrap();
+    assert_eq!(running["scans"].as_array().unwrap().len(), 0);
+    let history = op.get("/v1/history").await.unwrap();
+    assert_eq!(history["scans"].as_array().unwrap().len(), 4);
+    let instruments = op.get("/v1/instruments").await.unwrap();
+    assert!(
+        instruments
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|i| i["state"] == "idle"),
+        "{instruments}"
+    );
+    svc.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_meter_log_is_stored_and_exported_as_csv() {
+    let meters = "[[instrument]]\nid = \"ls100-1\"\nkind = \"luminance_meter\"\nport = \"sim://ls100\"\nsettings = { sim_speed = 50.0 }\n\
+                  [[instrument]]\nid = \"t10a-1\"\nkind = \"illuminance_meter\"\nport = \"sim://t10a\"\nsettings = { sim_speed = 50.0 }\n";
+    let svc = start(&sqlite_url("meter"), meters).await;
+    let op = svc.client("operate");
+    let plan = json!({"meter_log": {"interval_ms": 20, "duration_s": 0.2, "chunk_points": 4}});
+    let mut ids = vec![];
+    for inst in ["ls100-1", "t10a-1"] {
+        let op_ = op
+            .post("/v1/scans", &json!({"instrument": inst, "plan": plan}))
+            .await
+            .unwrap();
+        assert_eq!(op_["scan"]["points_total"], 11);
+        ids.push(op_["scan"]["id"].as_i64().unwrap());
+    }
+    for (id, unit) in ids.iter().zip(["luminance_cd_m2", "illuminance_lx"]) {
+        wait_state(&op, *id, ScanState::Completed).await;
+        let csv = op
+            .get_text(&format!("/v1/scans/{id}/data/csv"))
+            .await
+            .unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines[0], format!("t_ms,{unit}"));
+        assert_eq!(lines.len(), 12, "{csv}");
+        let t: Vec<f64> = lines[1..]
+            .iter()
+            .map(|l| l.split(',').next().unwrap().parse().unwrap())
+            .collect();
+        assert!(t.windows(2).all(|w| w[1] >= w[0]), "{csv}");
+    }
+    // A BSDF plan on a meter is refused, naming the plan.
+    let (status, p) = op
+        .call(
+            reqwest::Method::POST,
+            "/v1/scans",
+            Some(&json!({"instrument": "ls100-1", "plan": small_plan()})),
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        (status.as_u16(), p["errors"][0]["pointer"].as_str()),
+        (422, Some("/plan"))
+    );
+    svc.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_goniophotometer_configured_by_its_serial_ports_scans() {
+    // The simulated lab's devices stand in for the hardware: the service opens their pty paths
+    // as it would open /dev/serial/by-id/... for a real goniophotometer.
+    let dir = scratch("serial-lab");
+    let config = gonio_sim::lab::LabConfig {
+        speed: 2000.0,
+        ..Default::default()
+    };
+    let lab = gonio_sim::lab::Lab::start(
+        &dir.join("lab"),
+        config,
+        std::sync::Arc::new(gonio_sim::sample::RollerShade::default()),
+    )
+    .await
+    .unwrap();
+    let instrument = format!(
+        "[[instrument]]\nid = \"gonio-serial\"\nkind = \"goniophotometer\"\nport = \"{}\"\nsettings = {{ detector_port = \"{}\" }}\n",
+        lab.zaber.path().display(),
+        lab.detector.path().display()
+    );
+    let svc = start(&sqlite_url("serial"), &instrument).await;
+    let op = svc.client("operate");
+    let inst = eventually("the instrument connected", || async {
+        let i = op.get("/v1/instruments/gonio-serial").await.ok()?;
+        (i["state"] != "offline").then_some(i)
+    })
+    .await;
+    assert_eq!(inst["state"], "idle", "{inst}");
+    let id = op
+        .post(
+            "/v1/scans",
+            &json!({"instrument": "gonio-serial", "plan": small_plan()}),
+        )
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    let done = wait_state(&op, id, ScanState::Completed).await;
+    assert!(done["points_done"].as_i64().unwrap() > 20, "{done}");
+    svc.stop().await;
+    drop(lab);
+}

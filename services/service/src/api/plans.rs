@@ -1,0 +1,137 @@
+//! Scan plans: stored, validated, and dry-run (point count, time estimate, limit check).
+
+use super::{ApiError, ApiJson, App, Caller};
+use crate::auth::Scope;
+use crate::plan::{DryRun, PlanRequest};
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use gonio_store::PlanRecord;
+
+pub fn routes() -> Router<App> {
+    Router::new()
+        .route("/plans", get(list).post(create))
+        .route("/plans/dry-run", post(dry_run))
+        .route("/plans/{id}", get(get_one))
+}
+
+/// Validates a plan and runs it dry; a refused plan is an error naming its fields.
+pub(crate) async fn check(app: &App, req: &PlanRequest) -> Result<DryRun, ApiError> {
+    let mut errors = req.plan.validate("/plan");
+    if req.name.trim().is_empty() {
+        errors.push(crate::plan::FieldError::new("/name", "a plan needs a name"));
+    }
+    let (kinematics, spp) = match &req.instrument {
+        None => (
+            Default::default(),
+            crate::instruments::DEFAULT_SECONDS_PER_POINT,
+        ),
+        Some(id) => match app.lab.instrument(id) {
+            None => {
+                errors.push(crate::plan::FieldError::new(
+                    "/instrument",
+                    format!("unknown instrument {id:?}"),
+                ));
+                (Default::default(), 0.0)
+            }
+            Some(cfg) => {
+                if !req.plan.runs_on(cfg.kind.as_str()) {
+                    errors.push(crate::plan::FieldError::new(
+                        "/plan",
+                        format!(
+                            "a {} plan cannot run on {id} ({})",
+                            req.plan.kind(),
+                            cfg.kind.as_str()
+                        ),
+                    ));
+                }
+                (cfg.kinematics(), cfg.seconds_per_point())
+            }
+        },
+    };
+    if !errors.is_empty() {
+        return Err(ApiError::Invalid(errors));
+    }
+    let dry = req.plan.dry_run("/plan", &kinematics, spp);
+    if !dry.violations.is_empty() {
+        return Err(ApiError::Invalid(dry.violations));
+    }
+    Ok(dry)
+}
+
+#[utoipa::path(post, path = "/v1/plans/dry-run", request_body = PlanRequest,
+    responses((status = 200, body = DryRun), (status = 422, body = super::Problem)))]
+pub async fn dry_run(
+    State(app): State<App>,
+    caller: Caller,
+    body: ApiJson<PlanRequest>,
+) -> Result<Json<DryRun>, ApiError> {
+    caller.require(Scope::Read)?;
+    Ok(Json(check(&app, &body.value).await?))
+}
+
+#[utoipa::path(post, path = "/v1/plans", request_body = PlanRequest,
+    responses((status = 201, body = PlanRecord), (status = 422, body = super::Problem)))]
+pub async fn create(
+    State(app): State<App>,
+    caller: Caller,
+    headers: axum::http::HeaderMap,
+    body: ApiJson<PlanRequest>,
+) -> Result<(StatusCode, Json<PlanRecord>), ApiError> {
+    let p = caller.require(Scope::Operate)?;
+    let dry = check(&app, &body.value).await?;
+    let plan =
+        serde_json::to_value(&body.value.plan).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let key = super::idempotency_key(&headers)?;
+    let write = super::idempotency_write(p, key, "/v1/plans", &body.raw, 201);
+    let created = app
+        .store
+        .create_plan(
+            &body.value.name,
+            &plan,
+            dry.point_count as i64,
+            write.as_ref(),
+        )
+        .await?;
+    match created {
+        Ok(rec) => Ok((StatusCode::CREATED, Json(rec))),
+        Err(found) => {
+            if let Some(w) = &write {
+                super::same_request(w, &found)?;
+            }
+            let id = found.response["plan_id"].as_i64().unwrap_or(-1);
+            let rec = app.store.get_plan(id).await?.ok_or(ApiError::NotFound {
+                what: "plan",
+                id: id.to_string(),
+            })?;
+            Ok((StatusCode::CREATED, Json(rec)))
+        }
+    }
+}
+
+#[utoipa::path(get, path = "/v1/plans", responses((status = 200, body = Vec<PlanRecord>)))]
+pub async fn list(
+    State(app): State<App>,
+    caller: Caller,
+) -> Result<Json<Vec<PlanRecord>>, ApiError> {
+    caller.require(Scope::Read)?;
+    Ok(Json(app.store.list_plans().await?))
+}
+
+#[utoipa::path(get, path = "/v1/plans/{id}", responses((status = 200, body = PlanRecord), (status = 404, body = super::Problem)))]
+pub async fn get_one(
+    State(app): State<App>,
+    caller: Caller,
+    Path(id): Path<i64>,
+) -> Result<Json<PlanRecord>, ApiError> {
+    caller.require(Scope::Read)?;
+    app.store
+        .get_plan(id)
+        .await?
+        .map(Json)
+        .ok_or(ApiError::NotFound {
+            what: "plan",
+            id: id.to_string(),
+        })
+}

@@ -1,0 +1,100 @@
+//! Samples: the material metadata a BSDF XML file carries.
+
+use super::{ApiError, ApiJson, App, Caller};
+use crate::auth::Scope;
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+use axum::routing::get;
+use axum::{Json, Router};
+use gonio_store::{NewSample, Sample};
+
+pub fn routes() -> Router<App> {
+    Router::new()
+        .route("/samples", get(list).post(create))
+        .route("/samples/{id}", get(get_one))
+}
+
+fn validate(s: &NewSample) -> Result<(), ApiError> {
+    let mut errors = vec![];
+    for (field, v) in [
+        ("name", &s.name),
+        ("manufacturer", &s.manufacturer),
+        ("product", &s.product),
+        ("device_type", &s.device_type),
+    ] {
+        if v.trim().is_empty() || v.len() > 200 {
+            errors.push(crate::plan::FieldError::new(
+                format!("/{field}"),
+                "1 to 200 characters",
+            ));
+        }
+    }
+    if !(s.thickness_mm.is_finite() && s.thickness_mm > 0.0 && s.thickness_mm < 1000.0) {
+        errors.push(crate::plan::FieldError::new(
+            "/thickness_mm",
+            format!("{} is outside (0, 1000) mm", s.thickness_mm),
+        ));
+    }
+    if !(s.openness.is_finite() && (0.0..=1.0).contains(&s.openness)) {
+        errors.push(crate::plan::FieldError::new(
+            "/openness",
+            format!("{} is outside 0..=1", s.openness),
+        ));
+    }
+    if errors.is_empty() {
+        Ok(())
+    } else {
+        Err(ApiError::Invalid(errors))
+    }
+}
+
+#[utoipa::path(get, path = "/v1/samples", responses((status = 200, body = Vec<Sample>)))]
+pub async fn list(State(app): State<App>, caller: Caller) -> Result<Json<Vec<Sample>>, ApiError> {
+    caller.require(Scope::Read)?;
+    Ok(Json(app.store.list_samples().await?))
+}
+
+#[utoipa::path(post, path = "/v1/samples", request_body = NewSample,
+    responses((status = 201, body = Sample), (status = 422, body = super::Problem)))]
+pub async fn create(
+    State(app): State<App>,
+    caller: Caller,
+    headers: axum::http::HeaderMap,
+    body: ApiJson<NewSample>,
+) -> Result<(StatusCode, Json<Sample>), ApiError> {
+    let p = caller.require(Scope::Operate)?;
+    validate(&body.value)?;
+    let key = super::idempotency_key(&headers)?;
+    let write = super::idempotency_write(p, key, "/v1/samples", &body.raw, 201);
+    match app.store.create_sample(&body.value, write.as_ref()).await? {
+        Ok(s) => Ok((StatusCode::CREATED, Json(s))),
+        Err(found) => {
+            if let Some(w) = &write {
+                super::same_request(w, &found)?;
+            }
+            let id = found.response["sample_id"].as_i64().unwrap_or(-1);
+            let s = app.store.get_sample(id).await?.ok_or(ApiError::NotFound {
+                what: "sample",
+                id: id.to_string(),
+            })?;
+            Ok((StatusCode::CREATED, Json(s)))
+        }
+    }
+}
+
+#[utoipa::path(get, path = "/v1/samples/{id}", responses((status = 200, body = Sample), (status = 404, body = super::Problem)))]
+pub async fn get_one(
+    State(app): State<App>,
+    caller: Caller,
+    Path(id): Path<i64>,
+) -> Result<Json<Sample>, ApiError> {
+    caller.require(Scope::Read)?;
+    app.store
+        .get_sample(id)
+        .await?
+        .map(Json)
+        .ok_or(ApiError::NotFound {
+            what: "sample",
+            id: id.to_string(),
+        })
+}

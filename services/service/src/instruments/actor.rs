@@ -1,0 +1,391 @@
+//! One actor per instrument: a task that owns the instrument's ports (or its simulator), takes
+//! runs from the scheduler and homing requests from the API, one at a time. A run streams points
+//! into the store in chunks, each committed with the checkpoint after it; pause, stop and abort
+//! requests are honoured at the next checkpoint; a device fault pauses the scan with its reason;
+//! every exit, panics included, ends the run in the store and puts the instrument in its safe
+//! state (axes parked, detector idle).
+
+use super::source::{self, Device, MeterSource, ScanSource, Simulators, SourceFault};
+use super::{ActorCommand, InstrumentConfig};
+use crate::events::EventHub;
+use crate::plan::{BsdfPlan, MeterLogPlan, PlanSpec};
+use futures::FutureExt;
+use gonio_store::{
+    BsdfPoint, ChunkPoints, Claim, Control, MeterReading, ScanState, Store, StoreError, now_ms,
+};
+use serde::{Deserialize, Serialize};
+use std::panic::AssertUnwindSafe;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+use tokio::sync::{Notify, mpsc};
+
+/// How long the safe state may take before the instrument is reported in fault.
+const SAFE_STATE_BOUND: Duration = Duration::from_secs(60);
+
+/// Where a BSDF run stands after a committed chunk.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BsdfCheckpoint {
+    pub incident: usize,
+    pub points_in_incident: u64,
+    pub incident_complete: bool,
+}
+
+/// How a run ended, before it is written down.
+#[derive(Debug)]
+enum End {
+    Completed,
+    Control(Control),
+    Fault(String),
+    /// The run lost its scan (recovered by another start): it must not write anything more.
+    Fenced,
+    Store(String),
+}
+
+struct Run<'a> {
+    store: &'a Store,
+    hub: &'a EventHub,
+    scan: i64,
+    run: i64,
+    seq: i64,
+    first_point: i64,
+}
+
+impl Run<'_> {
+    /// Commits a chunk with its checkpoint; a control requested meanwhile ends the run here.
+    async fn commit(&mut self, points: ChunkPoints, cp: serde_json::Value) -> Result<(), End> {
+        let n = points.len() as i64;
+        let rec = self
+            .store
+            .append_chunk(
+                self.scan,
+                self.run,
+                self.seq,
+                self.first_point,
+                &points,
+                Some(&cp),
+            )
+            .await
+            .map_err(|e| match e {
+                StoreError::Fenced { .. } => End::Fenced,
+                other => End::Store(other.to_string()),
+            })?;
+        self.seq += 1;
+        self.first_point += n;
+        self.hub.notify(self.scan);
+        match rec.control {
+            Some(c) => Err(End::Control(c)),
+            None => Ok(()),
+        }
+    }
+}
+
+pub async fn run(
+    config: InstrumentConfig,
+    store: Store,
+    hub: EventHub,
+    mut rx: mpsc::Receiver<ActorCommand>,
+    busy: Arc<AtomicBool>,
+    wake: Arc<Notify>,
+) {
+    let id = config.id.clone();
+    let mut device: Option<(Device, Simulators)> = None;
+    connect(&config, &store, &mut device).await;
+    while let Some(cmd) = rx.recv().await {
+        match cmd {
+            ActorCommand::Home(reply) => {
+                let r = match ensure(&config, &store, &mut device).await {
+                    Err(e) => Err(e),
+                    Ok(d) => safe_state(d).await.map_err(|e| e.to_string()),
+                };
+                let _ = reply.send(r);
+            }
+            ActorCommand::Run(claim) => {
+                let span = tracing::info_span!("run", scan_id = claim.scan.id, run_id = claim.run_id, instrument = %id);
+                let _ = store
+                    .set_instrument_state(&id, "busy", Some(&format!("scan {}", claim.scan.id)))
+                    .await;
+                let end = {
+                    let fut = execute(&config, &store, &hub, &mut device, &claim);
+                    match AssertUnwindSafe(tracing::Instrument::instrument(fut, span.clone()))
+                        .catch_unwind()
+                        .await
+                    {
+                        Ok(end) => end,
+                        Err(_) => End::Fault("internal error: the run panicked".into()),
+                    }
+                };
+                let _enter = span.enter();
+                let safe = match device.as_mut() {
+                    Some((d, _)) => safe_state(d).await.map_err(|e| e.to_string()),
+                    None => Err("not reachable".to_string()),
+                };
+                finish(&store, &hub, &claim, end).await;
+                match safe {
+                    Ok(()) => {
+                        let _ = store.set_instrument_state(&id, "idle", None).await;
+                    }
+                    Err(e) if device.is_none() => {
+                        let _ = store.set_instrument_state(&id, "offline", Some(&e)).await;
+                    }
+                    Err(e) => {
+                        tracing::error!(error = %e, "safe state failed");
+                        let _ = store
+                            .set_instrument_state(&id, "fault", Some(&format!("safe state: {e}")))
+                            .await;
+                        device = None; // reopened before the next run
+                    }
+                }
+                drop(_enter);
+                busy.store(false, Ordering::SeqCst);
+                wake.notify_one();
+            }
+        }
+    }
+}
+
+async fn connect(
+    config: &InstrumentConfig,
+    store: &Store,
+    device: &mut Option<(Device, Simulators)>,
+) {
+    match source::connect(config).await {
+        Ok(d) => {
+            *device = Some(d);
+            let _ = store.set_instrument_state(&config.id, "idle", None).await;
+        }
+        Err(e) => {
+            tracing::warn!(instrument = %config.id, error = %e, "instrument not reachable");
+            let _ = store
+                .set_instrument_state(&config.id, "offline", Some(&e.to_string()))
+                .await;
+        }
+    }
+}
+
+async fn ensure<'d>(
+    config: &InstrumentConfig,
+    store: &Store,
+    device: &'d mut Option<(Device, Simulators)>,
+) -> Result<&'d mut Device, String> {
+    if device.is_none() {
+        connect(config, store, device).await;
+    }
+    match device.as_mut() {
+        Some((d, _)) => Ok(d),
+        None => Err(format!("instrument {} is not reachable", config.id)),
+    }
+}
+
+async fn safe_state(d: &mut Device) -> Result<(), SourceFault> {
+    let r = tokio::time::timeout(SAFE_STATE_BOUND, async {
+        match d {
+            Device::Gonio(g) => g.safe_state().await,
+            Device::Luminance(_) | Device::Illuminance(_) => Ok(()),
+        }
+    })
+    .await;
+    r.unwrap_or_else(|_| Err(SourceFault::Open("safe state timed out".into())))
+}
+
+async fn execute(
+    config: &InstrumentConfig,
+    store: &Store,
+    hub: &EventHub,
+    device: &mut Option<(Device, Simulators)>,
+    claim: &Claim,
+) -> End {
+    let plan: PlanSpec = match serde_json::from_value(claim.scan.plan.clone()) {
+        Ok(p) => p,
+        Err(e) => return End::Fault(format!("stored plan unreadable: {e}")),
+    };
+    let d = match ensure(config, store, device).await {
+        Ok(d) => d,
+        Err(e) => return End::Fault(e),
+    };
+    let mut run = Run {
+        store,
+        hub,
+        scan: claim.scan.id,
+        run: claim.run_id,
+        seq: claim.scan.chunks_done,
+        first_point: claim.scan.points_done,
+    };
+    match (plan, d) {
+        (PlanSpec::Bsdf(p), Device::Gonio(g)) => run_bsdf(&mut run, g.as_mut(), &p, claim).await,
+        (PlanSpec::MeterLog(p), Device::Luminance(m)) => run_meter(&mut run, m, &p, claim).await,
+        (PlanSpec::MeterLog(p), Device::Illuminance(m)) => run_meter(&mut run, m, &p, claim).await,
+        (p, d) => End::Fault(format!("a {} plan cannot run on {d:?}", p.kind())),
+    }
+}
+
+async fn run_bsdf<S: ScanSource>(
+    run: &mut Run<'_>,
+    src: &mut S,
+    plan: &BsdfPlan,
+    claim: &Claim,
+) -> End {
+    let cp: Option<BsdfCheckpoint> = claim
+        .scan
+        .checkpoint
+        .clone()
+        .and_then(|v| serde_json::from_value(v).ok());
+    let (start, mut skip) = match cp {
+        None => (0, 0),
+        Some(c) if c.incident_complete => (c.incident + 1, 0),
+        Some(c) => (c.incident, c.points_in_incident),
+    };
+    if start >= plan.incident.len() {
+        return End::Completed;
+    }
+    if let Err(e) = src.prepare().await {
+        return End::Fault(format!("preparing: {e}"));
+    }
+    for index in start..plan.incident.len() {
+        let (tx, mut rx) = mpsc::unbounded_channel::<BsdfPoint>();
+        let mut stored_in_incident = skip;
+        let mut to_skip = skip;
+        skip = 0;
+        let mut buffer: Vec<BsdfPoint> = Vec::with_capacity(plan.chunk_points);
+        let engine = src.scan_incident(plan, index, tx);
+        tokio::pin!(engine);
+        let mut result: Option<Result<(), SourceFault>> = None;
+        loop {
+            tokio::select! {
+                r = &mut engine, if result.is_none() => result = Some(r),
+                p = rx.recv() => match p {
+                    None => break,
+                    // A resumed incident direction is measured again from its start (its peaks
+                    // must be found again); the points already stored are not stored twice.
+                    Some(_) if to_skip > 0 => to_skip -= 1,
+                    Some(p) => {
+                        buffer.push(p);
+                        stored_in_incident += 1;
+                        if buffer.len() >= plan.chunk_points {
+                            let cp = BsdfCheckpoint { incident: index, points_in_incident: stored_in_incident, incident_complete: false };
+                            let points = ChunkPoints::Bsdf(std::mem::take(&mut buffer));
+                            if let Err(end) = run.commit(points, checkpoint_json(cp)).await {
+                                return end;
+                            }
+                        }
+                    }
+                },
+            }
+        }
+        let result = match result {
+            Some(r) => r,
+            None => engine.await,
+        };
+        let complete = result.is_ok();
+        let cp = BsdfCheckpoint {
+            incident: index,
+            points_in_incident: stored_in_incident,
+            incident_complete: complete,
+        };
+        // What was measured before a fault is kept; a completed direction always closes with a
+        // chunk (possibly empty), so the checkpoint says it is complete.
+        if complete || !buffer.is_empty() {
+            let points = ChunkPoints::Bsdf(std::mem::take(&mut buffer));
+            if let Err(end) = run.commit(points, checkpoint_json(cp)).await {
+                return end;
+            }
+        }
+        if let Err(e) = result {
+            return End::Fault(format!("incident direction {index}: {e}"));
+        }
+    }
+    End::Completed
+}
+
+fn checkpoint_json<T: Serialize>(cp: T) -> serde_json::Value {
+    serde_json::to_value(cp).unwrap_or_default()
+}
+
+async fn run_meter<M: MeterSource>(
+    run: &mut Run<'_>,
+    m: &mut M,
+    plan: &MeterLogPlan,
+    claim: &Claim,
+) -> End {
+    let total = plan.readings();
+    let mut done = claim.scan.points_done.max(0) as u64;
+    let first_of_run = done;
+    let started_ms = claim.scan.started_ms.unwrap_or_else(now_ms);
+    let run_start = tokio::time::Instant::now();
+    let interval = Duration::from_millis(plan.interval_ms);
+    let mut buffer = Vec::with_capacity(plan.chunk_points);
+    while done < total {
+        let due = run_start + interval * (done - first_of_run) as u32;
+        tokio::time::sleep_until(due).await;
+        let value = match m.read().await {
+            Ok(v) => v,
+            Err(e) => {
+                if !buffer.is_empty() {
+                    let points = ChunkPoints::Meter(std::mem::take(&mut buffer));
+                    if let Err(end) = run
+                        .commit(points, serde_json::json!({ "readings": done }))
+                        .await
+                    {
+                        return end;
+                    }
+                }
+                return End::Fault(format!("reading {done}: {e}"));
+            }
+        };
+        buffer.push(MeterReading {
+            t_ms: (now_ms() - started_ms) as f64,
+            value,
+        });
+        done += 1;
+        if buffer.len() >= plan.chunk_points || done == total {
+            let points = ChunkPoints::Meter(std::mem::take(&mut buffer));
+            if let Err(end) = run
+                .commit(points, serde_json::json!({ "readings": done }))
+                .await
+            {
+                return end;
+            }
+        }
+    }
+    End::Completed
+}
+
+/// Writes the end of a run. A store failure is retried (bounded); a run that still cannot be
+/// written stays `running` in the store, and the next start finds it interrupted.
+async fn finish(store: &Store, hub: &EventHub, claim: &Claim, end: End) {
+    let (state, reason) = match end {
+        End::Completed => (ScanState::Completed, None),
+        End::Control(Control::Pause) => (ScanState::Paused, Some("pause requested".to_string())),
+        End::Control(Control::Stop) => (ScanState::Stopped, Some("stop requested".to_string())),
+        End::Control(Control::Abort) => (ScanState::Aborted, Some("abort requested".to_string())),
+        End::Fault(r) => {
+            tracing::warn!(reason = %r, "device fault: the scan pauses");
+            (ScanState::Paused, Some(format!("device fault: {r}")))
+        }
+        End::Store(r) => {
+            tracing::error!(reason = %r, "store failed during the run");
+            (ScanState::Paused, Some(format!("store failure: {r}")))
+        }
+        End::Fenced => {
+            tracing::warn!("the run no longer owns its scan; it ends without writing");
+            return;
+        }
+    };
+    for attempt in 0..10u32 {
+        match store
+            .finish_run(claim.scan.id, claim.run_id, state, reason.as_deref())
+            .await
+        {
+            Ok(rec) => {
+                tracing::info!(state = %rec.state, points = rec.points_done, "run ended");
+                hub.notify(claim.scan.id);
+                return;
+            }
+            Err(StoreError::Fenced { .. }) => return,
+            Err(e) => {
+                tracing::warn!(attempt, error = %e, "ending the run failed; retrying");
+                tokio::time::sleep(Duration::from_millis(100 * u64::from(attempt + 1))).await;
+            }
+        }
+    }
+}

@@ -1,0 +1,357 @@
+//! The seam between the service and the instruments: a [`ScanSource`] measures one incident
+//! direction of a BSDF plan and streams its points; a [`MeterSource`] takes one reading. The
+//! implementations here wrap the drivers' scan engine (`gonio_drivers::gonio::Goniophotometer`)
+//! and meter drivers; `sim://` instruments (the `sim` feature, [`super::sim`]) get gonio-sim's
+//! simulated lab on pseudo-terminals, reached through exactly the same drivers.
+
+use super::{InstrumentConfig, InstrumentKind};
+use crate::plan::BsdfPlan;
+use gonio_drivers::exchange::ExchangeTiming;
+use gonio_drivers::gonio::scan::ScanPlan;
+use gonio_drivers::gonio::{ScanError, ScanEvent};
+use gonio_drivers::instrument::{Detector, LuminanceMeter, MotionAxis, Photometer};
+use gonio_drivers::ls100::Ls100;
+use gonio_drivers::t10a::T10a;
+use gonio_drivers::t10a::driver::T10aTiming;
+use gonio_drivers::transport::SerialTransport;
+use gonio_store::BsdfPoint;
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::mpsc::UnboundedSender;
+
+/// Why an instrument could not go on; the text is what the scan's reason shows.
+#[derive(Debug, thiserror::Error)]
+pub enum SourceFault {
+    #[error("{0}")]
+    Device(#[from] gonio_drivers::DeviceFault),
+    #[error("{0}")]
+    Scan(#[from] ScanError),
+    #[error("{0}")]
+    Open(String),
+}
+
+/// A goniophotometer as the service drives it.
+pub trait ScanSource: Send {
+    /// Ready to measure: axes homed, the unobstructed-beam reference taken. Run at the start of
+    /// every run (a resumed run re-establishes its state; physical steps are not idempotent).
+    fn prepare(&mut self) -> impl Future<Output = Result<(), SourceFault>> + Send;
+    /// Measures incident direction `index` of `plan`, every point sent to `points` as it is read.
+    fn scan_incident(
+        &mut self,
+        plan: &BsdfPlan,
+        index: usize,
+        points: UnboundedSender<BsdfPoint>,
+    ) -> impl Future<Output = Result<(), SourceFault>> + Send;
+    /// The safe state: axes parked at home, the detector idle (no exchange in flight).
+    fn safe_state(&mut self) -> impl Future<Output = Result<(), SourceFault>> + Send;
+}
+
+/// A photometer or luminance meter, read one value at a time.
+pub trait MeterSource: Send {
+    fn read(&mut self) -> impl Future<Output = Result<f64, SourceFault>> + Send;
+}
+
+/// The drivers' goniophotometer, whatever its axes and detector.
+#[derive(Debug)]
+pub struct EngineSource<A, D, P> {
+    pub gonio: gonio_drivers::gonio::Goniophotometer<A, D, P>,
+    /// sim:// only: the simulated lab behind the ports, and the faults it is asked for.
+    #[cfg(feature = "sim")]
+    pub sim: Option<super::sim::SimHarness>,
+}
+
+impl<A, D, P> ScanSource for EngineSource<A, D, P>
+where
+    A: MotionAxis + Sync,
+    D: Detector + Sync,
+    P: Photometer + Sync,
+{
+    async fn prepare(&mut self) -> Result<(), SourceFault> {
+        self.gonio.home().await?;
+        self.gonio.measure_reference().await?;
+        Ok(())
+    }
+
+    async fn scan_incident(
+        &mut self,
+        plan: &BsdfPlan,
+        index: usize,
+        points: UnboundedSender<BsdfPoint>,
+    ) -> Result<(), SourceFault> {
+        let a = &plan.incident[index];
+        let one = ScanPlan {
+            incident: vec![(a.theta_deg, a.phi_deg)],
+            coverage: plan.coverage(),
+            step_deg: plan.step_deg,
+            refinement: plan.refinement(),
+        };
+        #[cfg(feature = "sim")]
+        let mut sim = self.sim.as_mut();
+        self.gonio
+            .scan(&one, |e| {
+                if let ScanEvent::Point(p) = e {
+                    let _ = points.send(BsdfPoint {
+                        incident_index: index as u32,
+                        theta_in_deg: p.theta_in_deg,
+                        phi_in_deg: p.phi_in_deg,
+                        theta_out_deg: p.theta_out_deg,
+                        phi_out_deg: p.phi_out_deg,
+                        bsdf_per_sr: p.bsdf_per_sr,
+                    });
+                    #[cfg(feature = "sim")]
+                    if let Some(h) = sim.as_mut() {
+                        h.point_taken();
+                    }
+                }
+            })
+            .await?;
+        Ok(())
+    }
+
+    async fn safe_state(&mut self) -> Result<(), SourceFault> {
+        // Homing parks every axis (the sample slide too); the detector is read on demand only,
+        // and the next exchange flushes whatever a cancelled one left in its input.
+        self.gonio.home().await?;
+        Ok(())
+    }
+}
+
+impl<T: gonio_drivers::transport::Transport> MeterSource for Ls100<T> {
+    async fn read(&mut self) -> Result<f64, SourceFault> {
+        Ok(self.luminance_cd_m2().await?)
+    }
+}
+
+impl<T: gonio_drivers::transport::Transport> MeterSource for T10a<T> {
+    async fn read(&mut self) -> Result<f64, SourceFault> {
+        Ok(Photometer::illuminance_lx(self).await?)
+    }
+}
+
+/// What an actor owns (one per instrument: the size of a variant does not matter).
+#[allow(clippy::large_enum_variant)]
+pub enum Device {
+    Gonio(
+        Box<
+            EngineSource<
+                gonio_drivers::zaber::ZaberAxis<SerialTransport>,
+                gonio_drivers::p9710::P9710<SerialTransport>,
+                T10a<SerialTransport>,
+            >,
+        >,
+    ),
+    Luminance(Ls100<SerialTransport>),
+    Illuminance(T10a<SerialTransport>),
+}
+
+impl std::fmt::Debug for Device {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Device::Gonio(_) => "Device::Gonio",
+            Device::Luminance(_) => "Device::Luminance",
+            Device::Illuminance(_) => "Device::Illuminance",
+        })
+    }
+}
+
+/// Simulators an actor keeps alive for its sim:// instrument (dropping them closes the ptys);
+/// empty for instruments on real ports.
+#[derive(Debug, Default)]
+pub struct Simulators {
+    #[cfg(feature = "sim")]
+    pub port: Option<Arc<gonio_sim::SimPort>>,
+}
+
+/// A goniophotometer on serial ports: Zaber axes, a P-9710 detector, an optional T-10A monitor.
+pub type SerialGonio = gonio_drivers::gonio::Goniophotometer<
+    gonio_drivers::zaber::ZaberAxis<SerialTransport>,
+    gonio_drivers::p9710::P9710<SerialTransport>,
+    T10a<SerialTransport>,
+>;
+
+pub(super) fn timing(cfg: &InstrumentConfig) -> ExchangeTiming {
+    ExchangeTiming {
+        reply_timeout: Duration::from_millis(cfg.settings.reply_timeout_ms),
+        quiet: Duration::ZERO,
+        retries: cfg.settings.retries,
+        reopen_attempts: 5,
+        reopen_backoff: Duration::from_millis(10),
+    }
+}
+
+pub(super) fn open(
+    path: &std::path::Path,
+    settings: gonio_drivers::transport::PortSettings,
+) -> Result<SerialTransport, SourceFault> {
+    SerialTransport::open(path, settings)
+        .map_err(|e| SourceFault::Open(format!("{}: {e}", path.display())))
+}
+
+/// Zaber device numbers on the goniophotometer's chain (the simulated lab uses the same).
+const TILT: u8 = 1;
+const ROTATION: u8 = 2;
+const AZIMUTH: u8 = 3;
+const ELEVATION: u8 = 4;
+const SLIDE: u8 = 5;
+
+/// A goniophotometer from its serial ports and settings, composed as the drivers define it.
+async fn connect_serial_gonio(
+    cfg: &InstrumentConfig,
+    t: ExchangeTiming,
+) -> Result<SerialGonio, SourceFault> {
+    use gonio_drivers::gonio::kinematics::Limits;
+    use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer, SampleSlide};
+    use gonio_drivers::zaber::{Zaber, ZaberAxis};
+    let s = &cfg.settings;
+    let detector_port = s.detector_port.as_deref().ok_or_else(|| {
+        SourceFault::Open(format!(
+            "{}: settings.detector_port is required for a goniophotometer on serial ports",
+            cfg.id
+        ))
+    })?;
+    let bus = Arc::new(tokio::sync::Mutex::new(Zaber::new(
+        open(
+            std::path::Path::new(&cfg.port),
+            gonio_drivers::zaber::codec::PORT,
+        )?,
+        &cfg.id,
+        t.clone(),
+    )));
+    let k = cfg.kinematics();
+    let axis = |device, lim: Limits, per| ZaberAxis {
+        bus: Arc::clone(&bus),
+        device,
+        axis: 1,
+        steps_per_unit: per,
+        min: lim.min,
+        max: lim.max,
+    };
+    let axes = Axes {
+        sample_tilt: axis(TILT, k.tilt, s.steps_per_deg),
+        sample_rotation: axis(ROTATION, k.rotation, s.steps_per_deg),
+        detector_azimuth: axis(AZIMUTH, k.azimuth, s.steps_per_deg),
+        detector_elevation: axis(ELEVATION, k.elevation, s.steps_per_deg),
+        sample_slide: s.slide_out_mm.map(|out| SampleSlide {
+            axis: axis(SLIDE, Limits { min: 0.0, max: out }, s.steps_per_mm),
+            in_beam_mm: 0.0,
+            out_of_beam_mm: out,
+        }),
+    };
+    let mut detector = gonio_drivers::p9710::P9710::new(
+        open(
+            std::path::Path::new(detector_port),
+            gonio_drivers::p9710::codec::PORT,
+        )?,
+        &cfg.id,
+        t.clone(),
+    );
+    detector.configure(true, 10.0).await?;
+    let monitor = match &s.monitor_port {
+        None => None,
+        Some(p) => {
+            let mut m = T10a::new(
+                open(std::path::Path::new(p), gonio_drivers::t10a::codec::PORT)?,
+                &format!("{} monitor", cfg.id),
+                T10aTiming {
+                    exchange: t,
+                    ..T10aTiming::SPEC
+                },
+            );
+            m.enter_pc_mode().await?;
+            Some(m)
+        }
+    };
+    let options = GonioOptions {
+        settle: Duration::ZERO,
+        detector_solid_angle_sr: detector_solid_angle_sr(cfg)?,
+    };
+    let mut g = Goniophotometer::new(k, axes, detector, monitor, options);
+    g.home().await?;
+    Ok(g)
+}
+
+/// The detector's solid angle the BSDF is normalised with: the instrument's setting, or, with
+/// the simulated lab built in, the simulated beam's (what the demo's defaults assume).
+fn detector_solid_angle_sr(cfg: &InstrumentConfig) -> Result<f64, SourceFault> {
+    if let Some(sr) = cfg.settings.detector_solid_angle_sr {
+        return Ok(sr);
+    }
+    #[cfg(feature = "sim")]
+    {
+        Ok(gonio_sim::lab::LabConfig::default().detector_solid_angle_sr())
+    }
+    #[cfg(not(feature = "sim"))]
+    Err(SourceFault::Open(format!(
+        "{}: settings.detector_solid_angle_sr is required for a goniophotometer on serial ports",
+        cfg.id
+    )))
+}
+
+/// Opens an instrument's ports (starting its simulator for sim://) and brings it to remote mode.
+pub async fn connect(cfg: &InstrumentConfig) -> Result<(Device, Simulators), SourceFault> {
+    let t = timing(cfg);
+    if cfg.is_simulated() {
+        #[cfg(feature = "sim")]
+        return super::sim::connect(cfg, t).await;
+        #[cfg(not(feature = "sim"))]
+        return Err(SourceFault::Open(format!(
+            "{}: {} is a simulated instrument, and this build has no simulators (the `sim` feature)",
+            cfg.id, cfg.port
+        )));
+    }
+    let path = PathBuf::from(&cfg.port);
+    match cfg.kind {
+        InstrumentKind::Goniophotometer => {
+            let gonio = connect_serial_gonio(cfg, t).await?;
+            Ok((
+                Device::Gonio(Box::new(EngineSource {
+                    gonio,
+                    #[cfg(feature = "sim")]
+                    sim: None,
+                })),
+                Simulators::default(),
+            ))
+        }
+        InstrumentKind::LuminanceMeter => Ok((
+            Device::Luminance(luminance_meter(&path, cfg, t).await?),
+            Simulators::default(),
+        )),
+        InstrumentKind::IlluminanceMeter => Ok((
+            Device::Illuminance(illuminance_meter(&path, cfg, t, 1.0).await?),
+            Simulators::default(),
+        )),
+    }
+}
+
+/// An LS-100/110 on `path`, in absolute mode.
+pub(super) async fn luminance_meter(
+    path: &std::path::Path,
+    cfg: &InstrumentConfig,
+    t: ExchangeTiming,
+) -> Result<Ls100<SerialTransport>, SourceFault> {
+    let mut m = Ls100::new(open(path, gonio_drivers::ls100::codec::PORT)?, &cfg.id, t);
+    m.set_mode(gonio_drivers::ls100::codec::Mode::Absolute)
+        .await?;
+    Ok(m)
+}
+
+/// A T-10A on `path`, in PC mode; `time_scale` speeds its timing up for a simulated clock.
+pub(super) async fn illuminance_meter(
+    path: &std::path::Path,
+    cfg: &InstrumentConfig,
+    t: ExchangeTiming,
+    time_scale: f64,
+) -> Result<T10a<SerialTransport>, SourceFault> {
+    let mut m = T10a::new(
+        open(path, gonio_drivers::t10a::codec::PORT)?,
+        &cfg.id,
+        T10aTiming {
+            exchange: t,
+            ..T10aTiming::SPEC.scaled(time_scale)
+        },
+    );
+    m.enter_pc_mode().await?;
+    Ok(m)
+}

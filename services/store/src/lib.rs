@@ -1,0 +1,199 @@
+//! gonio-store: everything the scan service keeps, in SQLite (the default, one file, WAL) or
+//! PostgreSQL (labs with several instruments and hosts), with one schema and the same SQL text:
+//! samples, instruments, scan plans, scans with their runs, events and checksummed point chunks,
+//! bearer tokens, idempotency keys, artifacts, models, fit and generate jobs with leases and
+//! fencing tokens, generated BSDF files and their certificates. It knows nothing of HTTP: the
+//! service maps its records and errors onto the API (with the `openapi` feature the records
+//! carry their schemas).
+//!
+//! The queries use only the types both dialects share (BIGINT, DOUBLE, TEXT, BLOB/BYTEA) through
+//! sqlx's `Any` driver, so one implementation serves both; where the dialects differ (the claim
+//! statement, the write lock), [`Dialect`] says which is used. `$n` placeholders work in both.
+//! The migrations are the workspace's `migrations/sqlite` and `migrations/postgres`.
+//!
+//! SQLite keeps a single writer: every write goes through a one-connection pool whose
+//! transactions open with `BEGIN IMMEDIATE`, readers use their own pool, and WAL lets them read
+//! while it writes. PostgreSQL uses one pool and claims queued scans with `FOR UPDATE SKIP LOCKED`.
+
+pub mod chunks;
+mod jobs;
+mod records;
+#[cfg(feature = "testing")]
+pub mod testing;
+
+pub use chunks::{
+    BsdfPoint, ChunkError, ChunkPoints, IncidentGroup, MeterReading, incident_groups, sha256_hex,
+};
+pub use jobs::*;
+pub use records::*;
+
+use sqlx::any::{AnyPoolOptions, AnyRow};
+use sqlx::{AnyPool, Executor, Row};
+use std::sync::Once;
+use std::time::Duration;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("database: {0}")]
+    Database(#[from] sqlx::Error),
+    #[error("migrations: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    #[error("unsupported database URL {0:?}: use sqlite://... or postgres://...")]
+    UnsupportedUrl(String),
+    #[error("{what} {id} does not exist")]
+    NotFound { what: &'static str, id: String },
+    #[error("scan {scan} is {state}: {action} is not possible")]
+    Conflict {
+        scan: i64,
+        state: String,
+        action: &'static str,
+    },
+    /// A run that no longer owns its scan tried to write (it was stopped, or recovered).
+    #[error("run {run} no longer owns scan {scan}")]
+    Fenced { scan: i64, run: i64 },
+    /// A worker that no longer holds its job (lease lost, job claimed again) tried to write.
+    #[error("job {job}: fencing token {fence} no longer holds it")]
+    JobFenced { job: i64, fence: i64 },
+    #[error("chunk {seq} of scan {scan}: {source}")]
+    Chunk {
+        scan: i64,
+        seq: i64,
+        #[source]
+        source: ChunkError,
+    },
+    #[error("stored value {0:?} is not understood")]
+    Corrupt(String),
+}
+
+pub type StoreResult<T> = Result<T, StoreError>;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dialect {
+    Sqlite,
+    Postgres,
+}
+
+/// How to open the store.
+#[derive(Debug, Clone)]
+pub struct StoreOptions {
+    pub max_readers: u32,
+    pub busy_timeout: Duration,
+}
+
+impl Default for StoreOptions {
+    fn default() -> Self {
+        StoreOptions {
+            max_readers: 8,
+            busy_timeout: Duration::from_secs(15),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Store {
+    dialect: Dialect,
+    reader: AnyPool,
+    writer: AnyPool,
+}
+
+static MIGRATE_SQLITE: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations/sqlite");
+static MIGRATE_POSTGRES: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations/postgres");
+
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
+}
+
+impl Store {
+    /// Opens (creating an SQLite file if needed) and applies the migrations.
+    #[tracing::instrument(skip_all)]
+    pub async fn connect(url: &str, options: &StoreOptions) -> StoreResult<Store> {
+        static DRIVERS: Once = Once::new();
+        DRIVERS.call_once(sqlx::any::install_default_drivers);
+        let store = if url.starts_with("sqlite:") {
+            let url = if url.contains('?') {
+                url.to_string()
+            } else {
+                format!("{url}?mode=rwc")
+            };
+            let busy_ms = options.busy_timeout.as_millis();
+            let pragmas = format!(
+                "PRAGMA busy_timeout = {busy_ms}; PRAGMA foreign_keys = ON; PRAGMA synchronous = NORMAL;"
+            );
+            let writer = {
+                let pragmas = pragmas.clone();
+                AnyPoolOptions::new()
+                    .max_connections(1)
+                    .after_connect(move |conn, _| {
+                        let pragmas = pragmas.clone();
+                        Box::pin(async move {
+                            conn.execute("PRAGMA journal_mode = WAL;").await?;
+                            conn.execute(pragmas.as_str()).await?;
+                            Ok(())
+                        })
+                    })
+                    .connect(&url)
+                    .await?
+            };
+            let reader = AnyPoolOptions::new()
+                .max_connections(options.max_readers.max(1))
+                .after_connect(move |conn, _| {
+                    let pragmas = pragmas.clone();
+                    Box::pin(async move {
+                        conn.execute(pragmas.as_str()).await?;
+                        Ok(())
+                    })
+                })
+                .connect(&url)
+                .await?;
+            MIGRATE_SQLITE.run(&writer).await?;
+            Store {
+                dialect: Dialect::Sqlite,
+                reader,
+                writer,
+            }
+        } else if url.starts_with("postgres:") || url.starts_with("postgresql:") {
+            let pool = AnyPoolOptions::new()
+                .max_connections(options.max_readers.max(2) + 2)
+                .connect(url)
+                .await?;
+            MIGRATE_POSTGRES.run(&pool).await?;
+            Store {
+                dialect: Dialect::Postgres,
+                reader: pool.clone(),
+                writer: pool,
+            }
+        } else {
+            return Err(StoreError::UnsupportedUrl(url.to_string()));
+        };
+        Ok(store)
+    }
+
+    pub fn dialect(&self) -> Dialect {
+        self.dialect
+    }
+
+    pub async fn close(&self) {
+        self.writer.close().await;
+        self.reader.close().await;
+    }
+
+    /// A write transaction; on SQLite it takes the write lock up front.
+    async fn write(&self) -> StoreResult<sqlx::Transaction<'static, sqlx::Any>> {
+        Ok(match self.dialect {
+            Dialect::Sqlite => self.writer.begin_with("BEGIN IMMEDIATE").await?,
+            Dialect::Postgres => self.writer.begin().await?,
+        })
+    }
+}
+
+fn get<T>(row: &AnyRow, col: &str) -> StoreResult<T>
+where
+    T: for<'r> sqlx::Decode<'r, sqlx::Any> + sqlx::Type<sqlx::Any>,
+{
+    Ok(row.try_get::<T, _>(col)?)
+}
+
+mod queries;

@@ -1,0 +1,346 @@
+//! Workers: claim a fit or generate job, keep its lease alive, do it, and write the result
+//! under the job's fencing token. The service runs one in-process; `gonio worker` runs more,
+//! on any host that reaches the database. Both use [`Worker::run`].
+
+use crate::bsdf::{BsdfRequest, generate};
+use gonio_core::fit::symmetry::Symmetry;
+use gonio_core::fit::{FitSettings, fit, read_model, write_model};
+use gonio_core::measure::{Colorimetry, IncidentScan, MeasurementSet, Repairs, ScanPoint};
+use gonio_store::{
+    BsdfPoint, ChunkPoints, FittedModel, JobRecord, NewBsdfFile, ScanState, Store, StoreError,
+    incident_groups,
+};
+use std::time::{Duration, Instant};
+
+/// A test hook, documented as such: a worker sleeps this long (ms) after each claim, still
+/// heartbeating, so a test can kill it mid-job deterministically.
+pub const PAUSE_AFTER_CLAIM_VAR: &str = "GONIO_TEST_PAUSE_AFTER_CLAIM_MS";
+
+#[derive(Debug, Clone)]
+pub struct WorkerOptions {
+    /// Who holds the lease: host and process, and a name.
+    pub owner: String,
+    /// How long a claim lasts without a heartbeat.
+    pub lease: Duration,
+    /// Wait between claims when there is nothing to do.
+    pub poll: Duration,
+    pub pause_after_claim: Option<Duration>,
+}
+
+/// `host:pid:name`.
+pub fn owner_name(name: &str) -> String {
+    let host = std::fs::read_to_string("/etc/hostname")
+        .ok()
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "host".into());
+    format!("{host}:{}:{name}", std::process::id())
+}
+
+impl WorkerOptions {
+    pub fn new(name: &str) -> WorkerOptions {
+        WorkerOptions {
+            owner: owner_name(name),
+            lease: Duration::from_secs(30),
+            poll: Duration::from_millis(200),
+            pause_after_claim: std::env::var(PAUSE_AFTER_CLAIM_VAR)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .map(Duration::from_millis),
+        }
+    }
+}
+
+/// How a job this worker held ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Done,
+    /// An error a retry would repeat; the job is failed with this reason.
+    Failed(String),
+    /// The lease was lost and the job claimed again: nothing was written.
+    Fenced,
+}
+
+/// What a worker reports as it goes.
+#[derive(Debug, Clone)]
+pub enum WorkerEvent {
+    Claimed(JobRecord),
+    Finished {
+        job: JobRecord,
+        outcome: Outcome,
+        elapsed: Duration,
+    },
+}
+
+#[derive(Debug, Clone)]
+pub struct Worker {
+    pub store: Store,
+    pub options: WorkerOptions,
+}
+
+impl Worker {
+    /// Claims and does jobs until `stop` turns true; store errors are logged and retried.
+    pub async fn run(
+        self,
+        mut stop: tokio::sync::watch::Receiver<bool>,
+        mut on_event: impl FnMut(&WorkerEvent) + Send,
+    ) {
+        loop {
+            if *stop.borrow() {
+                return;
+            }
+            match self.once(&mut on_event).await {
+                Ok(true) => continue,
+                Ok(false) => {}
+                Err(e) => tracing::warn!(error = %e, "worker: store error; retrying"),
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(self.options.poll) => {}
+                _ = stop.changed() => {}
+            }
+        }
+    }
+
+    /// Claims one job and does it; false when there was none.
+    pub async fn once(
+        &self,
+        on_event: &mut (impl FnMut(&WorkerEvent) + Send),
+    ) -> Result<bool, StoreError> {
+        let lease_ms = self.options.lease.as_millis() as i64;
+        let Some(job) = self.store.claim_job(&self.options.owner, lease_ms).await? else {
+            return Ok(false);
+        };
+        on_event(&WorkerEvent::Claimed(job.clone()));
+        let started = Instant::now();
+        let outcome = self.execute(&job).await?;
+        on_event(&WorkerEvent::Finished {
+            job,
+            outcome,
+            elapsed: started.elapsed(),
+        });
+        Ok(true)
+    }
+
+    /// Does a claimed job, heartbeating meanwhile.
+    pub async fn execute(&self, job: &JobRecord) -> Result<Outcome, StoreError> {
+        let fence = job.fence;
+        let lease_ms = self.options.lease.as_millis() as i64;
+        let beat = {
+            let store = self.store.clone();
+            let id = job.id;
+            let every = (self.options.lease / 3).max(Duration::from_millis(50));
+            tokio::spawn(async move {
+                loop {
+                    tokio::time::sleep(every).await;
+                    match store.heartbeat_job(id, fence, lease_ms).await {
+                        Ok(true) => {}
+                        Ok(false) => {
+                            tracing::warn!(
+                                job = id,
+                                fence,
+                                "lease lost; the result will be refused"
+                            );
+                            return;
+                        }
+                        Err(e) => tracing::warn!(job = id, error = %e, "heartbeat failed"),
+                    }
+                }
+            })
+        };
+        if let Some(p) = self.options.pause_after_claim {
+            tokio::time::sleep(p).await;
+        }
+        let result = match job.kind.as_str() {
+            "fit" => self.fit(job).await,
+            "generate" => self.generate(job).await,
+            other => Err(Work::Failed(format!("unknown job kind {other:?}"))),
+        };
+        beat.abort();
+        let outcome = match result {
+            Ok(()) => Outcome::Done,
+            Err(Work::Failed(reason)) => match self.store.fail_job(job, fence, &reason).await {
+                Ok(()) => Outcome::Failed(reason),
+                Err(StoreError::JobFenced { .. }) => Outcome::Fenced,
+                Err(e) => return Err(e),
+            },
+            Err(Work::Store(StoreError::JobFenced { .. })) => Outcome::Fenced,
+            Err(Work::Store(e)) => return Err(e),
+        };
+        Ok(outcome)
+    }
+
+    async fn fit(&self, job: &JobRecord) -> Result<(), Work> {
+        let model = self
+            .store
+            .get_model(job.model_id)
+            .await?
+            .ok_or_else(|| Work::Failed(format!("model {} does not exist", job.model_id)))?;
+        let set = measurement_set(&self.store, &model.scan_ids).await?;
+        let symmetry = match &model.symmetry {
+            None => None,
+            Some(s) => {
+                Some(Symmetry::parse(s).ok_or_else(|| Work::Failed(format!("symmetry {s:?}")))?)
+            }
+        };
+        let settings = FitSettings {
+            symmetry,
+            ..FitSettings::default()
+        };
+        let points = set.point_count() as i64;
+        let started = Instant::now();
+        let (model_fit, reports) = tokio::task::spawn_blocking(move || fit(&set, &settings))
+            .await
+            .map_err(|e| Work::Failed(format!("the fit panicked: {e}")))?
+            .map_err(|e| Work::Failed(format!("fit: {e}")))?;
+        let fit_ms = started.elapsed().as_millis() as i64;
+        let fitted = fitted_model(&model_fit, &reports, points, fit_ms)
+            .map_err(|e| Work::Failed(e.to_string()))?;
+        Ok(self.store.complete_fit(job, job.fence, &fitted).await?)
+    }
+
+    async fn generate(&self, job: &JobRecord) -> Result<(), Work> {
+        let request: BsdfRequest = serde_json::from_value(job.request.clone())
+            .map_err(|e| Work::Failed(format!("request: {e}")))?;
+        let gmod = self
+            .store
+            .model_gmod(job.model_id)
+            .await?
+            .ok_or_else(|| Work::Failed(format!("model {} is not fitted", job.model_id)))?;
+        let started = Instant::now();
+        let generated = tokio::task::spawn_blocking(move || {
+            let model = read_model(&mut gmod.as_slice()).map_err(|e| e.to_string())?;
+            generate(&model, &request).map_err(|e| e.to_string())
+        })
+        .await
+        .map_err(|e| Work::Failed(format!("generation panicked: {e}")))?
+        .map_err(Work::Failed)?;
+        let file = NewBsdfFile {
+            qa: serde_json::json!({"gate": generated.gate, "report": generated.qa}),
+            errors: serde_json::json!({"totals": generated.totals, "generation": generated.stats}),
+            qa_passed: generated.gate.passed,
+            run_ms: started.elapsed().as_millis() as i64,
+            sha256: generated.sha256,
+            bytes: generated.bytes,
+        };
+        Ok(self.store.complete_generate(job, job.fence, &file).await?)
+    }
+}
+
+/// A fitted model as the store keeps it.
+pub fn fitted_model(
+    model: &gonio_core::fit::Model,
+    reports: &[gonio_core::fit::FitReport],
+    points: i64,
+    fit_ms: i64,
+) -> std::io::Result<FittedModel> {
+    let mut gmod = Vec::new();
+    write_model(model, &mut gmod)?;
+    let metadata: serde_json::Map<String, serde_json::Value> = model
+        .metadata
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone().into()))
+        .collect();
+    Ok(FittedModel {
+        gmod_sha256: gonio_store::sha256_hex(&gmod),
+        gmod,
+        fit_report: serde_json::to_value(reports).unwrap_or_default(),
+        metadata: metadata.into(),
+        points,
+        fit_ms,
+    })
+}
+
+enum Work {
+    Failed(String),
+    Store(StoreError),
+}
+
+impl From<StoreError> for Work {
+    fn from(e: StoreError) -> Self {
+        Work::Store(e)
+    }
+}
+
+/// Readings taken twice at one exit direction (the first pass and a peak's refinement both
+/// visit the specular direction) become one, their mean: the fit's triangulation and peak width
+/// need distinct directions.
+fn merge_repeats(points: Vec<ScanPoint>) -> Vec<ScanPoint> {
+    let mut out: Vec<ScanPoint> = Vec::with_capacity(points.len());
+    let mut counts: Vec<f64> = Vec::with_capacity(points.len());
+    let mut seen = std::collections::HashMap::new();
+    for p in points {
+        let key = (p.theta_out_deg.to_bits(), p.phi_out_deg.to_bits());
+        match seen.get(&key) {
+            Some(&i) => {
+                let q: &mut ScanPoint = &mut out[i];
+                let n: &mut f64 = &mut counts[i];
+                q.bsdf_per_sr = (q.bsdf_per_sr * *n + p.bsdf_per_sr) / (*n + 1.0);
+                *n += 1.0;
+            }
+            None => {
+                seen.insert(key, out.len());
+                out.push(p);
+                counts.push(1.0);
+            }
+        }
+    }
+    out
+}
+
+/// The points of stored BSDF scans grouped per (incident direction, component), in measured
+/// order, as one measurement set; the sample's record becomes each scan's header metadata.
+async fn measurement_set(store: &Store, scan_ids: &[i64]) -> Result<MeasurementSet, Work> {
+    let mut set = MeasurementSet {
+        sample_name: None,
+        scans: Vec::new(),
+    };
+    for &id in scan_ids {
+        let scan = store
+            .get_scan(id)
+            .await?
+            .ok_or_else(|| Work::Failed(format!("scan {id} does not exist")))?;
+        if scan.state != ScanState::Completed {
+            return Err(Work::Failed(format!("scan {id} is {}", scan.state)));
+        }
+        let mut meta = vec![
+            ("gonio_scan".to_string(), id.to_string()),
+            ("instrument".to_string(), scan.instrument_id.clone()),
+        ];
+        if let Some(sid) = scan.sample_id
+            && let Some(s) = store.get_sample(sid).await?
+        {
+            set.sample_name.get_or_insert(s.sample.name.clone());
+            meta.extend([
+                ("manufacturer".to_string(), s.sample.manufacturer.clone()),
+                ("product_name".to_string(), s.sample.product.clone()),
+                (
+                    "thickness_mm".to_string(),
+                    s.sample.thickness_mm.to_string(),
+                ),
+                ("device_type".to_string(), s.sample.device_type.clone()),
+            ]);
+        }
+        let mut points: Vec<BsdfPoint> = Vec::new();
+        for c in store.chunks(id).await? {
+            if let ChunkPoints::Bsdf(p) = c.points {
+                points.extend(p);
+            }
+        }
+        for g in incident_groups(&points) {
+            set.scans.push(IncidentScan {
+                component: g.component,
+                theta_in_deg: g.theta_in_deg,
+                phi_in_deg: g.phi_in_deg,
+                colorimetry: Colorimetry::CieY,
+                points: merge_repeats(g.points),
+                metadata: meta.clone(),
+                repairs: Repairs::default(),
+            });
+        }
+    }
+    if set.scans.is_empty() {
+        return Err(Work::Failed("the scans hold no BSDF points".into()));
+    }
+    Ok(set)
+}
