@@ -18,7 +18,7 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("gonio: {e:#}");
-            ExitCode::from(cli::EXIT_UNREADABLE)
+            ExitCode::from(cli::exit_code_of(&e))
         }
     }
 }

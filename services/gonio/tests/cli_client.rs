@@ -54,6 +54,16 @@ fn the_scan_client_submits_watches_and_controls() {
         &[],
     );
     assert_ne!(bad_scope.status.code(), Some(0), "{}", text(&bad_scope));
+    // No service listens yet: a network error has its own exit status, 4.
+    let closed = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap()
+    };
+    let unreachable = gonio(
+        &["scan", "list", "--server", &format!("http://{closed}")],
+        &[("GONIO_TOKEN", "gsk_none")],
+    );
+    assert_eq!(unreachable.status.code(), Some(4), "{}", text(&unreachable));
     let t = gonio(
         &[
             "token", "create", "--config", cfg, "--name", "cli", "--scope", "operate",

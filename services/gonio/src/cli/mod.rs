@@ -22,16 +22,50 @@ use std::process::ExitCode;
 
 /// Every check passed.
 pub const EXIT_OK: u8 = 0;
-/// The files were read, and at least one check failed.
+/// The inputs were read, and at least one check failed (QA, a gate, a verification).
 pub const EXIT_CHECKS_FAILED: u8 = 1;
-/// A file could not be read (or written). Usage errors exit with 2, as clap does.
+// 2 is a usage error, as clap reports it.
+/// A file could not be read or written, or what it holds is not what the command takes.
 pub const EXIT_UNREADABLE: u8 = 3;
+/// The network, the service or its database: the service could not be reached or started, it
+/// refused the request, or the database failed.
+pub const EXIT_SERVICE: u8 = 4;
+
+/// What `gonio --help` says about the exit status.
+const EXIT_HELP: &str = "Exit status: 0 passed; 1 read fine but a check failed (or the service \
+refused a scan request); 2 usage error; 3 could not read (or write) a file; 4 network, service \
+or database error.";
+
+/// The exit status of a command that failed with `e`: a network, service or database fault
+/// anywhere in its causes is [`EXIT_SERVICE`]; anything else is a file that could not be read.
+pub fn exit_code_of(e: &anyhow::Error) -> u8 {
+    use gonio_service::serve::ServeError;
+    use gonio_store::StoreError;
+    let service = e.chain().any(|cause| {
+        cause.is::<gonio_client::ClientError>()
+            || cause.is::<reqwest::Error>()
+            || matches!(
+                cause.downcast_ref::<ServeError>(),
+                Some(ServeError::Store(_) | ServeError::Listen { .. })
+            )
+            || matches!(
+                cause.downcast_ref::<StoreError>(),
+                Some(StoreError::Database(_) | StoreError::Migrate(_))
+            )
+    });
+    if service {
+        EXIT_SERVICE
+    } else {
+        EXIT_UNREADABLE
+    }
+}
 
 #[derive(Debug, Parser)]
 #[command(
     name = "gonio",
     version,
-    about = "From goniophotometer scans to certified BSDF files"
+    about = "From goniophotometer scans to certified BSDF files",
+    after_help = EXIT_HELP
 )]
 pub struct Cli {
     #[command(subcommand)]
