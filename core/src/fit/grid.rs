@@ -8,18 +8,19 @@
 //! grazing need no special case.
 
 use crate::geom::{Direction, Side};
+use nalgebra::Vector3;
 
 /// Disk coordinates (u, v) of a direction on its own side.
 pub fn to_disk(d: &Direction) -> (f64, f64) {
-    to_disk_xyz(d.xyz())
+    to_disk_xyz(&d.vector())
 }
 
 /// The same for a unit vector given as components (the hot path of table generation):
 /// (x, y) / sin(theta) * sqrt(1 - |z|), and for a unit vector that is (x, y) / sqrt(1 + |z|).
 #[inline]
-pub fn to_disk_xyz([x, y, z]: [f64; 3]) -> (f64, f64) {
-    let k = 1.0 / (1.0 + z.abs()).sqrt();
-    (x * k, y * k)
+pub fn to_disk_xyz(v: &Vector3<f64>) -> (f64, f64) {
+    let k = 1.0 / (1.0 + v.z.abs()).sqrt();
+    (v.x * k, v.y * k)
 }
 
 /// The direction on `side` at disk point (u, v); points beyond the rim go to the rim.

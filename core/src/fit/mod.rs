@@ -26,6 +26,7 @@ use crate::geom::{Direction, Side};
 use crate::measure::MeasurementSet;
 use frame::{Map3, Transform};
 use grid::{DiskGrid, to_disk};
+use nalgebra::Rotation3;
 use peak::PeakSettings;
 use rayon::prelude::*;
 use scan::{Scale, ScanModel, build_scan, specular};
@@ -273,18 +274,20 @@ impl Interpolant {
         )
     }
 
-    fn part(&self, node: usize, weight: f64, query: &Direction, pre: Map3) -> (usize, f64, Map3) {
+    fn part(
+        &self,
+        node: usize,
+        weight: f64,
+        query: &Direction,
+        pre: Rotation3<f64>,
+    ) -> (usize, f64, Map3) {
         let n = &self.nodes[node];
-        let q = pre.apply(query);
-        let r = Map3::rotation_between(
+        let q = frame::apply(pre.matrix(), query);
+        let r = frame::rotation_between(
             &specular(self.component, &q),
             &specular(self.component, &n.incident),
         );
-        (
-            n.scan,
-            weight,
-            n.transform.map().then_after(&r.then_after(&pre)),
-        )
+        (n.scan, weight, n.transform.map() * (r * pre))
     }
 
     /// The blend for an incident direction (towards the source, on the incident side).
@@ -297,7 +300,7 @@ impl Interpolant {
                 let pos = line.partition_point(|(t, _)| *t <= theta);
                 let align = |node: usize| {
                     let s = &self.scans[self.nodes[node].scan];
-                    Map3::about_normal((s.incident.phi_deg() - incident.phi_deg()).to_radians())
+                    frame::about_normal((s.incident.phi_deg() - incident.phi_deg()).to_radians())
                 };
                 if pos == 0 || pos >= line.len() {
                     let node = if pos == 0 {
@@ -333,7 +336,7 @@ impl Interpolant {
                 }
                 for (h, w) in weights {
                     if w > 1e-12 {
-                        parts.push(self.part(h.index(), w, incident, Map3::IDENTITY));
+                        parts.push(self.part(h.index(), w, incident, Rotation3::identity()));
                     }
                 }
             }
@@ -398,12 +401,12 @@ impl Interpolant {
 
     /// The blended residual (no peak, before scaling to the blend's total) at an exit direction.
     pub fn residual_raw(&self, blend: &Blend, exit: &Direction) -> f64 {
-        let e = exit.xyz();
+        let e = exit.vector();
         blend
             .parts
             .iter()
             .map(|(k, w, m)| {
-                let (u, v) = grid::to_disk_xyz(m.apply_xyz(e));
+                let (u, v) = grid::to_disk_xyz(&(m * e));
                 w * self.linear[*k].sample(u, v)
             })
             .sum()

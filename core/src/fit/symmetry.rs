@@ -8,7 +8,7 @@
 //! the other through the transform, against the noise of predicting a scan's own held-out
 //! points. A wrong symmetry shows as a deviation well above that noise.
 
-use super::frame::{Map3, Transform};
+use super::frame::{self, Map3, Transform};
 use super::scan::{Scale, ScanModel, grid_total};
 use crate::geom::{Direction, Side};
 use serde::Serialize;
@@ -142,7 +142,7 @@ pub(crate) fn deviation(
     let (mut sum, mut n) = (0.0, 0usize);
     for (o, v) in readings_b {
         // The residual only: pairs are compared away from their peaks (see `detect`).
-        let pred = a.residual_at(scale, &map.apply(o));
+        let pred = a.residual_at(scale, &frame::apply(map, o));
         let meas = *v;
         sum += 2.0 * (pred - meas).abs() / (pred.abs() + meas.abs() + 4.0 * scale.floor);
         n += 1;
@@ -174,8 +174,8 @@ pub fn detect(
                 continue;
             }
             let turn =
-                Map3::about_normal((sa.incident.phi_deg() - sb.incident.phi_deg()).to_radians());
-            if let Some(d) = deviation(sa, &turn, &readings[b], scale) {
+                frame::about_normal((sa.incident.phi_deg() - sb.incident.phi_deg()).to_radians());
+            if let Some(d) = deviation(sa, turn.matrix(), &readings[b], scale) {
                 rot.push(d);
             }
             for (t, list) in [(Transform::MirrorX, &mut mx), (Transform::MirrorY, &mut my)] {
@@ -277,7 +277,10 @@ pub fn fold(
                 let theta = d.abs_cos_theta().acos();
                 let z = d.z();
                 let c = Direction::from_xyz(theta.sin(), 0.0, z).unwrap_or(d);
-                (c, Map3::about_normal(d.phi_deg().to_radians()))
+                (
+                    c,
+                    frame::about_normal(d.phi_deg().to_radians()).into_inner(),
+                )
             }
             _ => {
                 let g = symmetry
@@ -299,7 +302,7 @@ pub fn fold(
     }
     let mut out = Vec::with_capacity(groups.len());
     for (canon, members) in groups {
-        if members.len() == 1 && members[0].1 == Map3::IDENTITY {
+        if members.len() == 1 && members[0].1 == Map3::identity() {
             out.push(scans[members[0].0].clone());
             continue;
         }
@@ -312,7 +315,7 @@ pub fn fold(
                 let o = super::grid::from_disk(u, v, exit_side);
                 let mean = members
                     .iter()
-                    .map(|(k, m)| scans[*k].residual_at(scale, &m.apply(&o)))
+                    .map(|(k, m)| scans[*k].residual_at(scale, &frame::apply(m, &o)))
                     .sum::<f64>()
                     / members.len() as f64;
                 grid.values[j * n + i] = scale.forward(mean) as f32;

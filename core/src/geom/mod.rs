@@ -15,6 +15,7 @@ pub use solid_angle::{
     cell_projected_solid_angle_sr, cell_solid_angle_sr, ring_patch_solid_angle_sr,
 };
 
+use nalgebra::{Unit, UnitVector3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// A wrong angle, with the value that was given.
@@ -62,28 +63,16 @@ impl Side {
     }
 }
 
-/// A unit vector in the sample frame (see the module doc). The fields are private so every
+/// A unit vector in the sample frame (see the module doc). The vector is private so every
 /// `Direction` is normalised.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Direction {
-    x: f64,
-    y: f64,
-    z: f64,
-}
+pub struct Direction(UnitVector3<f64>);
 
 impl Direction {
     /// The normal on the front side, theta = 0.
-    pub const FRONT_NORMAL: Direction = Direction {
-        x: 0.0,
-        y: 0.0,
-        z: 1.0,
-    };
+    pub const FRONT_NORMAL: Direction = Direction(Unit::new_unchecked(Vector3::new(0.0, 0.0, 1.0)));
     /// The normal on the back side, theta = 180.
-    pub const BACK_NORMAL: Direction = Direction {
-        x: 0.0,
-        y: 0.0,
-        z: -1.0,
-    };
+    pub const BACK_NORMAL: Direction = Direction(Unit::new_unchecked(Vector3::new(0.0, 0.0, -1.0)));
 
     /// From the Radiance angles: theta from +Z in 0..=180, phi from +X counter-clockwise seen
     /// from the front (any finite value; it wraps).
@@ -105,55 +94,64 @@ impl Direction {
         }
         let (st, ct) = theta_deg.to_radians().sin_cos();
         let (sp, cp) = phi_deg.to_radians().sin_cos();
-        Ok(Direction {
-            x: st * cp,
-            y: st * sp,
-            z: ct,
-        })
+        Ok(Direction::from_unit_xyz_unchecked(st * cp, st * sp, ct))
     }
 
     /// From any non-zero finite vector; `None` for a zero or non-finite one.
     pub fn from_xyz(x: f64, y: f64, z: f64) -> Option<Self> {
-        let n = (x * x + y * y + z * z).sqrt();
-        if !n.is_finite() || n == 0.0 {
-            return None;
-        }
-        Some(Direction {
-            x: x / n,
-            y: y / n,
-            z: z / n,
-        })
+        Direction::from_vector(Vector3::new(x, y, z))
+    }
+
+    /// The same from a nalgebra vector.
+    pub fn from_vector(v: Vector3<f64>) -> Option<Self> {
+        let (unit, n) = Unit::try_new_and_get(v, 0.0)?;
+        n.is_finite().then_some(Direction(unit))
+    }
+
+    /// From a nalgebra unit vector (it is taken to be of unit length, as `Unit` promises).
+    pub fn from_unit(v: UnitVector3<f64>) -> Self {
+        Direction(v)
     }
 
     /// From components already of unit length (within rounding); the caller vouches for it.
     pub(crate) fn from_unit_xyz_unchecked(x: f64, y: f64, z: f64) -> Self {
-        Direction { x, y, z }
+        Direction(Unit::new_unchecked(Vector3::new(x, y, z)))
+    }
+
+    /// The unit vector.
+    pub fn as_unit(&self) -> &UnitVector3<f64> {
+        &self.0
+    }
+
+    /// The vector (of unit length).
+    pub fn vector(&self) -> Vector3<f64> {
+        self.0.into_inner()
     }
 
     pub fn x(&self) -> f64 {
-        self.x
+        self.0.x
     }
     pub fn y(&self) -> f64 {
-        self.y
+        self.0.y
     }
     pub fn z(&self) -> f64 {
-        self.z
+        self.0.z
     }
     pub fn xyz(&self) -> [f64; 3] {
-        [self.x, self.y, self.z]
+        self.0.into_inner().into()
     }
 
     /// theta in 0..=180 deg.
     pub fn theta_deg(&self) -> f64 {
-        self.z.clamp(-1.0, 1.0).acos().to_degrees()
+        self.z().clamp(-1.0, 1.0).acos().to_degrees()
     }
 
     /// phi in [0, 360) deg; 0 on the normal, where it is undefined.
     pub fn phi_deg(&self) -> f64 {
-        if self.x == 0.0 && self.y == 0.0 {
+        if self.x() == 0.0 && self.y() == 0.0 {
             return 0.0;
         }
-        wrap_phi_deg(self.y.atan2(self.x).to_degrees())
+        wrap_phi_deg(self.y().atan2(self.x()).to_degrees())
     }
 
     pub fn to_angles_deg(&self) -> (f64, f64) {
@@ -162,9 +160,9 @@ impl Direction {
 
     /// The side this direction lies on; `None` in the plane of the sample.
     pub fn side(&self) -> Option<Side> {
-        if self.z > 0.0 {
+        if self.z() > 0.0 {
             Some(Side::Front)
-        } else if self.z < 0.0 {
+        } else if self.z() < 0.0 {
             Some(Side::Back)
         } else {
             None
@@ -173,47 +171,46 @@ impl Direction {
 
     /// |cos theta|: the projection factor between BSDF and DSF.
     pub fn abs_cos_theta(&self) -> f64 {
-        self.z.abs()
+        self.z().abs()
     }
 
     pub fn dot(&self, other: &Direction) -> f64 {
-        self.x * other.x + self.y * other.y + self.z * other.z
+        self.0.dot(&other.0)
     }
 
-    /// Angle between two directions in degrees, accurate for small angles too.
+    /// Angle between two directions in degrees, accurate for small angles too: the atan2 of
+    /// the cross product's length and the dot product (nalgebra's `angle` takes the acos of
+    /// the dot product, which loses digits near 0 and 180 deg).
     pub fn angle_to_deg(&self, other: &Direction) -> f64 {
-        let cx = self.y * other.z - self.z * other.y;
-        let cy = self.z * other.x - self.x * other.z;
-        let cz = self.x * other.y - self.y * other.x;
-        let sin = (cx * cx + cy * cy + cz * cz).sqrt();
+        let sin = self.0.cross(&other.0).norm();
         sin.atan2(self.dot(other)).to_degrees()
     }
 
     /// The straight-through direction of an incident one: the beam continues on the other side.
     pub fn through(&self) -> Direction {
-        Direction {
-            x: -self.x,
-            y: -self.y,
-            z: -self.z,
-        }
+        Direction(-self.0)
     }
 
     /// The mirror direction of an incident one, on the same side.
     pub fn mirror(&self) -> Direction {
-        Direction {
-            x: -self.x,
-            y: -self.y,
-            z: self.z,
-        }
+        Direction::from_unit_xyz_unchecked(-self.x(), -self.y(), self.z())
     }
 
     /// The same direction reflected through the sample plane (z negated).
     pub fn flip_side(&self) -> Direction {
-        Direction {
-            x: self.x,
-            y: self.y,
-            z: -self.z,
-        }
+        Direction::from_unit_xyz_unchecked(self.x(), self.y(), -self.z())
+    }
+}
+
+impl From<UnitVector3<f64>> for Direction {
+    fn from(v: UnitVector3<f64>) -> Self {
+        Direction(v)
+    }
+}
+
+impl From<Direction> for UnitVector3<f64> {
+    fn from(d: Direction) -> Self {
+        d.0
     }
 }
 
