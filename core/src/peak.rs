@@ -16,6 +16,7 @@ use crate::geom::{Direction, Side, cell_projected_solid_angle_sr};
 use crate::klems::KlemsMatrix;
 use crate::ttree::{Rank, TensorTree, tree_position};
 use crate::xml::{BsdfDocument, ScatteringData};
+use nalgebra::Vector3;
 use serde::Serialize;
 
 /// Offsets (in search radii) of the 29 exit samples around the through direction.
@@ -207,7 +208,7 @@ pub fn search_directions(t: &Direction, radius: f64) -> Vec<Direction> {
     offsets
         .into_iter()
         .filter_map(|(dx, dy)| {
-            Direction::from_xyz(t.x() + dx * radius, t.y() + dy * radius, t.z())
+            Direction::from_vector(t.vector() + Vector3::new(dx, dy, 0.0) * radius)
                 .filter(|d| d.side() == t.side())
         })
         .collect()

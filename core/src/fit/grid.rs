@@ -8,7 +8,7 @@
 //! grazing need no special case.
 
 use crate::geom::{Direction, Side};
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 
 /// Disk coordinates (u, v) of a direction on its own side.
 pub fn to_disk(d: &Direction) -> (f64, f64) {
@@ -25,16 +25,14 @@ pub fn to_disk_xyz(v: &Vector3<f64>) -> (f64, f64) {
 
 /// The direction on `side` at disk point (u, v); points beyond the rim go to the rim.
 pub fn from_disk(u: f64, v: f64, side: Side) -> Direction {
-    let rho2 = (u * u + v * v).min(1.0);
-    let k = if u * u + v * v > 1.0 {
-        1.0 / (u * u + v * v).sqrt()
-    } else {
-        1.0
+    let p = Vector2::new(u, v);
+    let (p, rho2) = match p.norm_squared() {
+        r2 if r2 > 1.0 => (p.normalize(), 1.0),
+        r2 => (p, r2),
     };
-    let (u, v) = (u * k, v * k);
     let f = (2.0 - rho2).max(0.0).sqrt();
     let z = side.z_sign() * (1.0 - rho2);
-    Direction::from_xyz(u * f, v * f, z).unwrap_or(Direction::FRONT_NORMAL)
+    Direction::from_xyz(p.x * f, p.y * f, z).unwrap_or(Direction::FRONT_NORMAL)
 }
 
 /// Values on the raster, row-major (row = v index).

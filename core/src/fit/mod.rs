@@ -26,7 +26,7 @@ use crate::geom::{Direction, Side};
 use crate::measure::MeasurementSet;
 use frame::{Map3, Transform};
 use grid::{DiskGrid, to_disk};
-use nalgebra::Rotation3;
+use nalgebra::{Rotation3, Vector2};
 use peak::PeakSettings;
 use rayon::prelude::*;
 use scan::{Scale, ScanModel, build_scan, specular};
@@ -442,18 +442,19 @@ fn nearest_on_hull(
 ) -> Vec<(spade::handles::FixedVertexHandle, f64)> {
     use spade::Triangulation;
     let mut best: Option<(f64, Vec<(spade::handles::FixedVertexHandle, f64)>)> = None;
+    let at = |q: spade::Point2<f64>| Vector2::new(q.x, q.y);
+    let p = at(p);
     for e in tri.convex_hull() {
         let [a, b] = e.vertices();
-        let (pa, pb) = (a.position(), b.position());
-        let (dx, dy) = (pb.x - pa.x, pb.y - pa.y);
-        let len2 = dx * dx + dy * dy;
+        let pa = at(a.position());
+        let ab = at(b.position()) - pa;
+        let len2 = ab.norm_squared();
         let t = if len2 > 0.0 {
-            (((p.x - pa.x) * dx + (p.y - pa.y) * dy) / len2).clamp(0.0, 1.0)
+            ((p - pa).dot(&ab) / len2).clamp(0.0, 1.0)
         } else {
             0.0
         };
-        let (qx, qy) = (pa.x + t * dx, pa.y + t * dy);
-        let d2 = (p.x - qx).powi(2) + (p.y - qy).powi(2);
+        let d2 = (p - (pa + t * ab)).norm_squared();
         if best.as_ref().is_none_or(|(b, _)| d2 < *b) {
             best = Some((d2, vec![(a.fix(), 1.0 - t), (b.fix(), t)]));
         }

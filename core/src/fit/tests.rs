@@ -115,7 +115,12 @@ fn true_total(b: &KlemsBasis, patch: usize) -> f64 {
         .map(|(e, w)| {
             let inc = Direction::from_xyz(-e.x(), -e.y(), e.z()).unwrap();
             let s = inc.through();
-            // Lobe integral by quadrature on a fine ring grid around s.
+            // Lobe integral by quadrature on a fine ring grid around s, in a tangent frame.
+            let v = s.vector();
+            let e1 = Direction::from_xyz(v.y, -v.x, 0.0)
+                .unwrap_or(Direction::from_xyz(1.0, 0.0, 0.0).unwrap())
+                .vector();
+            let e2 = v.cross(&e1);
             let mut lobe = 0.0;
             let wd: f64 = 0.2;
             let n = 200;
@@ -123,26 +128,10 @@ fn true_total(b: &KlemsBasis, patch: usize) -> f64 {
                 let a = (i as f64 + 0.5) / n as f64 * 6.0 * wd;
                 for j in 0..64 {
                     let psi = (j as f64 + 0.5) / 64.0 * std::f64::consts::TAU;
-                    let tangent = Direction::from_xyz(1.0, 0.0, 0.0).unwrap();
-                    let _ = tangent;
                     // direction at angle a from s
-                    let v = s.xyz();
-                    let e1 = Direction::from_xyz(v[1], -v[0], 0.0)
-                        .unwrap_or(Direction::from_xyz(1.0, 0.0, 0.0).unwrap())
-                        .xyz();
-                    let e2 = [
-                        v[1] * e1[2] - v[2] * e1[1],
-                        v[2] * e1[0] - v[0] * e1[2],
-                        v[0] * e1[1] - v[1] * e1[0],
-                    ];
                     let (sa, ca) = a.sin_cos();
                     let (sp, cp) = psi.sin_cos();
-                    let d = Direction::from_xyz(
-                        ca * v[0] + sa * (cp * e1[0] + sp * e2[0]),
-                        ca * v[1] + sa * (cp * e1[1] + sp * e2[1]),
-                        ca * v[2] + sa * (cp * e1[2] + sp * e2[2]),
-                    )
-                    .unwrap();
+                    let d = Direction::from_vector(ca * v + sa * (cp * e1 + sp * e2)).unwrap();
                     if d.z() < 0.0 {
                         let f = 0.03 * inc.abs_cos_theta() / (2.0 * PI * wd * wd)
                             * ((s.dot(&d) - 1.0) / (wd * wd)).exp();

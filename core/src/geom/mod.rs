@@ -214,6 +214,37 @@ impl From<Direction> for UnitVector3<f64> {
     }
 }
 
+/// Points of a 2-D Gaussian of width `sigma_rad` around `centre`, equal weights summing to 1:
+/// `rings` radii at the quantiles of its Rayleigh distribution, `spokes` azimuths on each (every
+/// other ring turned by half a spoke) in a tangent frame at `centre`.
+pub fn gaussian_points(
+    centre: &Direction,
+    sigma_rad: f64,
+    rings: usize,
+    spokes: usize,
+    mut visit: impl FnMut(Direction, f64),
+) {
+    let v = centre.vector();
+    let a = if v.z.abs() < 0.9 {
+        Vector3::z()
+    } else {
+        Vector3::x()
+    };
+    let e1 = a.cross(&v).normalize();
+    let e2 = v.cross(&e1);
+    let w = 1.0 / (rings * spokes) as f64;
+    for k in 0..rings {
+        let r = sigma_rad * (-2.0 * (1.0 - (k as f64 + 0.5) / rings as f64).ln()).sqrt();
+        let (sr, cr) = r.sin_cos();
+        for m in 0..spokes {
+            let psi = (m as f64 + 0.5 * (k % 2) as f64) * std::f64::consts::TAU / spokes as f64;
+            let (sp, cp) = psi.sin_cos();
+            let d = Direction::from_vector(cr * v + sr * (cp * e1 + sp * e2)).unwrap_or(*centre);
+            visit(d, w);
+        }
+    }
+}
+
 /// phi wrapped into [0, 360).
 pub fn wrap_phi_deg(phi_deg: f64) -> f64 {
     let p = phi_deg.rem_euclid(360.0);

@@ -149,48 +149,14 @@ fn peak_fractions(
         out.push((basis.exit_patch(&onto_side(*s)).0, 1.0));
         return;
     }
-    // Tangent frame at s.
-    let a = if s.z().abs() < 0.9 {
-        [0.0, 0.0, 1.0]
-    } else {
-        [1.0, 0.0, 0.0]
-    };
-    let v = s.xyz();
-    let e1 = Direction::from_xyz(
-        a[1] * v[2] - a[2] * v[1],
-        a[2] * v[0] - a[0] * v[2],
-        a[0] * v[1] - a[1] * v[0],
-    )
-    .expect("not parallel");
-    let e1v = e1.xyz();
-    let e2 = [
-        v[1] * e1v[2] - v[2] * e1v[1],
-        v[2] * e1v[0] - v[0] * e1v[2],
-        v[0] * e1v[1] - v[1] * e1v[0],
-    ];
-    const RINGS: usize = 6;
-    const SPOKES: usize = 8;
-    let w = 1.0 / (RINGS * SPOKES) as f64;
-    for k in 0..RINGS {
-        // Radii at quantiles of the Rayleigh distribution of a 2-D Gaussian.
-        let r = sigma * (-2.0 * (1.0 - (k as f64 + 0.5) / RINGS as f64).ln()).sqrt();
-        for m in 0..SPOKES {
-            let psi = (m as f64 + 0.5 * (k % 2) as f64) * std::f64::consts::TAU / SPOKES as f64;
-            let (sr, cr) = r.sin_cos();
-            let (sp, cp) = psi.sin_cos();
-            let d = Direction::from_xyz(
-                cr * v[0] + sr * (cp * e1v[0] + sp * e2[0]),
-                cr * v[1] + sr * (cp * e1v[1] + sp * e2[1]),
-                cr * v[2] + sr * (cp * e1v[2] + sp * e2[2]),
-            )
-            .unwrap_or(*s);
-            let p = basis.exit_patch(&onto_side(d)).0;
-            match out.iter_mut().find(|e| e.0 == p) {
-                Some(e) => e.1 += w,
-                None => out.push((p, w)),
-            }
+    // 6 rings of 8 points.
+    crate::geom::gaussian_points(s, sigma, 6, 8, |d, w| {
+        let p = basis.exit_patch(&onto_side(d)).0;
+        match out.iter_mut().find(|e| e.0 == p) {
+            Some(e) => e.1 += w,
+            None => out.push((p, w)),
         }
-    }
+    });
 }
 
 /// The residual part of one incident patch's column, `n` incident points per dimension.

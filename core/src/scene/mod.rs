@@ -51,6 +51,7 @@ pub use plan::{PlanProposal, PlanSettings, ProposeError, propose_plan};
 
 use crate::component::Component;
 use crate::geom::{Direction, Side};
+use nalgebra::Vector3;
 use serde::Deserialize;
 use std::collections::HashMap;
 use std::ops::Range;
@@ -137,19 +138,14 @@ pub struct Facade {
 
 impl Facade {
     /// The sample axes X, Y, Z in east-north-up coordinates.
-    pub fn axes_enu(&self) -> [[f64; 3]; 3] {
+    pub fn axes_enu(&self) -> [Vector3<f64>; 3] {
         let (sa, ca) = self.azimuth_deg.to_radians().sin_cos();
         let (st, ct) = self.tilt_deg.to_radians().sin_cos();
-        let outward = [st * sa, st * ca, ct];
-        let z = [-outward[0], -outward[1], -outward[2]];
+        let outward = Vector3::new(st * sa, st * ca, ct);
+        let z = -outward;
         // Up-slope in the sample plane.
-        let y = [-ct * sa, -ct * ca, st];
-        let x = [
-            y[1] * z[2] - y[2] * z[1],
-            y[2] * z[0] - y[0] * z[2],
-            y[0] * z[1] - y[1] * z[0],
-        ];
-        [x, y, z]
+        let y = Vector3::new(-ct * sa, -ct * ca, st);
+        [y.cross(&z), y, z]
     }
 
     /// The incident direction (towards the sun) in the sample frame, if the sun lies in front of
@@ -158,10 +154,9 @@ impl Facade {
         self.incident_direction(solar::sun_vector_enu(sun))
     }
 
-    fn incident_direction(&self, s: [f64; 3]) -> Option<Direction> {
+    fn incident_direction(&self, s: Vector3<f64>) -> Option<Direction> {
         let [x, y, z] = self.axes_enu();
-        let dot = |a: [f64; 3]| a[0] * s[0] + a[1] * s[1] + a[2] * s[2];
-        let d = Direction::from_xyz(dot(x), dot(y), dot(z))?;
+        let d = Direction::from_xyz(x.dot(&s), y.dot(&s), z.dot(&s))?;
         (d.z() < 0.0).then_some(d)
     }
 }

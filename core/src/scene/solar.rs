@@ -9,6 +9,8 @@
 //!
 //! Time is UT (the caller converts local standard time with the site's UTC offset).
 
+use nalgebra::Vector3;
+
 /// A calendar date and time of day in UT.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UtcTime {
@@ -149,10 +151,10 @@ pub fn sun_position(latitude_deg: f64, longitude_deg: f64, t: &UtcTime) -> SunPo
 }
 
 /// The unit vector towards the sun in east-north-up coordinates.
-pub fn sun_vector_enu(p: &SunPosition) -> [f64; 3] {
+pub fn sun_vector_enu(p: &SunPosition) -> Vector3<f64> {
     let (sa, ca) = p.altitude_deg.to_radians().sin_cos();
     let (sz, cz) = p.azimuth_deg.to_radians().sin_cos();
-    [ca * sz, ca * cz, sa]
+    Vector3::new(ca * sz, ca * cz, sa)
 }
 
 #[cfg(test)]

@@ -67,16 +67,10 @@ fn the_frame_has_x_to_the_right_seen_from_the_room() {
             tilt_deg: t,
         }
         .axes_enu();
-        let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
-        let cross = [
-            x[1] * y[2] - x[2] * y[1],
-            x[2] * y[0] - x[0] * y[2],
-            x[0] * y[1] - x[1] * y[0],
-        ];
         for (u, v) in [(x, y), (y, z), (z, x)] {
-            assert!(dot(u, v).abs() < 1e-12);
+            assert!(u.dot(&v).abs() < 1e-12);
         }
-        assert!((dot(cross, z) - 1.0).abs() < 1e-12, "x cross y = z");
+        assert!((x.cross(&y).dot(&z) - 1.0).abs() < 1e-12, "x cross y = z");
     }
 }
 

@@ -8,6 +8,7 @@
 
 use super::Rank;
 use crate::geom::{Direction, Side, disk_to_square, square_to_disk};
+use nalgebra::{Rotation2, Vector2};
 
 /// Radiance keeps rank-3 positions off the live half's upper edge by this much (`FTINY`).
 const RANK3_EDGE: f64 = 1e-6;
@@ -22,12 +23,10 @@ pub fn tree_position(rank: Rank, incident: &Direction, exit: &Direction) -> [f64
             [a, b, c, d]
         }
         Rank::Three => {
-            let angle = -(-incident.y()).atan2(-incident.x());
-            let (s, c) = angle.sin_cos();
-            let ox = exit.x() * c - exit.y() * s;
-            let oy = exit.x() * s + exit.y() * c;
+            let turn = Rotation2::new(-(-incident.y()).atan2(-incident.x()));
+            let o = turn * Vector2::new(exit.x(), exit.y());
             let sin_in = incident.x().hypot(incident.y()).min(1.0);
-            let (e0, e1) = disk_to_square(ox, oy);
+            let (e0, e1) = disk_to_square(o.x, o.y);
             [(0.5 - RANK3_EDGE) - 0.5 * sin_in, e0, e1, 0.0]
         }
     }
@@ -42,8 +41,7 @@ pub fn incident_from_position(rank: Rank, side: Side, pos: &[f64]) -> Direction 
         }
         Rank::Three => (-(1.0 - 2.0 * pos[0]).clamp(0.0, 1.0), 0.0),
     };
-    let z = side.z_sign() * (1.0 - x * x - y * y).max(0.0).sqrt();
-    Direction::from_xyz(x, y, z).unwrap_or(Direction::FRONT_NORMAL)
+    lift(x, y, side)
 }
 
 /// The centre of the incident cell of width `width` that holds `incident` (same side): the
@@ -59,6 +57,11 @@ pub fn incident_cell_centre(rank: Rank, incident: &Direction, width: f64) -> Dir
 /// the turned frame).
 pub fn exit_from_square(a: f64, b: f64, side: Side) -> Direction {
     let (x, y) = square_to_disk(a, b);
+    lift(x, y, side)
+}
+
+/// The direction on `side` whose orthographic projection is (x, y) (x^2 + y^2 <= 1).
+fn lift(x: f64, y: f64, side: Side) -> Direction {
     let z = side.z_sign() * (1.0 - x * x - y * y).max(0.0).sqrt();
     Direction::from_xyz(x, y, z).unwrap_or(Direction::FRONT_NORMAL)
 }

@@ -509,47 +509,8 @@ fn leaf(v: f64) -> Node {
 }
 
 /// Points of a 2-D Gaussian of width `sigma` (rad) around `s`, equal weights summing to 1.
-fn gaussian_points(s: &Direction, sigma: f64, mut visit: impl FnMut(Direction, f64)) {
-    const RINGS: usize = 12;
-    const SPOKES: usize = 16;
-    let v = s.xyz();
-    let a = if v[2].abs() < 0.9 {
-        [0.0, 0.0, 1.0]
-    } else {
-        [1.0, 0.0, 0.0]
-    };
-    let e1 = normalise(cross(a, v));
-    let e2 = cross(v, e1);
-    let w = 1.0 / (RINGS * SPOKES) as f64;
-    for k in 0..RINGS {
-        // Radii at quantiles of the Rayleigh distribution.
-        let r = sigma * (-2.0 * (1.0 - (k as f64 + 0.5) / RINGS as f64).ln()).sqrt();
-        let (sr, cr) = r.sin_cos();
-        for m in 0..SPOKES {
-            let psi = (m as f64 + 0.5 * (k % 2) as f64) * std::f64::consts::TAU / SPOKES as f64;
-            let (sp, cp) = psi.sin_cos();
-            let d = Direction::from_xyz(
-                cr * v[0] + sr * (cp * e1[0] + sp * e2[0]),
-                cr * v[1] + sr * (cp * e1[1] + sp * e2[1]),
-                cr * v[2] + sr * (cp * e1[2] + sp * e2[2]),
-            )
-            .unwrap_or(*s);
-            visit(d, w);
-        }
-    }
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn normalise(a: [f64; 3]) -> [f64; 3] {
-    let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-    [a[0] / n, a[1] / n, a[2] / n]
+fn gaussian_points(s: &Direction, sigma: f64, visit: impl FnMut(Direction, f64)) {
+    crate::geom::gaussian_points(s, sigma, 12, 16, visit);
 }
 
 /// `aBSDF` looks up 29 directions within 2.4 search radii (one radius is about one finest
