@@ -35,18 +35,23 @@ fn total_cell_width(trees: &[&TensorTree]) -> f64 {
         .clamp(COARSEST_TOTAL_CELL, 1.0)
 }
 
+/// Lower corners of the incident cells of width `w`: a grid over the square for rank 4 (the
+/// second index fastest), the live half [0, 1/2) of dimension 0 for rank 3.
+fn incident_cells(rank: Rank, w: f64) -> Vec<[f64; 2]> {
+    let n = (1.0 / w).round() as usize;
+    match rank {
+        Rank::Four => (0..n * n)
+            .map(|k| [(k / n) as f64 * w, (k % n) as f64 * w])
+            .collect(),
+        Rank::Three => (0..n / 2).map(|k| [k as f64 * w, 0.0]).collect(),
+    }
+}
+
 /// Totals per incident cell of width `w`: pi times the mean over the whole exit square, an
 /// exact integral over the tree's cells, at the cell's centre (`Point`, what Radiance's
 /// SDdirectHemi gives for that direction) or over the whole cell (`Cell`, what its maxHemi
 /// takes the largest of). Rank 3 covers only the live half [0, 1/2).
 pub(super) fn totals(t: &TensorTree, side: Side, w: f64, over: Over) -> Vec<AtIncidence> {
-    // A point is a box far smaller than any cell.
-    let extent = match over {
-        Over::Point => 1e-9,
-        Over::Cell => w,
-    };
-
-    let n = (1.0 / w).round() as usize;
     // Points sit at the centre of a finest cell inside each reporting cell, never on a cell
     // edge, where which side a lookup falls on is rounding.
     let f = t.finest_width();
@@ -55,51 +60,24 @@ pub(super) fn totals(t: &TensorTree, side: Side, w: f64, over: Over) -> Vec<AtIn
     } else {
         0.5 * w
     };
-    let mut out = Vec::new();
-    match t.rank() {
-        Rank::Four => {
-            for i in 0..n {
-                for j in 0..n {
-                    let d = incident_from_position(
-                        Rank::Four,
-                        side,
-                        &[i as f64 * w + at, j as f64 * w + at],
-                    );
-                    // A point is looked up where Radiance puts that direction.
-                    let p = tree_position(Rank::Four, &d, &d.through());
-                    let lo = match over {
-                        Over::Point => [p[0], p[1], 0.0, 0.0],
-                        Over::Cell => [i as f64 * w, j as f64 * w, 0.0, 0.0],
-                    };
-                    let hi = [lo[0] + extent, lo[1] + extent, 1.0, 1.0];
-                    out.push(AtIncidence {
-                        theta_deg: d.theta_deg(),
-                        phi_deg: d.phi_deg(),
-                        patch: None,
-                        value: PI * t.box_mean(&lo, &hi),
-                    });
-                }
+    let dims = t.rank().incident_dims();
+    incident_cells(t.rank(), w)
+        .into_iter()
+        .map(|lo| {
+            let d = incident_from_position(t.rank(), side, &lo.map(|x| x + at));
+            let value = match over {
+                // A point is looked up where Radiance puts that direction.
+                Over::Point => t.hemispherical_total(&d),
+                Over::Cell => t.hemispherical_total_over(&lo[..dims], &lo.map(|x| x + w)[..dims]),
+            };
+            AtIncidence {
+                theta_deg: d.theta_deg(),
+                phi_deg: d.phi_deg(),
+                patch: None,
+                value,
             }
-        }
-        Rank::Three => {
-            for i in 0..n / 2 {
-                let d = incident_from_position(Rank::Three, side, &[i as f64 * w + at]);
-                let p = tree_position(Rank::Three, &d, &d.through());
-                let lo = match over {
-                    Over::Point => [p[0], 0.0, 0.0],
-                    Over::Cell => [i as f64 * w, 0.0, 0.0],
-                };
-                let hi = [lo[0] + extent, 1.0, 1.0];
-                out.push(AtIncidence {
-                    theta_deg: d.theta_deg(),
-                    phi_deg: d.phi_deg(),
-                    patch: None,
-                    value: PI * t.box_mean(&lo, &hi),
-                });
-            }
-        }
-    }
-    out
+        })
+        .collect()
 }
 
 pub(super) fn check_band<'a>(
@@ -170,21 +148,8 @@ fn reciprocity(
     let n = sample_count(t);
     let step = 1.0 / n as f64;
     let mut dev = Deviations::default();
-    let incident_cells: Vec<[f64; 2]> = match rank {
-        Rank::Four => (0..n * n)
-            .map(|k| {
-                [
-                    (k / n) as f64 * step + 0.5 * step,
-                    (k % n) as f64 * step + 0.5 * step,
-                ]
-            })
-            .collect(),
-        Rank::Three => (0..n / 2)
-            .map(|k| [k as f64 * step + 0.5 * step, 0.0])
-            .collect(),
-    };
-    for inc in &incident_cells {
-        let i = incident_from_position(rank, c.incident_side(), inc);
+    for lo in incident_cells(rank, step) {
+        let i = incident_from_position(rank, c.incident_side(), &lo.map(|x| x + 0.5 * step));
         for a in 0..n {
             for b in 0..n {
                 let o = exit_from_square(

@@ -932,30 +932,16 @@ pub fn compare_with_interpolant(
                     add(fb.0.specular, 1.0);
                 }
             }
-            let d = tree.rank().dims();
-            let mut lo = [0.0; 4];
-            let mut hi = [0.0; 4];
-            let inc_dims = tree.rank().incident_dims();
-            for i in 0..inc_dims {
-                lo[i] = pos[i];
-                hi[i] = (pos[i] + 1e-9).min(1.0);
-            }
-            let mut tree_total = 0.0;
-            let mut l1 = 0.0;
-            for (bi, mv) in model.iter().enumerate() {
-                lo[inc_dims] = (bi / m) as f64 * w;
-                hi[inc_dims] = lo[inc_dims] + w;
-                lo[inc_dims + 1] = (bi % m) as f64 * w;
-                hi[inc_dims + 1] = lo[inc_dims + 1] + w;
-                let tv = tree.box_mean(&lo[..d], &hi[..d]) * pi * w * w;
-                tree_total += tv;
-                l1 += (tv - mv).abs();
-            }
+            let l1 = exit_box_fluxes(tree, &pos)
+                .iter()
+                .zip(&model)
+                .map(|(tv, mv)| (tv - mv).abs())
+                .sum();
             IncidenceError {
                 theta_deg: inc.theta_deg(),
                 phi_deg: inc.phi_deg(),
                 model_total: blend.residual_total + blend.peak_fraction,
-                tree_total,
+                tree_total: tree.hemispherical_total_at(&pos),
                 l1_flux: l1,
             }
         })
@@ -998,36 +984,32 @@ pub fn compare_trees(
     b: &TensorTree,
     incidences: &[Direction],
 ) -> Vec<(f64, f64, f64)> {
-    let pi = std::f64::consts::PI;
     incidences
         .par_iter()
         .map(|inc| {
-            let m = COMPARE_BOXES;
-            let w = 1.0 / m as f64;
-            let (mut ta, mut tb, mut l1) = (0.0, 0.0, 0.0);
-            for bi in 0..m * m {
-                let flux = |t: &TensorTree| {
-                    let pos = super::tree_position(t.rank(), inc, &inc.through());
-                    let n = t.rank().incident_dims();
-                    let d = t.rank().dims();
-                    let mut lo = [0.0; 4];
-                    let mut hi = [0.0; 4];
-                    for i in 0..n {
-                        lo[i] = pos[i];
-                        hi[i] = (pos[i] + 1e-9).min(1.0);
-                    }
-                    lo[n] = (bi / m) as f64 * w;
-                    hi[n] = lo[n] + w;
-                    lo[n + 1] = (bi % m) as f64 * w;
-                    hi[n + 1] = lo[n + 1] + w;
-                    t.box_mean(&lo[..d], &hi[..d]) * pi * w * w
-                };
-                let (fa, fb) = (flux(a), flux(b));
-                ta += fa;
-                tb += fb;
-                l1 += (fa - fb).abs();
-            }
-            (ta, tb, l1)
+            let fluxes = |t: &TensorTree| {
+                exit_box_fluxes(t, &super::tree_position(t.rank(), inc, &inc.through()))
+            };
+            let l1 = fluxes(a)
+                .iter()
+                .zip(&fluxes(b))
+                .map(|(fa, fb)| (fa - fb).abs())
+                .sum();
+            (a.hemispherical_total(inc), b.hemispherical_total(inc), l1)
+        })
+        .collect()
+}
+
+/// The flux (mean BSDF x pi w^2) of each exit box of the `COMPARE_BOXES` x `COMPARE_BOXES`
+/// grid, index a * m + b, at incident tree position `pos`, looked up as
+/// [`TensorTree::hemispherical_total_at`] does.
+fn exit_box_fluxes(t: &TensorTree, pos: &[f64]) -> Vec<f64> {
+    let m = COMPARE_BOXES;
+    let w = 1.0 / m as f64;
+    (0..m * m)
+        .map(|bi| {
+            let lo = [(bi / m) as f64 * w, (bi % m) as f64 * w];
+            t.exit_mean_at(pos, lo, lo.map(|x| x + w)) * std::f64::consts::PI * w * w
         })
         .collect()
 }

@@ -15,6 +15,7 @@ mod coords;
 pub mod cull;
 pub mod generate;
 mod text;
+mod total;
 
 pub use coords::{exit_from_square, incident_cell_centre, incident_from_position, tree_position};
 pub use generate::{PeakPlacement, TreeSettings, TreeStats, generate_tree, tree_document};

@@ -87,3 +87,76 @@ proptest! {
         prop_assert_eq!(TensorTree::parse(&t.to_text(), Rank::Four).unwrap(), t);
     }
 }
+
+#[test]
+fn a_constant_tree_totals_its_value_times_pi_at_every_incidence() {
+    use crate::geom::Direction;
+    for rank in [Rank::Three, Rank::Four] {
+        let t = TensorTree::constant(rank, 0.2);
+        for (theta, phi) in [
+            (0.0, 0.0),
+            (30.0, 45.0),
+            (60.0, 200.0),
+            (85.0, 300.0),
+            (150.0, 10.0),
+        ] {
+            let d = Direction::from_angles_deg(theta, phi).unwrap();
+            let total = t.hemispherical_total(&d);
+            assert!(
+                (total - 0.2 * std::f64::consts::PI).abs() < 1e-12,
+                "{rank:?} {theta} {phi}: {total}"
+            );
+        }
+        let n = rank.incident_dims();
+        let whole = t.hemispherical_total_over(&[0.0; 2][..n], &[1.0; 2][..n]);
+        assert!((whole - 0.2 * std::f64::consts::PI).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn a_tree_with_one_lit_region_totals_its_share_of_the_exit_square() {
+    use crate::geom::Direction;
+    use std::f64::consts::PI;
+    // Rank 4, 16 children: only child 0b1100 (incident lower halves, exit upper halves) is lit,
+    // so incidences in the lower incident quarter see a quarter of the exit square at 2 / sr.
+    let t = TensorTree::new(
+        Rank::Four,
+        Node::Branch(
+            (0..16)
+                .map(|c| leaf(if c == 0b1100 { 2.0 } else { 0.0 }))
+                .collect(),
+        ),
+    )
+    .unwrap();
+    // The incident square is the reversed projection: phi 45 lands in [0, 1/2)^2, phi 225 not.
+    let lit = Direction::from_angles_deg(30.0, 45.0).unwrap();
+    let dark = Direction::from_angles_deg(30.0, 225.0).unwrap();
+    assert!((t.hemispherical_total(&lit) - 2.0 * PI / 4.0).abs() < 1e-12);
+    assert_eq!(t.hemispherical_total(&dark), 0.0);
+    assert!((t.hemispherical_total_at(&[0.1, 0.4]) - 2.0 * PI / 4.0).abs() < 1e-12);
+    assert_eq!(t.hemispherical_total_at(&[0.6, 0.4]), 0.0);
+    // Over incident boxes: the lit quarter, and the whole square (a quarter of it lit).
+    assert!((t.hemispherical_total_over(&[0.0, 0.0], &[0.5, 0.5]) - 2.0 * PI / 4.0).abs() < 1e-12);
+    assert!((t.hemispherical_total_over(&[0.0, 0.0], &[1.0, 1.0]) - 2.0 * PI / 16.0).abs() < 1e-12);
+}
+
+#[test]
+fn the_total_is_the_sum_of_value_times_projected_solid_angle_over_the_exit_cells() {
+    use crate::geom::cell_projected_solid_angle_sr;
+    // Rank 3, one 4 x 4 x 4 grid: each incident row has 16 exit cells of width 1/4.
+    let values: Vec<f64> = (0..64).map(|i| ((i * 37) % 11) as f64 * 0.1).collect();
+    let t = TensorTree::new(
+        Rank::Three,
+        Node::Leaf {
+            log2_res: 2,
+            values: values.clone(),
+        },
+    )
+    .unwrap();
+    for row in 0..4 {
+        let want: f64 = values[row * 16..(row + 1) * 16].iter().sum::<f64>()
+            * cell_projected_solid_angle_sr(0.25);
+        let got = t.hemispherical_total_at(&[(row as f64 + 0.5) / 4.0]);
+        assert!((got - want).abs() < 1e-12, "row {row}: {got} vs {want}");
+    }
+}
