@@ -1,0 +1,66 @@
+//! The WINDOW XML document of a model's trees.
+
+use super::build::generate_tree_of_rank;
+use super::settings::{TreeSettings, TreeStats};
+use crate::component::Component;
+use crate::fit::Interpolant;
+use crate::ttree::Rank;
+
+/// TensorTree3 for an isotropic interpolant, TensorTree4 otherwise.
+pub fn rank_for(interp: &Interpolant) -> Rank {
+    if interp.symmetry == crate::fit::symmetry::Symmetry::Isotropic {
+        Rank::Three
+    } else {
+        Rank::Four
+    }
+}
+
+/// A tree document of every component of a model that `settings` keeps (Visible band).
+pub fn tree_document(
+    model: &crate::fit::Model,
+    components: &[Component],
+    settings: &TreeSettings,
+    material: crate::xml::Material,
+) -> (crate::xml::BsdfDocument, Vec<TreeStats>) {
+    use crate::xml::{BsdfData, BsdfDocument, DataBlock, WavelengthData};
+    let mut blocks = Vec::new();
+    let mut stats = Vec::new();
+    let mut rank = Rank::Three;
+    for it in model
+        .interpolants
+        .iter()
+        .filter(|i| components.is_empty() || components.contains(&i.component))
+    {
+        if rank_for(it) == Rank::Four {
+            rank = Rank::Four;
+        }
+    }
+    for it in model
+        .interpolants
+        .iter()
+        .filter(|i| components.is_empty() || components.contains(&i.component))
+    {
+        // One file has one rank: an isotropic component of an anisotropic set is built as
+        // rank 4.
+        let (t, s) = generate_tree_of_rank(it, rank, settings);
+        blocks.push(DataBlock::tree(it.component, t));
+        stats.push(s);
+    }
+    let doc = BsdfDocument {
+        comments: vec![format!(
+            "Produced by gonio {} from a fitted model of {}: tensor tree, 2^{} cells per side",
+            env!("CARGO_PKG_VERSION"),
+            model.sample_name.as_deref().unwrap_or("an unnamed sample"),
+            settings.log2_res
+        )],
+        window_element_type: "System".into(),
+        material,
+        geometry: None,
+        data: BsdfData::TensorTree {
+            rank,
+            spectra: vec![WavelengthData::visible(blocks)],
+        },
+        extra: vec![],
+    };
+    (doc, stats)
+}

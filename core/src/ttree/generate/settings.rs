@@ -1,0 +1,91 @@
+//! What a tree build is asked for, and what it did.
+
+use crate::component::Component;
+use crate::geom::Direction;
+use serde::Serialize;
+
+/// Finest resolution accepted (2^9 cells per side: 2^36 cells for rank 4 if it were dense).
+pub const MAX_LOG2_RES: u8 = 9;
+pub const MIN_LOG2_RES: u8 = 1;
+
+/// How the peak's flux is laid into the finest cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum PeakPlacement {
+    /// The Gaussian integrated over each exit cell, whatever extraction would make of it.
+    Exact,
+    /// A peak no wider than 3 degrees (or two finest cells) goes into the cell of its direction
+    /// (two on a cell edge); a wider one is integrated, then the flux of cells `aBSDF` would not count as peak
+    /// is moved into those it counts, when they already hold most of it; a broad lobe stays
+    /// exact.
+    Extractable,
+}
+
+/// Keep full resolution only where a scene's incident directions fall.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IncidentRegion {
+    /// Incident directions (towards the source, on the component's incident side).
+    pub directions: Vec<Direction>,
+    /// How far from a direction an incident cell still counts as reached (rad).
+    pub margin_rad: f64,
+    /// Resolution of the cells the scene does not reach.
+    pub coarse_log2_res: u8,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TreeSettings {
+    /// k: 2^k cells per side of each hemisphere's square at the finest level.
+    pub log2_res: u8,
+    /// Split a node when the mean absolute deviation of its samples exceeds this fraction of
+    /// their mean...
+    pub relative_tolerance: f64,
+    /// ...plus this (1/sr), so that near-zero regions stay coarse.
+    pub absolute_tolerance_per_sr: f64,
+    /// And split it when the mean over its exit box of one incident child differs from the
+    /// node's mean by more than this fraction: that difference is what merging adds to the
+    /// totals of those incidences.
+    pub total_tolerance: Option<f64>,
+    /// Nodes above this depth are always split: coarse samples could miss a feature.
+    pub min_depth: u8,
+    /// After building, merge like `rttree_reduce -t pct`: the lowest blocks whose variation is
+    /// below this percentile of all lowest blocks (and every node below the threshold) collapse.
+    pub cull_pct: Option<f64>,
+    pub peak: PeakPlacement,
+    /// Per component, where the scene's incidences fall; components absent are built in full.
+    pub regions: Vec<(Component, IncidentRegion)>,
+}
+
+impl Default for TreeSettings {
+    fn default() -> Self {
+        TreeSettings {
+            log2_res: 6,
+            relative_tolerance: 0.15,
+            absolute_tolerance_per_sr: 1e-3,
+            total_tolerance: None,
+            min_depth: 3,
+            cull_pct: None,
+            peak: PeakPlacement::Extractable,
+            regions: Vec::new(),
+        }
+    }
+}
+
+/// What building one component's tree did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TreeStats {
+    pub component: Component,
+    pub rank: usize,
+    pub log2_res: u8,
+    pub leaves: usize,
+    pub values: usize,
+    /// Values of the same resolution tabulated densely (what bsdf2ttree evaluates).
+    pub dense_values: u64,
+    /// Interpolant evaluations spent (residual samples; the peak is not sampled).
+    pub evaluations: u64,
+    /// Finest incident cells whose blend carries a peak.
+    pub incident_cells_with_peak: usize,
+    /// Incident cells (finest level) the scene reaches, when a region is given.
+    pub incident_cells_reached: Option<usize>,
+    /// Nodes merged by the percentile cull.
+    pub culled_nodes: usize,
+    pub build_s: f64,
+}
