@@ -9,7 +9,9 @@
 //! of the running mean of the peak values; the others are surround. No through component is
 //! extracted when the brightest cell is surround, when the surround's solid angle is below a
 //! fifth of the peak's, or when the peak's flux less the diffuse part is below 0.0005.
-//! Sources: ../shared/reference/radiance-pipeline.md section 11; Radiance 5.4 m_bsdf.c.
+//! Source: Radiance 5.4, `src/rt/m_bsdf.c`, `compute_through` (the lookups, the two rules and
+//! the three refusals above). How gonio's trees fare under it is measured in
+//! `docs/BENCHMARKS.md` ("Tensor trees against the truth").
 
 use crate::component::Component;
 use crate::geom::{Direction, Side, cell_projected_solid_angle_sr};
