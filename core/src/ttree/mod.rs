@@ -111,35 +111,7 @@ impl TensorTree {
 
     /// The value at a position in [0,1)^rank (nearest leaf cell, as Radiance looks it up).
     pub fn lookup(&self, pos: &[f64]) -> f64 {
-        let d = self.rank.dims();
-        let mut p = [0.0f64; 4];
-        for i in 0..d {
-            p[i] = pos[i].clamp(0.0, 1.0 - f64::EPSILON);
-        }
-        let mut node = &self.root;
-        loop {
-            match node {
-                Node::Branch(children) => {
-                    let mut n = 0;
-                    for (i, x) in p.iter_mut().enumerate().take(d) {
-                        *x *= 2.0;
-                        if *x >= 1.0 {
-                            n |= 1 << i;
-                            *x -= 1.0;
-                        }
-                    }
-                    node = &children[n];
-                }
-                Node::Leaf { log2_res, values } => {
-                    let res = 1usize << log2_res;
-                    let mut idx = 0;
-                    for x in p.iter().take(d) {
-                        idx = idx * res + ((x * res as f64) as usize).min(res - 1);
-                    }
-                    return values[idx];
-                }
-            }
-        }
+        self.lookup_cell(pos).value
     }
 
     /// The leaf cell holding a position: its value, its width (fraction of the unit interval)
