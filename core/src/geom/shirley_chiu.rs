@@ -4,6 +4,7 @@
 //! square covers the same fraction of the disk. Tensor trees use it on the orthographic
 //! projection (x, y) of a hemisphere, so equal cells have equal projected solid angle.
 
+use nalgebra::Vector2;
 use std::f64::consts::FRAC_PI_4;
 
 /// Radiance shrinks the disk by this factor before mapping so a point on the rim lands strictly
@@ -33,7 +34,7 @@ pub fn square_to_disk(a: f64, b: f64) -> (f64, f64) {
 
 /// Disk (x, y) to square (a, b) in [0,1)^2. Points outside the disk are mapped as if on its rim.
 pub fn disk_to_square(x: f64, y: f64) -> (f64, f64) {
-    let r = (x * x + y * y).sqrt().min(1.0) * RIM_SHRINK;
+    let r = Vector2::new(x, y).norm().min(1.0) * RIM_SHRINK;
     let mut phi = y.atan2(x);
     if phi < -FRAC_PI_4 {
         phi += 2.0 * std::f64::consts::PI;
