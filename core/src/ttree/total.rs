@@ -11,16 +11,17 @@ const POINT_WIDTH: f64 = 1e-9;
 
 impl TensorTree {
     /// The total for light arriving along `incident` (towards the source, on the component's
-    /// incident side), at the incident position where Radiance looks the direction up:
-    /// [`tree_position`] of the direction and its through direction, read by
-    /// [`hemispherical_total_at`](Self::hemispherical_total_at).
+    /// incident side; only its x and y matter), looked up where Radiance looks the direction up:
+    /// at the incident coordinates of [`tree_position`] of the direction and its through
+    /// direction, read as [`hemispherical_total_at`](Self::hemispherical_total_at) reads them.
+    /// This is what Radiance's `SDdirectHemi` gives for that direction.
     pub fn hemispherical_total(&self, incident: &Direction) -> f64 {
         self.hemispherical_total_at(&tree_position(self.rank(), incident, &incident.through()))
     }
 
-    /// The total at an incident tree position (the first one or two coordinates of `pos`, as
-    /// for [`lookup`](Self::lookup)): the exact exit integral of the incident cell holding the
-    /// point, taken over an incident box 1e-9 wide from it. A point within 1e-9 below a cell's
+    /// The total at an incident tree position (the first `rank.incident_dims()` coordinates of
+    /// `pos`; any others are ignored, so a whole tree position will do): the exact exit integral
+    /// of the incident cell holding the point, taken over an incident box 1e-9 wide from it. A point within 1e-9 below a cell's
     /// upper edge would mix in the next cell; callers that report per cell put their points
     /// inside a finest cell, never on an edge, where which side a lookup falls on is rounding.
     pub fn hemispherical_total_at(&self, pos: &[f64]) -> f64 {
