@@ -9,13 +9,16 @@
 //! of the running mean of the peak values; the others are surround. No through component is
 //! extracted when the brightest cell is surround, when the surround's solid angle is below a
 //! fifth of the peak's, or when the peak's flux less the diffuse part is below 0.0005.
-//! Sources: ../shared/reference/radiance-pipeline.md section 11; Radiance 5.4 m_bsdf.c.
+//! Source: Radiance 5.4, `src/rt/m_bsdf.c`, `compute_through` (the lookups, the two rules and
+//! the three refusals above). How gonio's trees fare under it is measured in
+//! `docs/BENCHMARKS.md` ("Tensor trees against the truth").
 
 use crate::component::Component;
 use crate::geom::{Direction, Side, cell_projected_solid_angle_sr};
 use crate::klems::KlemsMatrix;
 use crate::ttree::{Rank, TensorTree, tree_position};
 use crate::xml::{BsdfDocument, ScatteringData};
+use nalgebra::Vector3;
 use serde::Serialize;
 
 /// Offsets (in search radii) of the 29 exit samples around the through direction.
@@ -207,7 +210,7 @@ pub fn search_directions(t: &Direction, radius: f64) -> Vec<Direction> {
     offsets
         .into_iter()
         .filter_map(|(dx, dy)| {
-            Direction::from_xyz(t.x() + dx * radius, t.y() + dy * radius, t.z())
+            Direction::from_vector(t.vector() + Vector3::new(dx, dy, 0.0) * radius)
                 .filter(|d| d.side() == t.side())
         })
         .collect()

@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use gonio_core::component::Component;
 use gonio_core::geom::Direction;
 use gonio_core::peak::{ComponentView, analyse_through};
-use gonio_core::ttree::{TensorTree, tree_position};
+
 use gonio_core::xml::{ScatteringData, read_bsdf_xml};
 use gonio_sim::virtual_sample::AnalyticBsdf;
 use gonio_sim::virtual_sample::truth::true_total;
@@ -52,19 +52,6 @@ fn incidences(c: Component) -> Vec<Direction> {
     out
 }
 
-fn tree_total(t: &TensorTree, inc: &Direction) -> f64 {
-    let pos = tree_position(t.rank(), inc, &inc.through());
-    let d = t.rank().dims();
-    let n = t.rank().incident_dims();
-    let mut lo = [0.0; 4];
-    let mut hi = [1.0; 4];
-    for i in 0..n {
-        lo[i] = pos[i];
-        hi[i] = (pos[i] + 1e-9).min(1.0);
-    }
-    t.box_mean(&lo[..d], &hi[..d]) * std::f64::consts::PI
-}
-
 /// Scores a tree file against the truth.
 pub fn score(
     (set, tool, log2_res): (&str, &'static str, u8),
@@ -85,7 +72,7 @@ pub fn score(
         values += t.leaf_and_value_counts().1;
         let (mut inr, mut beyond) = (0.0f64, 0.0f64);
         for inc in incidences(c) {
-            let e = (tree_total(t, &inc) - true_total(sample, c, &inc)).abs();
+            let e = (t.hemispherical_total(&inc) - true_total(sample, c, &inc)).abs();
             if inc.abs_cos_theta() >= 75f64.to_radians().cos() - 1e-12 {
                 inr = inr.max(e);
             } else {
