@@ -15,20 +15,42 @@
 //! transactions open with `BEGIN IMMEDIATE`, readers use their own pool, and WAL lets them read
 //! while it writes. PostgreSQL uses one pool and claims queued scans with `FOR UPDATE SKIP LOCKED`.
 
+mod artifacts;
 pub mod chunks;
+mod events;
+mod files;
+mod idempotency;
+mod instruments;
 mod jobs;
-mod records;
+mod models;
+mod plans;
+mod record;
+mod runs;
+mod samples;
+mod scans;
 #[cfg(feature = "testing")]
 pub mod testing;
+mod tokens;
 
+pub use artifacts::Artifact;
 pub use chunks::{
     BsdfPoint, ChunkError, ChunkPoints, IncidentGroup, MeterReading, incident_groups, sha256_hex,
 };
-pub use jobs::*;
-pub use records::*;
+pub use events::EventRecord;
+pub use files::{BsdfFileRecord, CertificateRecord, NewBsdfFile};
+pub use idempotency::{IdempotencyRecord, IdempotencyWrite};
+pub use instruments::InstrumentRecord;
+pub use jobs::{JobRecord, MAX_ATTEMPTS};
+pub use models::{FittedModel, ModelRecord};
+pub use plans::PlanRecord;
+pub use record::Page;
+pub use runs::{Claim, RunRecord, StoredChunk};
+pub use samples::{NewSample, Sample};
+pub use scans::{Control, NewScan, ScanRecord, ScanState};
+pub use tokens::TokenRecord;
 
-use sqlx::any::{AnyPoolOptions, AnyRow};
-use sqlx::{AnyPool, Executor, Row};
+use sqlx::any::AnyPoolOptions;
+use sqlx::{AnyPool, Executor};
 use std::sync::Once;
 use std::time::Duration;
 
@@ -181,19 +203,10 @@ impl Store {
     }
 
     /// A write transaction; on SQLite it takes the write lock up front.
-    async fn write(&self) -> StoreResult<sqlx::Transaction<'static, sqlx::Any>> {
+    pub(crate) async fn write(&self) -> StoreResult<sqlx::Transaction<'static, sqlx::Any>> {
         Ok(match self.dialect {
             Dialect::Sqlite => self.writer.begin_with("BEGIN IMMEDIATE").await?,
             Dialect::Postgres => self.writer.begin().await?,
         })
     }
 }
-
-fn get<T>(row: &AnyRow, col: &str) -> StoreResult<T>
-where
-    T: for<'r> sqlx::Decode<'r, sqlx::Any> + sqlx::Type<sqlx::Any>,
-{
-    Ok(row.try_get::<T, _>(col)?)
-}
-
-mod queries;

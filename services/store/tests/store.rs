@@ -53,7 +53,11 @@ async fn samples_instruments_and_plans_round_trip() {
     for (db, store) in stores("samples").await {
         let s = store.create_sample(&sample(), None).await.unwrap().unwrap();
         assert_eq!(store.get_sample(s.id).await.unwrap().unwrap(), s, "{db}");
-        assert_eq!(store.list_samples().await.unwrap().len(), 1, "{db}");
+        assert_eq!(
+            store.list_samples(Page::ALL).await.unwrap().len(),
+            1,
+            "{db}"
+        );
         store
             .upsert_instrument(
                 "gonio-1",
@@ -294,7 +298,10 @@ async fn controls_queue_order_history_and_pagination() {
         let mut seen = vec![];
         let mut cursor = None;
         loop {
-            let page = store.list_scans(None, cursor, 2).await.unwrap();
+            let page = store
+                .list_scans(None, Page::newest(cursor, 2))
+                .await
+                .unwrap();
             if page.is_empty() {
                 break;
             }
@@ -303,7 +310,7 @@ async fn controls_queue_order_history_and_pagination() {
         }
         assert_eq!(seen, ids.iter().rev().copied().collect::<Vec<_>>(), "{db}");
         let queued = store
-            .list_scans(Some(ScanState::Queued), None, 10)
+            .list_scans(Some(ScanState::Queued), Page::newest(None, 10))
             .await
             .unwrap();
         assert_eq!(queued.len(), 3, "{db}");
@@ -354,7 +361,11 @@ async fn idempotency_keys_tokens_and_artifacts() {
             .unwrap_err();
         assert_eq!(second.response["scan_id"].as_i64(), Some(first.id), "{db}");
         assert_eq!(
-            store.list_scans(None, None, 10).await.unwrap().len(),
+            store
+                .list_scans(None, Page::newest(None, 10))
+                .await
+                .unwrap()
+                .len(),
             1,
             "{db}: nothing written twice"
         );

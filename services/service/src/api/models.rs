@@ -13,7 +13,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use gonio_store::{BsdfFileRecord, CertificateRecord, JobRecord, ModelRecord, ScanState};
+use gonio_store::{BsdfFileRecord, CertificateRecord, JobRecord, ModelRecord, Page, ScanState};
 use gonio_workers::bsdf::BsdfRequest;
 use gonio_workers::certify::{CERTIFICATE_FORMAT, CertificateFile, SignatureBlock};
 use serde::{Deserialize, Serialize};
@@ -160,7 +160,7 @@ pub async fn list(
     caller: Caller,
 ) -> Result<Json<Vec<ModelRecord>>, ApiError> {
     caller.require(Scope::Read)?;
-    Ok(Json(app.store.list_models().await?))
+    Ok(Json(app.store.list_models(Page::ALL).await?))
 }
 
 #[utoipa::path(get, path = "/v1/models/{id}", responses((status = 200, body = ModelView)))]
@@ -380,7 +380,11 @@ pub async fn jobs(
     Query(q): Query<JobsQuery>,
 ) -> Result<Json<Vec<JobRecord>>, ApiError> {
     caller.require(Scope::Read)?;
-    Ok(Json(app.store.list_jobs(q.state.as_deref(), 500).await?))
+    Ok(Json(
+        app.store
+            .list_jobs(q.state.as_deref(), Page::newest(None, 500))
+            .await?,
+    ))
 }
 
 #[utoipa::path(get, path = "/v1/jobs/{id}", responses((status = 200, body = JobRecord)))]
@@ -602,7 +606,7 @@ pub async fn certificates(
     caller.require(Scope::Read)?;
     Ok(Json(
         app.store
-            .list_certificates()
+            .list_certificates(Page::ALL)
             .await?
             .into_iter()
             .map(|c| CertifiedEntry {

@@ -7,7 +7,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use gonio_store::PlanRecord;
+use gonio_store::{Page, PlanRecord};
 
 pub fn routes() -> Router<App> {
     Router::new()
@@ -116,7 +116,7 @@ pub async fn list(
     caller: Caller,
 ) -> Result<Json<Vec<PlanRecord>>, ApiError> {
     caller.require(Scope::Read)?;
-    Ok(Json(app.store.list_plans().await?))
+    Ok(Json(app.store.list_plans(Page::ALL).await?))
 }
 
 #[utoipa::path(get, path = "/v1/plans/{id}", responses((status = 200, body = PlanRecord), (status = 404, body = super::Problem)))]

@@ -6,7 +6,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};
-use gonio_store::{NewSample, Sample};
+use gonio_store::{NewSample, Page, Sample};
 
 pub fn routes() -> Router<App> {
     Router::new()
@@ -51,7 +51,7 @@ fn validate(s: &NewSample) -> Result<(), ApiError> {
 #[utoipa::path(get, path = "/v1/samples", responses((status = 200, body = Vec<Sample>)))]
 pub async fn list(State(app): State<App>, caller: Caller) -> Result<Json<Vec<Sample>>, ApiError> {
     caller.require(Scope::Read)?;
-    Ok(Json(app.store.list_samples().await?))
+    Ok(Json(app.store.list_samples(Page::ALL).await?))
 }
 
 #[utoipa::path(post, path = "/v1/samples", request_body = NewSample,

@@ -11,7 +11,7 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use futures::Stream;
-use gonio_store::{Control, IdempotencyWrite, NewScan, RunRecord, ScanRecord, ScanState};
+use gonio_store::{Control, IdempotencyWrite, NewScan, Page, RunRecord, ScanRecord, ScanState};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::convert::Infallible;
@@ -216,7 +216,10 @@ pub async fn list(
             ApiError::BadParameter(FieldError::new("state", format!("unknown state {s:?}")))
         })?),
     };
-    let scans = app.store.list_scans(state, cursor, size).await?;
+    let scans = app
+        .store
+        .list_scans(state, Page::newest(cursor, size))
+        .await?;
     Ok(Json(page_of(scans, size)))
 }
 
