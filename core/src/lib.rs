@@ -3,6 +3,7 @@
 
 pub mod component;
 pub mod fit;
+pub mod gate;
 pub mod geom;
 pub mod klems;
 pub mod measure;

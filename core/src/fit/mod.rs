@@ -530,7 +530,7 @@ impl Model {
 
 /// The noise floor of a component's readings: the spread of its negative readings, or a tiny
 /// fraction of its largest reading when none are negative.
-fn noise_floor(values: impl Iterator<Item = f64> + Clone) -> f64 {
+pub(crate) fn noise_floor(values: impl Iterator<Item = f64> + Clone) -> f64 {
     let max = values.clone().fold(0.0f64, |a, v| a.max(v.abs()));
     let neg: Vec<f64> = values.filter(|v| *v < 0.0).collect();
     let rms = if neg.len() >= 5 {
