@@ -5,7 +5,8 @@
 //! stable link path in one directory, as `/dev/serial/by-id/...` would be.
 //!
 //! The detector current is I = I_beam * lamp(t) * Omega_det * BSDF(i, o) * |cos theta_o|, with
-//! seeded noise (relative and a floor); with the sample slid out it is the beam profile itself,
+//! BSDF what the sample ([`AnalyticBsdf`]) reads through the lab's beam and seeded noise
+//! (relative and a floor); with the sample slid out it is the beam profile itself,
 //! I_beam * lamp(t) * Omega_det * vmf(angle to the beam axis), which is I_beam * lamp(t) on axis.
 
 use std::io;
@@ -13,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use gonio_core::geom::Direction;
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::kinematics::{DetectorPose, Kinematics, SamplePose};
 use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer, SampleSlide};
@@ -23,6 +25,7 @@ use gonio_drivers::t10a::T10a;
 use gonio_drivers::t10a::driver::T10aTiming;
 use gonio_drivers::transport::SerialTransport;
 use gonio_drivers::zaber::{Zaber, ZaberAxis};
+use nalgebra::UnitVector3;
 
 use crate::clock::SimClock;
 use crate::keithley6485::Keithley6485Sim;
@@ -30,8 +33,9 @@ use crate::ls100::Ls100Sim;
 use crate::noise::SplitMix64;
 use crate::p9710::P9710Sim;
 use crate::port::SimPort;
-use crate::sample::{VirtualSample, beam_solid_angle_sr, kappa_for_fwhm, vmf};
 use crate::t10a::T10aSim;
+use crate::virtual_sample::truth::true_totals;
+use crate::virtual_sample::{AnalyticBsdf, beam_solid_angle_sr, kappa_for_fwhm, vmf};
 use crate::zaber::{AxisState, ChainState, ZaberSim};
 
 /// Zaber device numbers of the goniophotometer's axes.
@@ -103,7 +107,7 @@ impl LabConfig {
 pub struct Scene {
     axes: ChainState,
     config: LabConfig,
-    sample: Arc<dyn VirtualSample>,
+    sample: Arc<dyn AnalyticBsdf>,
     rng: Mutex<SplitMix64>,
     /// Lamp output relative to its nominal, settable while the lab runs (an ageing lamp).
     lamp_output: Mutex<f64>,
@@ -157,11 +161,19 @@ impl Scene {
         let slide_mm = self.position(SLIDE, now) / self.config.steps_per_mm;
         if slide_mm > 0.5 * self.config.slide_out_mm {
             let d = Kinematics::detector_lab(det);
-            return scale * vmf(-d[2], kappa_for_fwhm(self.config.beam_fwhm_deg));
+            return scale * vmf(-d.z, kappa_for_fwhm(self.config.beam_fwhm_deg));
         }
-        let i = Kinematics::incident(pose);
-        let o = Kinematics::exit(pose, det);
-        scale * self.sample.bsdf_per_sr(i, o) * o[2].abs()
+        let (Some(i), Some(o)) = (
+            direction(Kinematics::incident(pose)),
+            direction(Kinematics::exit(pose, det)),
+        ) else {
+            return 0.0;
+        };
+        scale
+            * self
+                .sample
+                .reading_per_sr(&i, &o, self.config.beam_fwhm_deg)
+            * o.abs_cos_theta()
     }
 
     /// A reading: ideal current with seeded noise.
@@ -178,6 +190,11 @@ impl Scene {
     pub fn monitor_lx(&self, now: Duration) -> f64 {
         self.config.monitor_lx * self.lamp(now)
     }
+}
+
+/// The sample-frame direction of a unit vector, as the virtual samples take it.
+fn direction(v: UnitVector3<f64>) -> Option<Direction> {
+    Direction::from_xyz(v.x, v.y, v.z)
 }
 
 /// A running simulated lab.
@@ -198,7 +215,7 @@ impl Lab {
     pub async fn start(
         dir: &Path,
         config: LabConfig,
-        sample: Arc<dyn VirtualSample>,
+        sample: Arc<dyn AnalyticBsdf>,
     ) -> io::Result<Lab> {
         std::fs::create_dir_all(dir)?;
         let clock = SimClock::new(config.speed);
@@ -452,7 +469,7 @@ pub struct ScanReport {
 pub async fn scan_and_compare<D: Detector>(
     gonio: &mut SimGonioWith<D>,
     plan: &gonio_drivers::gonio::scan::ScanPlan,
-    sample: &dyn VirtualSample,
+    sample: &dyn AnalyticBsdf,
     mut on_event: impl FnMut(&gonio_drivers::gonio::ScanEvent) + Send,
 ) -> Result<ScanReport, gonio_drivers::gonio::ScanError> {
     let started = std::time::Instant::now();
@@ -470,9 +487,10 @@ pub async fn scan_and_compare<D: Detector>(
     let incident = results
         .iter()
         .map(|r| {
-            let i = gonio_drivers::gonio::kinematics::from_angles_deg(r.theta_in_deg, r.phi_in_deg);
-            let truth = sample.totals(i);
-            let front = i[2] > 0.0;
+            let i = Direction::from_angles_deg(r.theta_in_deg, r.phi_in_deg)
+                .expect("angles the sample axes reached");
+            let truth = true_totals(sample, &i);
+            let front = i.z() > 0.0;
             IncidentReport {
                 theta_in_deg: r.theta_in_deg,
                 phi_in_deg: r.phi_in_deg,

@@ -13,7 +13,6 @@ pub mod ls100;
 pub mod noise;
 pub mod p9710;
 pub mod port;
-pub mod sample;
 pub mod t10a;
 pub mod virtual_sample;
 pub mod zaber;

@@ -12,14 +12,14 @@ use gonio_drivers::keithley6485::{self, Keithley6485};
 use gonio_drivers::ls100::{self, Ls100, codec::Mode};
 use gonio_drivers::p9710::{self, P9710};
 use gonio_drivers::t10a::{self, T10a, driver::T10aTiming};
-use gonio_drivers::transport::SerialTransport;
+use gonio_drivers::transport::{PortSettings, SerialTransport};
 use gonio_drivers::zaber::{self, Zaber};
 use gonio_sim::keithley6485::Keithley6485Sim;
 use gonio_sim::ls100::Ls100Sim;
 use gonio_sim::p9710::P9710Sim;
 use gonio_sim::t10a::T10aSim;
 use gonio_sim::zaber::{AxisState, ZaberSim};
-use gonio_sim::{Fault, SimClock, SimPort};
+use gonio_sim::{Fault, SimClock, SimDevice, SimPort};
 
 const SPEED: f64 = 50.0;
 const BOUND: Duration = Duration::from_secs(30);
@@ -41,15 +41,31 @@ fn timing() -> ExchangeTiming {
     }
 }
 
+fn t10a_timing() -> T10aTiming {
+    T10aTiming {
+        exchange: timing(),
+        ..T10aTiming::SPEC.scaled(SPEED)
+    }
+}
+
+/// A simulator on a fresh link, its clock at `SPEED`.
+async fn spawn<D: SimDevice>(device: D, name: &str) -> SimPort {
+    SimPort::spawn(device, SimClock::new(SPEED), link(name))
+        .await
+        .unwrap()
+}
+
+fn open(sim: &SimPort, settings: PortSettings) -> SerialTransport {
+    SerialTransport::open(sim.path(), settings).unwrap()
+}
+
 async fn ls100() -> (SimPort, Ls100<SerialTransport>) {
-    let sim = SimPort::spawn(
+    let sim = spawn(
         Ls100Sim::new(Box::new(|t: Duration| 100.0 + t.as_secs_f64())),
-        SimClock::new(SPEED),
-        link("ls100"),
+        "ls100",
     )
-    .await
-    .unwrap();
-    let port = SerialTransport::open(sim.path(), ls100::codec::PORT).unwrap();
+    .await;
+    let port = open(&sim, ls100::codec::PORT);
     (sim, Ls100::new(port, "sim", timing()))
 }
 
@@ -117,22 +133,9 @@ async fn ls100_over_range_and_dropping_out_of_remote_mode_are_typed() {
 async fn t10a_reads_heads_simultaneously_and_reports_its_status_flags() {
     bounded(async {
         let source = Box::new(|head: u8, _t: Duration| if head == 0 { 621.0 } else { 12.34 });
-        let sim = SimPort::spawn(
-            T10aSim::new(&[0, 1], source),
-            SimClock::new(SPEED),
-            link("t10a"),
-        )
-        .await
-        .unwrap();
-        let port = SerialTransport::open(sim.path(), t10a::codec::PORT).unwrap();
-        let mut m = T10a::new(
-            port,
-            "sim",
-            T10aTiming {
-                exchange: timing(),
-                ..T10aTiming::SPEC.scaled(SPEED)
-            },
-        );
+        let sim = spawn(T10aSim::new(&[0, 1], source), "t10a").await;
+        let port = open(&sim, t10a::codec::PORT);
+        let mut m = T10a::new(port, "sim", t10a_timing());
         m.enter_pc_mode().await.unwrap();
         assert_eq!(m.illuminance_lx(0).await.unwrap(), 621.0);
         let both = m.read_simultaneous(&[0, 1]).await.unwrap();
@@ -172,22 +175,9 @@ async fn t10a_settles_after_an_auto_range_change() {
                 621.0
             }
         });
-        let sim = SimPort::spawn(
-            T10aSim::new(&[0], source),
-            SimClock::new(SPEED),
-            link("t10a"),
-        )
-        .await
-        .unwrap();
-        let port = SerialTransport::open(sim.path(), t10a::codec::PORT).unwrap();
-        let mut m = T10a::new(
-            port,
-            "sim",
-            T10aTiming {
-                exchange: timing(),
-                ..T10aTiming::SPEC.scaled(SPEED)
-            },
-        );
+        let sim = spawn(T10aSim::new(&[0], source), "t10a").await;
+        let port = open(&sim, t10a::codec::PORT);
+        let mut m = T10a::new(port, "sim", t10a_timing());
         m.enter_pc_mode().await.unwrap();
         assert_eq!(m.illuminance_lx(0).await.unwrap(), 621.0);
         brighter.store(true, Ordering::Relaxed);
@@ -205,30 +195,18 @@ async fn p9710_and_keithley_read_currents_over_seven_decades() {
         let current = Arc::new(Mutex::new(1.0e-3));
         let c1 = Arc::clone(&current);
         let c2 = Arc::clone(&current);
-        let p = SimPort::spawn(
+        let p = spawn(
             P9710Sim::new(Box::new(move |_| *c1.lock().unwrap())),
-            SimClock::new(SPEED),
-            link("p9710"),
+            "p9710",
         )
-        .await
-        .unwrap();
-        let k = SimPort::spawn(
+        .await;
+        let k = spawn(
             Keithley6485Sim::new(Box::new(move |_| *c2.lock().unwrap())),
-            SimClock::new(SPEED),
-            link("k6485"),
+            "k6485",
         )
-        .await
-        .unwrap();
-        let mut pd = P9710::new(
-            SerialTransport::open(p.path(), p9710::codec::PORT).unwrap(),
-            "sim",
-            timing(),
-        );
-        let mut kd = Keithley6485::new(
-            SerialTransport::open(k.path(), keithley6485::codec::PORT).unwrap(),
-            "sim",
-            timing(),
-        );
+        .await;
+        let mut pd = P9710::new(open(&p, p9710::codec::PORT), "sim", timing());
+        let mut kd = Keithley6485::new(open(&k, keithley6485::codec::PORT), "sim", timing());
         pd.configure(true, 100.0).await.unwrap();
         kd.zero_correct_and_configure(1.0).await.unwrap();
         for exp in 3..=10 {
@@ -270,18 +248,8 @@ async fn zaber_homes_moves_polls_and_reopens_after_a_disconnect() {
             AxisState::new(1, 0, 200_000, 100_000.0),
             AxisState::new(2, -50_000, 50_000, 100_000.0),
         ]));
-        let sim = SimPort::spawn(
-            ZaberSim::new(Arc::clone(&axes)),
-            SimClock::new(SPEED),
-            link("zaber"),
-        )
-        .await
-        .unwrap();
-        let mut z = Zaber::new(
-            SerialTransport::open(sim.path(), zaber::codec::PORT).unwrap(),
-            "sim",
-            timing(),
-        );
+        let sim = spawn(ZaberSim::new(Arc::clone(&axes)), "zaber").await;
+        let mut z = Zaber::new(open(&sim, zaber::codec::PORT), "sim", timing());
         z.poll_interval = Duration::from_millis(2);
         let e = z.move_abs(1, 1, 1000).await.unwrap_err();
         assert!(
@@ -330,14 +298,8 @@ async fn zaber_homes_moves_polls_and_reopens_after_a_disconnect() {
 #[tokio::test]
 async fn a_reply_later_than_the_deadline_is_a_timeout_and_never_read_as_the_next_answer() {
     bounded(async {
-        let sim = SimPort::spawn(
-            Ls100Sim::new(Box::new(|_| 100.0)),
-            SimClock::new(SPEED),
-            link("ls100"),
-        )
-        .await
-        .unwrap();
-        let port = SerialTransport::open(sim.path(), ls100::codec::PORT).unwrap();
+        let sim = spawn(Ls100Sim::new(Box::new(|_| 100.0)), "ls100").await;
+        let port = open(&sim, ls100::codec::PORT);
         let mut m = Ls100::new(
             port,
             "sim",
@@ -373,22 +335,9 @@ async fn a_reply_later_than_the_deadline_is_a_timeout_and_never_read_as_the_next
 #[tokio::test]
 async fn a_t10a_that_lost_pc_mode_times_out_and_recovers_after_re_entry() {
     bounded(async {
-        let sim = SimPort::spawn(
-            T10aSim::new(&[0], Box::new(|_, _| 621.0)),
-            SimClock::new(SPEED),
-            link("t10a"),
-        )
-        .await
-        .unwrap();
-        let port = SerialTransport::open(sim.path(), t10a::codec::PORT).unwrap();
-        let mut m = T10a::new(
-            port,
-            "sim",
-            T10aTiming {
-                exchange: timing(),
-                ..T10aTiming::SPEC.scaled(SPEED)
-            },
-        );
+        let sim = spawn(T10aSim::new(&[0], Box::new(|_, _| 621.0)), "t10a").await;
+        let port = open(&sim, t10a::codec::PORT);
+        let mut m = T10a::new(port, "sim", t10a_timing());
         m.enter_pc_mode().await.unwrap();
         assert_eq!(m.illuminance_lx(0).await.unwrap(), 621.0);
         sim.inject(Fault::DropOutOfRemote);
@@ -406,18 +355,8 @@ async fn a_t10a_that_lost_pc_mode_times_out_and_recovers_after_re_entry() {
 async fn a_stalled_axis_is_a_typed_fault_and_the_next_move_clears_it() {
     bounded(async {
         let axes = Arc::new(Mutex::new(vec![AxisState::new(1, 0, 200_000, 1_000.0)]));
-        let sim = SimPort::spawn(
-            ZaberSim::new(Arc::clone(&axes)),
-            SimClock::new(SPEED),
-            link("zaber"),
-        )
-        .await
-        .unwrap();
-        let mut z = Zaber::new(
-            SerialTransport::open(sim.path(), zaber::codec::PORT).unwrap(),
-            "sim",
-            timing(),
-        );
+        let sim = spawn(ZaberSim::new(Arc::clone(&axes)), "zaber").await;
+        let mut z = Zaber::new(open(&sim, zaber::codec::PORT), "sim", timing());
         z.poll_interval = Duration::from_millis(2);
         z.home(1, 1).await.unwrap();
         z.move_abs(1, 1, 200_000).await.unwrap();
@@ -457,18 +396,8 @@ async fn every_driver_recovers_from_every_port_fault() {
             ..timing()
         };
 
-        let sim = SimPort::spawn(
-            Ls100Sim::new(Box::new(|_| 321.5)),
-            SimClock::new(SPEED),
-            link("m-ls100"),
-        )
-        .await
-        .unwrap();
-        let mut d = Ls100::new(
-            SerialTransport::open(sim.path(), ls100::codec::PORT).unwrap(),
-            "sim",
-            t.clone(),
-        );
+        let sim = spawn(Ls100Sim::new(Box::new(|_| 321.5)), "m-ls100").await;
+        let mut d = Ls100::new(open(&sim, ls100::codec::PORT), "sim", t.clone());
         for f in faults(b"OK00,CcPH999999\r\n") {
             sim.inject(f.clone());
             assert_eq!(
@@ -481,15 +410,9 @@ async fn every_driver_recovers_from_every_port_fault() {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
 
-        let sim = SimPort::spawn(
-            T10aSim::new(&[0], Box::new(|_, _| 621.0)),
-            SimClock::new(SPEED),
-            link("m-t10a"),
-        )
-        .await
-        .unwrap();
+        let sim = spawn(T10aSim::new(&[0], Box::new(|_, _| 621.0)), "m-t10a").await;
         let mut d = T10a::new(
-            SerialTransport::open(sim.path(), t10a::codec::PORT).unwrap(),
+            open(&sim, t10a::codec::PORT),
             "sim",
             T10aTiming {
                 exchange: t.clone(),
@@ -512,18 +435,8 @@ async fn every_driver_recovers_from_every_port_fault() {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
 
-        let sim = SimPort::spawn(
-            P9710Sim::new(Box::new(|_| 1.2345e-7)),
-            SimClock::new(SPEED),
-            link("m-p9710"),
-        )
-        .await
-        .unwrap();
-        let mut d = P9710::new(
-            SerialTransport::open(sim.path(), p9710::codec::PORT).unwrap(),
-            "sim",
-            t.clone(),
-        );
+        let sim = spawn(P9710Sim::new(Box::new(|_| 1.2345e-7)), "m-p9710").await;
+        let mut d = P9710::new(open(&sim, p9710::codec::PORT), "sim", t.clone());
         d.configure(true, 10.0).await.unwrap();
         for f in faults(b"+9.9999E-04;0\n") {
             sim.inject(f.clone());
@@ -538,18 +451,8 @@ async fn every_driver_recovers_from_every_port_fault() {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
 
-        let sim = SimPort::spawn(
-            Keithley6485Sim::new(Box::new(|_| 1.25e-9)),
-            SimClock::new(SPEED),
-            link("m-k6485"),
-        )
-        .await
-        .unwrap();
-        let mut d = Keithley6485::new(
-            SerialTransport::open(sim.path(), keithley6485::codec::PORT).unwrap(),
-            "sim",
-            t.clone(),
-        );
+        let sim = spawn(Keithley6485Sim::new(Box::new(|_| 1.25e-9)), "m-k6485").await;
+        let mut d = Keithley6485::new(open(&sim, keithley6485::codec::PORT), "sim", t.clone());
         d.zero_correct_and_configure(0.1).await.unwrap();
         for f in faults(b"+9.999999E-04\n") {
             sim.inject(f.clone());
@@ -565,14 +468,8 @@ async fn every_driver_recovers_from_every_port_fault() {
         }
 
         let axes = Arc::new(Mutex::new(vec![AxisState::new(1, 0, 200_000, 100_000.0)]));
-        let sim = SimPort::spawn(ZaberSim::new(axes), SimClock::new(SPEED), link("m-zaber"))
-            .await
-            .unwrap();
-        let mut d = Zaber::new(
-            SerialTransport::open(sim.path(), zaber::codec::PORT).unwrap(),
-            "sim",
-            t.clone(),
-        );
+        let sim = spawn(ZaberSim::new(axes), "m-zaber").await;
+        let mut d = Zaber::new(open(&sim, zaber::codec::PORT), "sim", t.clone());
         d.poll_interval = Duration::from_millis(2);
         d.home(1, 1).await.unwrap();
         d.move_abs(1, 1, 4242).await.unwrap();

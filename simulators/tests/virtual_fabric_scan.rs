@@ -5,6 +5,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use gonio_core::geom::Direction;
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::ScanEvent;
 use gonio_drivers::gonio::scan::{Coverage, Pattern, Refinement, ScanPlan};
@@ -12,26 +13,30 @@ use gonio_sim::lab::{
     Lab, LabConfig, SimGonio, connect_goniophotometer, connect_goniophotometer_any,
     scan_and_compare,
 };
-use gonio_sim::sample::{RollerShade, VirtualSample};
+use gonio_sim::virtual_sample::RollerShadeFabric;
+use gonio_sim::virtual_sample::truth::true_totals;
+
+fn timing() -> ExchangeTiming {
+    ExchangeTiming {
+        reply_timeout: Duration::from_millis(500),
+        quiet: Duration::ZERO,
+        retries: 2,
+        reopen_attempts: 5,
+        reopen_backoff: Duration::from_millis(10),
+    }
+}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_virtual_fabric_scans_to_its_true_hemispherical_totals() {
     let run = async {
         let dir = std::env::temp_dir().join(format!("gonio-lab-test-{}", std::process::id()));
-        let sample = Arc::new(RollerShade::default());
+        let sample = Arc::new(RollerShadeFabric::lab_default());
         let config = LabConfig {
             speed: 1000.0,
             ..LabConfig::default()
         };
         let lab = Lab::start(&dir, config, sample.clone()).await.unwrap();
-        let timing = ExchangeTiming {
-            reply_timeout: Duration::from_millis(500),
-            quiet: Duration::ZERO,
-            retries: 2,
-            reopen_attempts: 5,
-            reopen_backoff: Duration::from_millis(10),
-        };
-        let mut gonio: SimGonio = connect_goniophotometer(&lab, timing).await.unwrap();
+        let mut gonio: SimGonio = connect_goniophotometer(&lab, timing()).await.unwrap();
         let plan = ScanPlan {
             incident: vec![(0.0, 0.0), (40.0, 90.0)],
             coverage: Coverage::Sphere,
@@ -91,7 +96,7 @@ async fn the_lamp_monitor_corrects_a_lamp_that_dimmed_after_the_reference() {
     let run = async {
         let dir =
             std::env::temp_dir().join(format!("gonio-lab-monitor-test-{}", std::process::id()));
-        let sample = Arc::new(RollerShade::default());
+        let sample = Arc::new(RollerShadeFabric::lab_default());
         let lab = Lab::start(
             &dir,
             LabConfig {
@@ -103,14 +108,7 @@ async fn the_lamp_monitor_corrects_a_lamp_that_dimmed_after_the_reference() {
         )
         .await
         .unwrap();
-        let timing = ExchangeTiming {
-            reply_timeout: Duration::from_millis(500),
-            quiet: Duration::ZERO,
-            retries: 2,
-            reopen_attempts: 5,
-            reopen_backoff: Duration::from_millis(10),
-        };
-        let mut gonio = connect_goniophotometer_any(&lab, timing).await.unwrap();
+        let mut gonio = connect_goniophotometer_any(&lab, timing()).await.unwrap();
         let refinement = Refinement {
             step_deg: 0.5,
             radius_deg: 2.0,
@@ -122,9 +120,11 @@ async fn the_lamp_monitor_corrects_a_lamp_that_dimmed_after_the_reference() {
             step_deg: 10.0,
             refinement: Some(refinement.clone()),
         };
-        let truth = sample
-            .totals(gonio_drivers::gonio::kinematics::from_angles_deg(20.0, 0.0))
-            .transmission;
+        let truth = true_totals(
+            sample.as_ref(),
+            &Direction::from_angles_deg(20.0, 0.0).unwrap(),
+        )
+        .transmission;
 
         gonio.measure_reference().await.unwrap();
         lab.scene.set_lamp_output(0.8);

@@ -256,13 +256,16 @@ fn generated_tree(star: gonio_sim::virtual_sample::StarSymmetry, k: u8) -> BsdfD
     use gonio_core::fit::{FitSettings, fit};
     use gonio_core::ttree::{TreeSettings, tree_document};
     use gonio_sim::virtual_sample::RollerShadeFabric;
-    use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample};
+    use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample};
     let comps = vec![Component::InteriorToExterior, Component::InteriorReflection];
+    let fabric = RollerShadeFabric::with_star(star);
     let plan = match star {
-        gonio_sim::virtual_sample::StarSymmetry::Isotropic => ScanPlan::isotropic6(comps),
-        _ => ScanPlan::quadrilateral21(comps),
+        gonio_sim::virtual_sample::StarSymmetry::Isotropic => {
+            VirtualScan::isotropic6(comps, fabric.beam_fwhm_deg)
+        }
+        _ => VirtualScan::quadrilateral21(comps, fabric.beam_fwhm_deg),
     };
-    let set = scan_sample(&RollerShadeFabric::with_star(star), &plan);
+    let set = scan_sample(&fabric, &plan);
     let (model, _) = fit(&set, &FitSettings::default()).unwrap();
     let settings = TreeSettings {
         log2_res: k,

@@ -14,43 +14,26 @@
 //! Elevation -90 looks straight along the unobstructed beam; +90 would put the detector in the
 //! beam in front of the lamp, so directions within `lamp_block_deg` of the lamp cannot be measured.
 
-/// A unit vector, plain `f64`s (x, y, z).
-pub type Vec3 = [f64; 3];
-
-pub fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-pub fn normalize(a: Vec3) -> Vec3 {
-    let n = dot(a, a).sqrt();
-    [a[0] / n, a[1] / n, a[2] / n]
-}
+use nalgebra::{Rotation3, UnitVector3, Vector3};
 
 /// Angle between two unit vectors, radians, accurate near 0 and pi.
-pub fn angle_between(a: Vec3, b: Vec3) -> f64 {
-    let c = cross(a, b);
-    dot(c, c).sqrt().atan2(dot(a, b))
+pub fn angle_between(a: UnitVector3<f64>, b: UnitVector3<f64>) -> f64 {
+    a.cross(&b).norm().atan2(a.dot(&b))
 }
 
 /// Direction from Radiance angles (degrees).
-pub fn from_angles_deg(theta_deg: f64, phi_deg: f64) -> Vec3 {
-    let (t, p) = (theta_deg.to_radians(), phi_deg.to_radians());
-    [t.sin() * p.cos(), t.sin() * p.sin(), t.cos()]
+pub fn from_angles_deg(theta_deg: f64, phi_deg: f64) -> UnitVector3<f64> {
+    let (st, ct) = theta_deg.to_radians().sin_cos();
+    let (sp, cp) = phi_deg.to_radians().sin_cos();
+    // Unit by construction: sin^2 + cos^2.
+    UnitVector3::new_unchecked(Vector3::new(st * cp, st * sp, ct))
 }
 
 /// Radiance angles (degrees) of a unit vector; phi in [0, 360), 0 at the poles.
-pub fn to_angles_deg(v: Vec3) -> (f64, f64) {
-    let theta = v[2].clamp(-1.0, 1.0).acos().to_degrees();
-    let mut phi = v[1].atan2(v[0]).to_degrees();
-    if v[0].hypot(v[1]) < 1e-12 {
+pub fn to_angles_deg(v: UnitVector3<f64>) -> (f64, f64) {
+    let theta = v.z.clamp(-1.0, 1.0).acos().to_degrees();
+    let mut phi = v.y.atan2(v.x).to_degrees();
+    if v.x.hypot(v.y) < 1e-12 {
         phi = 0.0;
     }
     if phi < 0.0 {
@@ -66,11 +49,29 @@ pub struct SamplePose {
     pub rotation_deg: f64,
 }
 
+impl SamplePose {
+    /// Sample frame -> lab frame: Rx(tilt) * Rz(rotation).
+    pub fn to_lab(&self) -> Rotation3<f64> {
+        Rotation3::from_axis_angle(&Vector3::x_axis(), self.tilt_deg.to_radians())
+            * Rotation3::from_axis_angle(&Vector3::z_axis(), self.rotation_deg.to_radians())
+    }
+}
+
 /// Detector axis positions, degrees.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectorPose {
     pub azimuth_deg: f64,
     pub elevation_deg: f64,
+}
+
+impl DetectorPose {
+    /// Where the detector looks from the sample, in the lab frame: +x_lab raised by the elevation
+    /// towards +z_lab, then turned by the azimuth about z_lab, (cos e cos a, cos e sin a, sin e).
+    pub fn direction(&self) -> UnitVector3<f64> {
+        let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), self.azimuth_deg.to_radians())
+            * Rotation3::from_axis_angle(&Vector3::y_axis(), -self.elevation_deg.to_radians());
+        turn * Vector3::x_axis()
+    }
 }
 
 /// The detector straight in the unobstructed beam.
@@ -124,16 +125,6 @@ impl Default for Kinematics {
             lamp_block_deg: 5.0,
         }
     }
-}
-
-fn rx(a: f64, v: Vec3) -> Vec3 {
-    let (s, c) = a.sin_cos();
-    [v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]]
-}
-
-fn rz(a: f64, v: Vec3) -> Vec3 {
-    let (s, c) = a.sin_cos();
-    [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
 }
 
 /// Why a direction cannot be reached.
@@ -193,47 +184,44 @@ impl Kinematics {
         }
     }
 
-    pub fn sample_to_lab(pose: SamplePose, v: Vec3) -> Vec3 {
-        rx(
-            pose.tilt_deg.to_radians(),
-            rz(pose.rotation_deg.to_radians(), v),
-        )
+    pub fn sample_to_lab(pose: SamplePose, v: UnitVector3<f64>) -> UnitVector3<f64> {
+        pose.to_lab() * v
     }
 
-    pub fn lab_to_sample(pose: SamplePose, v: Vec3) -> Vec3 {
-        rz(
-            -pose.rotation_deg.to_radians(),
-            rx(-pose.tilt_deg.to_radians(), v),
-        )
+    pub fn lab_to_sample(pose: SamplePose, v: UnitVector3<f64>) -> UnitVector3<f64> {
+        pose.to_lab().inverse() * v
     }
 
     /// The incident direction (towards the lamp) in the sample frame.
-    pub fn incident(pose: SamplePose) -> Vec3 {
-        Self::lab_to_sample(pose, [0.0, 0.0, 1.0])
+    pub fn incident(pose: SamplePose) -> UnitVector3<f64> {
+        Self::lab_to_sample(pose, Vector3::z_axis())
     }
 
-    pub fn detector_lab(det: DetectorPose) -> Vec3 {
-        let (a, e) = (det.azimuth_deg.to_radians(), det.elevation_deg.to_radians());
-        [e.cos() * a.cos(), e.cos() * a.sin(), e.sin()]
+    pub fn detector_lab(det: DetectorPose) -> UnitVector3<f64> {
+        det.direction()
     }
 
     /// The exit direction (sample frame) the detector sees.
-    pub fn exit(pose: SamplePose, det: DetectorPose) -> Vec3 {
-        Self::lab_to_sample(pose, Self::detector_lab(det))
+    pub fn exit(pose: SamplePose, det: DetectorPose) -> UnitVector3<f64> {
+        Self::lab_to_sample(pose, det.direction())
     }
 
     /// Detector pose that looks along `exit` (sample frame) with the sample at `pose`.
-    pub fn detector_pose(&self, pose: SamplePose, exit: Vec3) -> Result<DetectorPose, Unreachable> {
+    pub fn detector_pose(
+        &self,
+        pose: SamplePose,
+        exit: UnitVector3<f64>,
+    ) -> Result<DetectorPose, Unreachable> {
         let d = Self::sample_to_lab(pose, exit);
-        let to_lamp = angle_between(d, [0.0, 0.0, 1.0]).to_degrees();
+        let to_lamp = angle_between(d, Vector3::z_axis()).to_degrees();
         if to_lamp < self.lamp_block_deg {
             return Err(Unreachable::LampShadow { angle_deg: to_lamp });
         }
-        let elevation = d[2].clamp(-1.0, 1.0).asin().to_degrees();
-        let azimuth = if d[0].hypot(d[1]) < 1e-12 {
+        let elevation = d.z.clamp(-1.0, 1.0).asin().to_degrees();
+        let azimuth = if d.x.hypot(d.y) < 1e-12 {
             0.0
         } else {
-            d[1].atan2(d[0]).to_degrees()
+            d.y.atan2(d.x).to_degrees()
         };
         let det = DetectorPose {
             azimuth_deg: azimuth,
@@ -249,8 +237,8 @@ impl Kinematics {
 mod tests {
     use super::*;
 
-    fn close(a: Vec3, b: Vec3) -> bool {
-        (0..3).all(|i| (a[i] - b[i]).abs() < 1e-9)
+    fn close(a: UnitVector3<f64>, b: UnitVector3<f64>) -> bool {
+        (a.into_inner() - b.into_inner()).amax() < 1e-9
     }
 
     #[test]
@@ -276,7 +264,7 @@ mod tests {
         let pose = k.sample_pose(40.0, 90.0).unwrap();
         let o = Kinematics::exit(pose, THROUGH_BEAM);
         let i = Kinematics::incident(pose);
-        assert!(close(o, [-i[0], -i[1], -i[2]]));
+        assert!(close(o, -i));
         let (theta_out, phi_out) = to_angles_deg(o);
         assert!(
             (theta_out - 140.0).abs() < 1e-9 && (phi_out - 270.0).abs() < 1e-9,
@@ -308,6 +296,20 @@ mod tests {
             k.sample_pose(190.0, 0.0),
             Err(Unreachable::Theta { .. })
         ));
+    }
+
+    #[test]
+    fn the_detector_looks_along_its_azimuth_and_elevation() {
+        for (a, e) in [(0.0, 0.0), (30.0, 20.0), (-120.0, -45.0), (180.0, 89.0)] {
+            let d = DetectorPose {
+                azimuth_deg: a,
+                elevation_deg: e,
+            }
+            .direction();
+            let (a, e) = (f64::to_radians(a), f64::to_radians(e));
+            let want = Vector3::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin());
+            assert!((d.into_inner() - want).amax() < 1e-12, "{d:?} vs {want:?}");
+        }
     }
 
     #[test]

@@ -13,9 +13,8 @@ pub mod scan;
 
 use std::time::{Duration, Instant};
 
-use kinematics::{
-    DetectorPose, Kinematics, SamplePose, THROUGH_BEAM, Unreachable, Vec3, to_angles_deg,
-};
+use kinematics::{DetectorPose, Kinematics, SamplePose, THROUGH_BEAM, Unreachable, to_angles_deg};
+use nalgebra::UnitVector3;
 use scan::{Measured, Refinement, Sample, ScanPlan};
 
 use crate::fault::DeviceFault;
@@ -55,7 +54,7 @@ pub struct ScanPoint {
     pub phi_in_deg: f64,
     pub theta_out_deg: f64,
     pub phi_out_deg: f64,
-    pub exit: Vec3,
+    pub exit: UnitVector3<f64>,
     pub current_a: f64,
     pub range_full_scale_a: Option<f64>,
     pub bsdf_per_sr: f64,
@@ -85,7 +84,7 @@ pub struct IncidentResult {
     pub theta_in_deg: f64,
     pub phi_in_deg: f64,
     pub points: Vec<Measured>,
-    pub peaks: Vec<Vec3>,
+    pub peaks: Vec<UnitVector3<f64>>,
     /// Exit directions the detector could not reach (lamp shadow, limits).
     pub unreachable: usize,
     /// First-pass cells left without a value (unreachable, grazing or out of range).
@@ -112,9 +111,9 @@ impl IncidentResult {
             .iter()
             .filter(|c| {
                 if front {
-                    c.exit[2] > 0.0
+                    c.exit.z > 0.0
                 } else {
-                    c.exit[2] < 0.0
+                    c.exit.z < 0.0
                 }
             })
             .filter_map(|c| {
@@ -122,7 +121,7 @@ impl IncidentResult {
                     kinematics::angle_between(a.exit, c.exit)
                         .total_cmp(&kinematics::angle_between(b.exit, c.exit))
                 })?;
-                Some(nearest.bsdf_per_sr * c.exit[2].abs() * c.solid_angle_sr)
+                Some(nearest.bsdf_per_sr * c.exit.z.abs() * c.solid_angle_sr)
             })
             .sum();
         measured + fill
@@ -270,7 +269,6 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
         mut sink: impl FnMut(ScanEvent) + Send,
     ) -> Result<Vec<IncidentResult>, ScanError> {
         let reference = self.reference.ok_or(ScanError::NoReference)?;
-        let first = scan::first_pass(plan.coverage, plan.step_deg);
         let mut results = Vec::new();
         for (index, &(theta_in, phi_in)) in plan.incident.iter().enumerate() {
             let started = Instant::now();
@@ -288,8 +286,7 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
                 (Some(r), Some(n)) if n > 0.0 => r / n,
                 _ => 1.0,
             };
-            let mut samples: Vec<Sample> = first.clone();
-            samples.extend(scan::probes(Kinematics::incident(pose)));
+            let samples = scan::first_pass_samples(plan, Kinematics::incident(pose));
             let mut result = IncidentResult {
                 theta_in_deg: theta_in,
                 phi_in_deg: phi_in,
@@ -315,24 +312,19 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
                 self.measure_sample(&mut ctx, s, None, &mut result, &mut sink)
                     .await?;
             }
-            if let Some(r) = &plan.refinement {
-                let values: Vec<(Vec3, f64)> = result
-                    .points
-                    .iter()
-                    .map(|p| (p.exit, p.bsdf_per_sr))
-                    .collect();
-                result.peaks = scan::find_peaks(&values, plan.step_deg, r);
+            let readings: Vec<(UnitVector3<f64>, f64)> = result
+                .points
+                .iter()
+                .map(|p| (p.exit, p.bsdf_per_sr))
+                .collect();
+            if let Some(pass) = scan::refinement_pass(plan, &readings) {
+                result.peaks = pass.peaks;
                 sink(ScanEvent::Peaks {
                     incident_index: index,
                     peaks_deg: result.peaks.iter().map(|p| to_angles_deg(*p)).collect(),
                 });
-                let patches: Vec<Vec<Sample>> = result
-                    .peaks
-                    .iter()
-                    .map(|p| scan::refinement(*p, r).0)
-                    .collect();
-                ctx.planned += patches.iter().map(Vec::len).sum::<usize>();
-                for (k, patch) in patches.iter().enumerate() {
+                ctx.planned += pass.patches.iter().map(Vec::len).sum::<usize>();
+                for (k, patch) in pass.patches.iter().enumerate() {
                     for s in patch {
                         self.measure_sample(&mut ctx, s, Some(k), &mut result, &mut sink)
                             .await?;
@@ -364,7 +356,7 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
                 return Ok(());
             }
         };
-        let cos_out = s.exit[2].abs();
+        let cos_out = s.exit.z.abs();
         if cos_out < 1e-3 {
             result.grazing += 1;
             if peak.is_none() && s.solid_angle_sr > 0.0 {

@@ -9,10 +9,15 @@
 //! midpoint-rule hemispherical integral. Refinement samples live in the tangent plane at the peak
 //! (gnomonic projection, dOmega = dx dy / (1 + x^2 + y^2)^(3/2)).
 
-use super::kinematics::{Vec3, angle_between, cross, dot, from_angles_deg, normalize};
+use nalgebra::{UnitVector3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::kinematics::{angle_between, from_angles_deg};
 
 /// Which part of the exit sphere the first pass covers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
 pub enum Coverage {
     Sphere,
     /// theta_out 0..=90 (the front side).
@@ -21,23 +26,32 @@ pub enum Coverage {
     Back,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
 pub enum Pattern {
     Square,
     /// Vogel's (golden-angle) spiral, outwards from the peak: equal areas, no straight rows.
     Spiral,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+/// How the peaks of a first pass are refined. Pattern, step and radius are required in JSON; the
+/// thresholds default to [`Refinement::default`]'s.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(deny_unknown_fields)]
 pub struct Refinement {
     pub pattern: Pattern,
     pub step_deg: f64,
     /// Half-width (square) or radius (spiral) of the refined region.
     pub radius_deg: f64,
     /// A peak must reach this fraction of the pass's largest value...
+    #[serde(default = "Refinement::default_min_fraction_of_max")]
     pub min_fraction_of_max: f64,
     /// ...and this multiple of the pass's median value.
+    #[serde(default = "Refinement::default_min_over_median")]
     pub min_over_median: f64,
+    #[serde(default = "Refinement::default_max_peaks")]
     pub max_peaks: usize,
 }
 
@@ -47,26 +61,54 @@ impl Default for Refinement {
             pattern: Pattern::Square,
             step_deg: 1.0,
             radius_deg: 5.0,
-            min_fraction_of_max: 0.05,
-            min_over_median: 20.0,
-            max_peaks: 3,
+            min_fraction_of_max: Self::default_min_fraction_of_max(),
+            min_over_median: Self::default_min_over_median(),
+            max_peaks: Self::default_max_peaks(),
         }
     }
 }
 
-#[derive(Debug, Clone, PartialEq)]
+impl Refinement {
+    fn default_min_fraction_of_max() -> f64 {
+        0.05
+    }
+    fn default_min_over_median() -> f64 {
+        20.0
+    }
+    fn default_max_peaks() -> usize {
+        3
+    }
+
+    /// A square that resolves a peak as wide as a beam of full width at half maximum
+    /// `beam_fwhm_deg`: step FWHM / 5, half-width 3 FWHM (31 x 31 samples over the peak and its
+    /// shoulders).
+    pub fn square_for_beam(beam_fwhm_deg: f64) -> Refinement {
+        Refinement {
+            pattern: Pattern::Square,
+            step_deg: beam_fwhm_deg / 5.0,
+            radius_deg: 3.0 * beam_fwhm_deg,
+            ..Refinement::default()
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(deny_unknown_fields)]
 pub struct ScanPlan {
     /// Incident directions, (theta_in_deg, phi_in_deg).
     pub incident: Vec<(f64, f64)>,
     pub coverage: Coverage,
+    /// First-pass step over the exit sphere, degrees.
     pub step_deg: f64,
+    #[serde(default)]
     pub refinement: Option<Refinement>,
 }
 
 /// Where a sample was taken, and the solid angle it stands for.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
-    pub exit: Vec3,
+    pub exit: UnitVector3<f64>,
     pub solid_angle_sr: f64,
 }
 
@@ -103,9 +145,9 @@ pub fn first_pass(coverage: Coverage, step_deg: f64) -> Vec<Sample> {
 
 /// The through (-incident) and mirror directions, as zero-area probe samples: a peak narrower than
 /// the first-pass step would fall between its samples, but it sits at one of these.
-pub fn probes(incident: Vec3) -> Vec<Sample> {
-    let through = [-incident[0], -incident[1], -incident[2]];
-    let mirror = [-incident[0], -incident[1], incident[2]];
+pub fn probes(incident: UnitVector3<f64>) -> Vec<Sample> {
+    let through = -incident;
+    let mirror = UnitVector3::new_unchecked(Vector3::new(-incident.x, -incident.y, incident.z));
     vec![
         Sample {
             exit: through,
@@ -118,28 +160,52 @@ pub fn probes(incident: Vec3) -> Vec<Sample> {
     ]
 }
 
+/// What the first pass of one incident direction reads, in order: the plan's ring grid, then the
+/// through and mirror probes of `incident`.
+pub fn first_pass_samples(plan: &ScanPlan, incident: UnitVector3<f64>) -> Vec<Sample> {
+    let mut samples = first_pass(plan.coverage, plan.step_deg);
+    samples.extend(probes(incident));
+    samples
+}
+
+/// The refinement of one incident direction, planned from its first-pass readings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefinementPass {
+    /// The peaks found, strongest first.
+    pub peaks: Vec<UnitVector3<f64>>,
+    /// Per peak, the samples that refine it, in the order they are read.
+    pub patches: Vec<Vec<Sample>>,
+}
+
+/// Given the first-pass readings (exit direction, BSDF) of one incident direction: its peaks and
+/// the samples that refine them; `None` when the plan refines nothing.
+pub fn refinement_pass(
+    plan: &ScanPlan,
+    readings: &[(UnitVector3<f64>, f64)],
+) -> Option<RefinementPass> {
+    let r = plan.refinement.as_ref()?;
+    let peaks = find_peaks(readings, plan.step_deg, r);
+    let patches = peaks.iter().map(|p| refinement(*p, r).0).collect();
+    Some(RefinementPass { peaks, patches })
+}
+
 /// Two unit vectors spanning the tangent plane at `c`.
-fn tangent_basis(c: Vec3) -> (Vec3, Vec3) {
-    let helper = if c[2].abs() < 0.9 {
-        [0.0, 0.0, 1.0]
+fn tangent_basis(c: UnitVector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let helper = if c.z.abs() < 0.9 {
+        Vector3::z()
     } else {
-        [1.0, 0.0, 0.0]
+        Vector3::x()
     };
-    let e1 = normalize(cross(helper, c));
-    (e1, cross(c, e1))
+    let e1 = helper.cross(&c).normalize();
+    let e2 = c.cross(&e1);
+    (e1, e2)
 }
 
 /// Refinement samples around `centre`, and the solid angle of the region they cover.
-pub fn refinement(centre: Vec3, r: &Refinement) -> (Vec<Sample>, f64) {
+pub fn refinement(centre: UnitVector3<f64>, r: &Refinement) -> (Vec<Sample>, f64) {
     let (e1, e2) = tangent_basis(centre);
     let h = r.step_deg.to_radians().tan();
-    let at = |x: f64, y: f64| {
-        normalize([
-            centre[0] + x * e1[0] + y * e2[0],
-            centre[1] + x * e1[1] + y * e2[1],
-            centre[2] + x * e1[2] + y * e2[2],
-        ])
-    };
+    let at = |x: f64, y: f64| UnitVector3::new_normalize(centre.into_inner() + e1 * x + e2 * y);
     let jac = |x: f64, y: f64| (1.0 + x * x + y * y).powf(-1.5);
     match r.pattern {
         Pattern::Square => {
@@ -188,13 +254,13 @@ pub fn refinement(centre: Vec3, r: &Refinement) -> (Vec<Sample>, f64) {
 }
 
 /// Whether `d` lies inside the refined region around `centre`.
-pub fn in_region(centre: Vec3, d: Vec3, r: &Refinement) -> bool {
-    let c = dot(centre, d);
+pub fn in_region(centre: UnitVector3<f64>, d: UnitVector3<f64>, r: &Refinement) -> bool {
+    let c = centre.dot(&d);
     if c <= 0.0 {
         return false;
     }
     let (e1, e2) = tangent_basis(centre);
-    let (x, y) = (dot(d, e1) / c, dot(d, e2) / c);
+    let (x, y) = (d.dot(&e1) / c, d.dot(&e2) / c);
     let lim = r.radius_deg.to_radians().tan();
     match r.pattern {
         Pattern::Square => {
@@ -208,7 +274,11 @@ pub fn in_region(centre: Vec3, d: Vec3, r: &Refinement) -> bool {
 
 /// Peaks of a first pass: local maxima (over neighbours within 1.5 steps) that stand out from
 /// the median and reach a fraction of the maximum, strongest first, at least two region radii apart.
-pub fn find_peaks(points: &[(Vec3, f64)], step_deg: f64, r: &Refinement) -> Vec<Vec3> {
+pub fn find_peaks(
+    points: &[(UnitVector3<f64>, f64)],
+    step_deg: f64,
+    r: &Refinement,
+) -> Vec<UnitVector3<f64>> {
     let finite: Vec<f64> = points
         .iter()
         .map(|p| p.1)
@@ -226,7 +296,7 @@ pub fn find_peaks(points: &[(Vec3, f64)], step_deg: f64, r: &Refinement) -> Vec<
         .filter(|&i| points[i].1.is_finite())
         .collect();
     order.sort_by(|&a, &b| points[b].1.total_cmp(&points[a].1));
-    let mut peaks: Vec<Vec3> = Vec::new();
+    let mut peaks: Vec<UnitVector3<f64>> = Vec::new();
     for i in order {
         let (d, v) = points[i];
         if v < r.min_fraction_of_max * max || v <= r.min_over_median * median || v <= 0.0 {
@@ -251,7 +321,7 @@ pub fn find_peaks(points: &[(Vec3, f64)], step_deg: f64, r: &Refinement) -> Vec<
 /// One measured value with where it came from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measured {
-    pub exit: Vec3,
+    pub exit: UnitVector3<f64>,
     pub bsdf_per_sr: f64,
     pub solid_angle_sr: f64,
     /// `None` for the first pass, else the index of the refined peak.
@@ -265,15 +335,15 @@ pub struct Measured {
 pub fn hemispherical_total(
     points: &[Measured],
     front: bool,
-    peaks: &[Vec3],
+    peaks: &[UnitVector3<f64>],
     r: Option<&Refinement>,
 ) -> f64 {
-    let side = |d: Vec3| if front { d[2] > 0.0 } else { d[2] < 0.0 };
+    let side = |d: UnitVector3<f64>| if front { d.z > 0.0 } else { d.z < 0.0 };
     let mut total = 0.0;
     for p in points.iter().filter(|p| p.peak.is_none() && side(p.exit)) {
         let inside = r.is_some_and(|r| peaks.iter().any(|c| in_region(*c, p.exit, r)));
         if !inside {
-            total += p.bsdf_per_sr * p.exit[2].abs() * p.solid_angle_sr;
+            total += p.bsdf_per_sr * p.exit.z.abs() * p.solid_angle_sr;
         }
     }
     let Some(r) = r else { return total };
@@ -293,7 +363,7 @@ pub fn hemispherical_total(
         let region: f64 = mine.iter().map(|p| p.solid_angle_sr).sum();
         total += mine
             .iter()
-            .map(|p| p.bsdf_per_sr * p.exit[2].abs() * p.solid_angle_sr)
+            .map(|p| p.bsdf_per_sr * p.exit.z.abs() * p.solid_angle_sr)
             .sum::<f64>();
         let far = mine
             .iter()
@@ -302,7 +372,7 @@ pub fn hemispherical_total(
         let mut rim: Vec<f64> = mine
             .iter()
             .filter(|p| angle_between(*c, p.exit) >= 0.8 * far)
-            .map(|p| p.bsdf_per_sr * p.exit[2].abs())
+            .map(|p| p.bsdf_per_sr * p.exit.z.abs())
             .collect();
         rim.sort_by(f64::total_cmp);
         if let Some(level) = rim.get(rim.len() / 2) {
@@ -332,6 +402,41 @@ mod tests {
     }
 
     #[test]
+    fn plans_read_from_json_with_the_refinement_thresholds_left_out() {
+        let plan: ScanPlan = serde_json::from_str(
+            r#"{"incident": [[0, 0], [45, 90]], "coverage": "back", "step_deg": 5,
+                "refinement": {"pattern": "spiral", "step_deg": 0.25, "radius_deg": 1.5}}"#,
+        )
+        .unwrap();
+        assert_eq!(
+            plan,
+            ScanPlan {
+                incident: vec![(0.0, 0.0), (45.0, 90.0)],
+                coverage: Coverage::Back,
+                step_deg: 5.0,
+                refinement: Some(Refinement {
+                    pattern: Pattern::Spiral,
+                    step_deg: 0.25,
+                    radius_deg: 1.5,
+                    ..Refinement::default()
+                }),
+            }
+        );
+        let back: ScanPlan = serde_json::from_str(&serde_json::to_string(&plan).unwrap()).unwrap();
+        assert_eq!(back, plan);
+        let no_refinement: ScanPlan =
+            serde_json::from_str(r#"{"incident": [], "coverage": "sphere", "step_deg": 10}"#)
+                .unwrap();
+        assert_eq!(no_refinement.refinement, None);
+        assert!(
+            serde_json::from_str::<ScanPlan>(
+                r#"{"incident": [], "coverage": "sphere", "step_deg": 10, "steps": 3}"#
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
     fn a_lambertian_sample_integrates_to_its_reflectance() {
         let rho = 0.6;
         let pts: Vec<Measured> = first_pass(Coverage::Front, 5.0)
@@ -349,7 +454,7 @@ mod tests {
 
     #[test]
     fn refinement_regions_have_the_area_they_claim() {
-        let c = normalize([0.3, -0.2, -0.9]);
+        let c = UnitVector3::new_normalize(Vector3::new(0.3, -0.2, -0.9));
         for pattern in [Pattern::Square, Pattern::Spiral] {
             let r = Refinement {
                 pattern,
@@ -378,22 +483,23 @@ mod tests {
         // Lambertian 0.1 plus a Gaussian peak holding 0.05 of the flux, sigma 0.6 deg, at theta 150.
         let c = from_angles_deg(150.0, 270.0);
         let sigma = 0.6f64.to_radians();
-        let f = |d: Vec3| {
+        let f = |d: UnitVector3<f64>| {
             let a = angle_between(c, d);
             0.1 / PI
                 + 0.05 * (-a * a / (2.0 * sigma * sigma)).exp()
                     / (2.0 * PI * sigma * sigma)
-                    / d[2].abs()
+                    / d.z.abs()
         };
         let r = Refinement {
             step_deg: 0.25,
             radius_deg: 3.0,
             ..Refinement::default()
         };
-        let incident = [-c[0], -c[1], -c[2]];
+        let incident = -c;
         let mut coarse: Vec<Sample> = first_pass(Coverage::Sphere, 5.0);
         coarse.extend(probes(incident));
-        let values: Vec<(Vec3, f64)> = coarse.iter().map(|s| (s.exit, f(s.exit))).collect();
+        let values: Vec<(UnitVector3<f64>, f64)> =
+            coarse.iter().map(|s| (s.exit, f(s.exit))).collect();
         let mut pts: Vec<Measured> = coarse
             .iter()
             .map(|s| Measured {

@@ -13,7 +13,7 @@ use gonio_core::geom::Direction;
 use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, generate_klems};
 use gonio_core::pabopto::ValueFormat;
 use gonio_core::xml::{ScatteringData, read_bsdf_xml};
-use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample, write_pabopto_set};
+use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
 use gonio_sim::virtual_sample::truth::{KlemsScore, score_klems, true_klems};
 use gonio_sim::virtual_sample::{AnalyticBsdf, RollerShadeFabric, StarSymmetry};
 use std::fmt::Write as _;
@@ -67,20 +67,24 @@ const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::In
 const EXTERIOR_COMPONENTS: [Component; 2] =
     [Component::ExteriorToInterior, Component::ExteriorReflection];
 
-fn set_of(name: &str, components: [Component; 2]) -> anyhow::Result<(RollerShadeFabric, ScanPlan)> {
+fn set_of(
+    name: &str,
+    components: [Component; 2],
+) -> anyhow::Result<(RollerShadeFabric, VirtualScan)> {
     let comps = components.to_vec();
+    let beam = RollerShadeFabric::default().beam_fwhm_deg;
     Ok(match name {
         "iso6" => (
             RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-            ScanPlan::isotropic6(comps),
+            VirtualScan::isotropic6(comps, beam),
         ),
         "quad21" => (
             RollerShadeFabric::with_star(StarSymmetry::Quadrilateral),
-            ScanPlan::quadrilateral21(comps),
+            VirtualScan::quadrilateral21(comps, beam),
         ),
         "aniso41" => (
             RollerShadeFabric::with_star(StarSymmetry::Anisotropic),
-            ScanPlan::anisotropic41(comps),
+            VirtualScan::anisotropic41(comps, beam),
         ),
         other => bail!("unknown set {other:?}: iso6, quad21 or aniso41"),
     })

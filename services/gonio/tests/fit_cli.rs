@@ -3,7 +3,7 @@
 use gonio_core::component::Component;
 use gonio_core::pabopto::ValueFormat;
 use gonio_core::xml::read_bsdf_xml;
-use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample, write_pabopto_set};
+use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
 use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
 use gonio_tests::{Radiance, close};
 use std::path::PathBuf;
@@ -23,12 +23,13 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn fabric_files(dir: &std::path::Path) -> Vec<String> {
+    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
     let set = scan_sample(
-        &RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-        &ScanPlan::isotropic6(vec![
-            Component::InteriorToExterior,
-            Component::InteriorReflection,
-        ]),
+        &fabric,
+        &VirtualScan::isotropic6(
+            vec![Component::InteriorToExterior, Component::InteriorReflection],
+            fabric.beam_fwhm_deg,
+        ),
     );
     write_pabopto_set(&set, &dir.join("scans"), ValueFormat::Dsf)
         .unwrap()

@@ -6,7 +6,7 @@ mod support;
 
 use gonio_core::component::Component;
 use gonio_core::fit::{FitSettings, fit};
-use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample};
+use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample};
 use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
 use gonio_store::{NewBsdfFile, Store, StoreError, StoreOptions};
 use std::io::{BufRead, BufReader};
@@ -15,12 +15,13 @@ use support::*;
 
 /// A model of the virtual fabric fitted in this process, with the given metadata.
 fn fabric_model(metadata: &[(&str, &str)]) -> gonio_store::FittedModel {
+    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
     let mut set = scan_sample(
-        &RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-        &ScanPlan::isotropic6(vec![
-            Component::InteriorToExterior,
-            Component::InteriorReflection,
-        ]),
+        &fabric,
+        &VirtualScan::isotropic6(
+            vec![Component::InteriorToExterior, Component::InteriorReflection],
+            fabric.beam_fwhm_deg,
+        ),
     );
     for s in &mut set.scans {
         s.metadata

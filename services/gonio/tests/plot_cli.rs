@@ -7,7 +7,7 @@ use gonio_core::ttree::{Rank, TensorTree};
 use gonio_core::xml::{
     BsdfData, BsdfDocument, DataBlock, Material, WavelengthData, write_bsdf_xml,
 };
-use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample, write_pabopto_set};
+use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
 use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -108,12 +108,13 @@ fn brightest(img: &Image, (cx, cy, r): (f64, f64, f64)) -> (f64, f64) {
 #[test]
 fn the_through_peak_is_brightest_at_the_through_direction_in_every_panel() {
     let dir = scratch("peak");
+    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
     let set = scan_sample(
-        &RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-        &ScanPlan::isotropic6(vec![
-            Component::InteriorToExterior,
-            Component::InteriorReflection,
-        ]),
+        &fabric,
+        &VirtualScan::isotropic6(
+            vec![Component::InteriorToExterior, Component::InteriorReflection],
+            fabric.beam_fwhm_deg,
+        ),
     );
     let files: Vec<String> = write_pabopto_set(&set, &dir.join("scans"), ValueFormat::Dsf)
         .unwrap()

@@ -376,7 +376,7 @@ async fn a_goniophotometer_configured_by_its_serial_ports_scans() {
     let lab = gonio_sim::lab::Lab::start(
         &dir.join("lab"),
         config,
-        std::sync::Arc::new(gonio_sim::sample::RollerShade::default()),
+        std::sync::Arc::new(gonio_sim::virtual_sample::RollerShadeFabric::lab_default()),
     )
     .await
     .unwrap();

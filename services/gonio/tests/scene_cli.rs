@@ -7,7 +7,7 @@ use gonio_core::geom::Direction;
 use gonio_core::pabopto::ValueFormat;
 use gonio_core::scene::Scene;
 use gonio_service::plan::{PlanRequest, PlanSpec};
-use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample, write_pabopto_set};
+use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
 use gonio_sim::virtual_sample::truth::true_total;
 use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
 use std::path::{Path, PathBuf};
@@ -114,10 +114,10 @@ fn a_model_chooses_the_grid_and_its_error_estimate_holds_against_the_truth() {
     let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
     let set = scan_sample(
         &fabric,
-        &ScanPlan::isotropic6(vec![
-            Component::ExteriorToInterior,
-            Component::ExteriorReflection,
-        ]),
+        &VirtualScan::isotropic6(
+            vec![Component::ExteriorToInterior, Component::ExteriorReflection],
+            fabric.beam_fwhm_deg,
+        ),
     );
     let files: Vec<String> = write_pabopto_set(&set, &dir.join("scans"), ValueFormat::Dsf)
         .unwrap()

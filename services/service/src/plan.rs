@@ -5,7 +5,7 @@
 //! the exit sphere at `step_deg`, optional peak refinement), and a meter log (a photometer or
 //! luminance meter read every `interval_ms` for `duration_s`).
 
-use gonio_drivers::gonio::kinematics::Kinematics;
+use gonio_drivers::gonio::kinematics::{Kinematics, from_angles_deg};
 use gonio_drivers::gonio::scan::{self, Coverage, Pattern, Refinement};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -299,7 +299,7 @@ impl BsdfPlan {
         match self.refinement() {
             None => 0,
             Some(r) => {
-                let per_peak = scan::refinement([0.0, 0.0, 1.0], &r).0.len();
+                let per_peak = scan::refinement(from_angles_deg(0.0, 0.0), &r).0.len();
                 per_peak * r.max_peaks * self.incident.len()
             }
         }

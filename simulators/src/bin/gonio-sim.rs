@@ -12,7 +12,7 @@ use clap::{Parser, ValueEnum};
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::scan::{Coverage, Pattern, Refinement, ScanPlan};
 use gonio_sim::lab::{DetectorKind, Lab, LabConfig, connect_goniophotometer_any, scan_and_compare};
-use gonio_sim::sample::RollerShade;
+use gonio_sim::virtual_sample::RollerShadeFabric;
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Detector {
@@ -107,9 +107,9 @@ async fn run(args: Args) -> anyhow::Result<()> {
         beam_fwhm_deg: args.beam_fwhm_deg,
         ..LabConfig::default()
     };
-    let sample = Arc::new(RollerShade {
+    let sample = Arc::new(RollerShadeFabric {
         beam_fwhm_deg: args.beam_fwhm_deg,
-        ..RollerShade::default()
+        ..RollerShadeFabric::lab_default()
     });
     let lab = Lab::start(&dir, config, sample.clone())
         .await

@@ -61,6 +61,15 @@ impl Default for RollerShadeFabric {
 }
 
 impl RollerShadeFabric {
+    /// The fabric the simulated lab holds by default: no star, read through the lab's 1 degree
+    /// beam ([`crate::lab::LabConfig`]'s `beam_fwhm_deg`).
+    pub fn lab_default() -> Self {
+        RollerShadeFabric {
+            beam_fwhm_deg: 1.0,
+            ..Self::with_star(StarSymmetry::None)
+        }
+    }
+
     pub fn with_star(star: StarSymmetry) -> Self {
         RollerShadeFabric {
             star,

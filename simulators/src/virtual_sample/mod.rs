@@ -6,7 +6,8 @@
 //! openings unscattered (or is mirrored), in the exact specular direction. Measured through an
 //! instrument, the delta becomes a peak of the beam's width; the smooth parts are far wider
 //! than any beam (10 degrees and up) and are read unconvolved. [`plan`] samples them the way a
-//! goniophotometer scans; [`truth`] integrates them exactly enough to score against.
+//! goniophotometer scans; [`truth`] integrates them exactly enough to score against. The
+//! simulated lab ([`crate::lab`]) reads them through its axes with [`AnalyticBsdf::reading_per_sr`].
 
 mod diffuser;
 mod fabric;
@@ -38,64 +39,48 @@ pub trait AnalyticBsdf: Send + Sync {
     /// transmittance.
     fn specular_fraction(&self, c: Component, incident: &Direction) -> f64;
 
-    /// What a goniophotometer reads (as BSDF): the smooth part, plus the delta spread by the
-    /// beam (a normalised von Mises-Fisher density over the sphere).
-    fn measured_per_sr(&self, c: Component, incident: &Direction, exit: &Direction) -> f64 {
-        let s = specular(c, incident);
-        let k = kappa_for_fwhm(self.beam_fwhm_deg());
+    /// What a goniophotometer whose beam has a full width at half maximum of `beam_fwhm_deg`
+    /// reads (as BSDF): the smooth part, plus the delta spread by the beam (a normalised von
+    /// Mises-Fisher density over the sphere).
+    fn measured_with_beam_per_sr(
+        &self,
+        c: Component,
+        incident: &Direction,
+        exit: &Direction,
+        beam_fwhm_deg: f64,
+    ) -> f64 {
         let spec = self.specular_fraction(c, incident);
         let peak = if spec > 0.0 {
-            spec * vmf(s.dot(exit), k) / exit.abs_cos_theta().max(1e-6)
+            let s = specular(c, incident);
+            spec * vmf(s.dot(exit), kappa_for_fwhm(beam_fwhm_deg)) / exit.abs_cos_theta().max(1e-6)
         } else {
             0.0
         };
         self.smooth_per_sr(c, incident, exit) + peak
     }
+
+    /// What a goniophotometer reads through the beam the sample states ([`Self::beam_fwhm_deg`]).
+    fn measured_per_sr(&self, c: Component, incident: &Direction, exit: &Direction) -> f64 {
+        self.measured_with_beam_per_sr(c, incident, exit, self.beam_fwhm_deg())
+    }
+
+    /// What a goniophotometer reads for any pair of directions, as the simulated lab sees it: the
+    /// component follows from the sides of the two; 0 in the plane of the sample and for a
+    /// component the sample does not scatter into.
+    fn reading_per_sr(&self, incident: &Direction, exit: &Direction, beam_fwhm_deg: f64) -> f64 {
+        match component_between(incident, exit) {
+            Some(c) if self.components().contains(&c) => {
+                self.measured_with_beam_per_sr(c, incident, exit, beam_fwhm_deg)
+            }
+            _ => 0.0,
+        }
+    }
 }
 
-/// Any analytic sample, as the simulated goniophotometer reads it: the component follows from
-/// the sides of the two directions, the totals are the exact ones.
-#[derive(Debug, Clone)]
-pub struct OnTheBench<S>(pub S);
-
-impl<S: AnalyticBsdf> crate::sample::VirtualSample for OnTheBench<S> {
-    fn bsdf_per_sr(&self, incident: crate::sample::Vec3, exit: crate::sample::Vec3) -> f64 {
-        let (Some(i), Some(e)) = (
-            Direction::from_xyz(incident[0], incident[1], incident[2]),
-            Direction::from_xyz(exit[0], exit[1], exit[2]),
-        ) else {
-            return 0.0;
-        };
-        let (Some(si), Some(se)) = (i.side(), e.side()) else {
-            return 0.0;
-        };
-        let c = Component::from_sides(si, se);
-        if !self.0.components().contains(&c) {
-            return 0.0;
-        }
-        self.0.measured_per_sr(c, &i, &e)
-    }
-
-    fn totals(&self, incident: crate::sample::Vec3) -> crate::sample::Totals {
-        let Some(i) = Direction::from_xyz(incident[0], incident[1], incident[2]) else {
-            return crate::sample::Totals {
-                transmission: 0.0,
-                reflection: 0.0,
-            };
-        };
-        let side = i.side().unwrap_or(gonio_core::geom::Side::Front);
-        let total = |c: Component| {
-            if self.0.components().contains(&c) {
-                truth::true_total(&self.0, c, &i)
-            } else {
-                0.0
-            }
-        };
-        crate::sample::Totals {
-            transmission: total(Component::from_sides(side, side.opposite())),
-            reflection: total(Component::from_sides(side, side)),
-        }
-    }
+/// The component light from `incident` leaving towards `exit` belongs to; `None` when either
+/// lies in the plane of the sample.
+pub fn component_between(incident: &Direction, exit: &Direction) -> Option<Component> {
+    Some(Component::from_sides(incident.side()?, exit.side()?))
 }
 
 pub fn specular(c: Component, incident: &Direction) -> Direction {
@@ -114,4 +99,45 @@ pub fn kappa_for_fwhm(fwhm_deg: f64) -> f64 {
 /// vMF density on the sphere at cosine `c` from its axis; integrates to 1 over the sphere.
 pub fn vmf(c: f64, kappa: f64) -> f64 {
     kappa / (TAU * (1.0 - (-2.0 * kappa).exp())) * (kappa * (c - 1.0)).exp()
+}
+
+/// The solid angle of a detector whose instrument function is a beam of this width: 1 / peak
+/// density. With it the unobstructed beam reads the same current as a sample that transmits
+/// everything straight through.
+pub fn beam_solid_angle_sr(fwhm_deg: f64) -> f64 {
+    1.0 / vmf(1.0, kappa_for_fwhm(fwhm_deg))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vmf_is_normalised_and_its_fwhm_is_right() {
+        let k = kappa_for_fwhm(1.0);
+        let half = 0.5f64.to_radians().cos();
+        assert!((vmf(half, k) / vmf(1.0, k) - 0.5).abs() < 1e-12);
+        // Midpoint rule over the angle from the axis, out to where the density is negligible.
+        let n = 20_000;
+        let a_max = 14.0 / k.sqrt();
+        let da = a_max / n as f64;
+        let total: f64 = (0..n)
+            .map(|i| {
+                let a = (i as f64 + 0.5) * da;
+                vmf(a.cos(), k) * TAU * a.sin() * da
+            })
+            .sum();
+        assert!((total - 1.0).abs() < 1e-6, "{total}");
+    }
+
+    #[test]
+    fn the_detector_solid_angle_matches_the_beam() {
+        let omega = beam_solid_angle_sr(1.0);
+        // A Gaussian beam of FWHM w has an effective solid angle 2 pi sigma^2 with sigma = w / 2.3548.
+        let sigma = 1f64.to_radians() / 2.354_82;
+        assert!(
+            (omega / (TAU * sigma * sigma) - 1.0).abs() < 1e-3,
+            "{omega}"
+        );
+    }
 }

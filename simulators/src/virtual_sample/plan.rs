@@ -1,159 +1,174 @@
-//! Scans of a virtual sample as a goniophotometer takes them: for each incident direction a
-//! hemispherical grid of exit directions, and a finer square patch around the specular peak
-//! (the paper's Fig. 2), read with multiplicative noise over an additive noise floor (so some
-//! readings come out negative), from a named seed.
+//! Scans of a virtual sample as the goniophotometer takes them: the drivers' [`ScanPlan`] read
+//! by the scan engine's own path (per incident direction the first-pass ring grid with the
+//! through and mirror probes, peaks found by `find_peaks`, the refinement around each), with
+//! multiplicative noise over an additive noise floor (so some readings come out negative), from
+//! a named seed. Only the kinematics are left out: a virtual sample is read everywhere, the
+//! lamp's shadow included.
 
-use super::{AnalyticBsdf, specular};
+use super::{AnalyticBsdf, component_between};
 use crate::noise::SplitMix64;
 use gonio_core::component::Component;
-use gonio_core::geom::{Direction, Side, wrap_phi_deg};
+use gonio_core::geom::{Direction, Side};
 use gonio_core::measure::{Colorimetry, IncidentScan, MeasurementSet, Repairs, ScanPoint};
 use gonio_core::pabopto::{ValueFormat, write_pabopto};
+use gonio_drivers::gonio::kinematics::from_angles_deg;
+use gonio_drivers::gonio::scan::{
+    Coverage, Refinement, Sample, ScanPlan, first_pass_samples, refinement_pass,
+};
+use nalgebra::UnitVector3;
 use std::io;
 use std::path::{Path, PathBuf};
 
+/// A scan of a virtual sample: the goniophotometer's plan and what only a virtual scan has.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ScanPlan {
-    /// Incident (theta, phi) in degrees, on the front side; back-side components mirror them.
-    pub incident_deg: Vec<(f64, f64)>,
+pub struct VirtualScan {
+    /// Incident directions on the side each component is lit from, coverage, first-pass step and
+    /// refinement, as the scan engine takes them.
+    pub plan: ScanPlan,
+    /// The components kept: each reading goes to the component of its incident and exit sides,
+    /// and is taken only when that component is kept.
     pub components: Vec<Component>,
-    /// Spacing of the hemispherical grid (degrees, in theta and along each ring).
-    pub grid_step_deg: f64,
-    /// Half width and step of the square patch about the specular direction; `None` leaves it
-    /// at three beam widths and a fifth of a beam width.
-    pub patch_half_width_deg: Option<f64>,
-    pub patch_step_deg: Option<f64>,
     /// Relative (multiplicative) noise, and the additive floor in 1/sr.
     pub noise_relative: f64,
     pub noise_floor_per_sr: f64,
     pub seed: u64,
 }
 
-impl ScanPlan {
-    fn with_incidents(incident_deg: Vec<(f64, f64)>, components: Vec<Component>) -> ScanPlan {
-        ScanPlan {
-            incident_deg,
+impl VirtualScan {
+    /// The presets' first-pass step, degrees.
+    pub const DEFAULT_STEP_DEG: f64 = 5.0;
+
+    /// A scan at `incident_deg` (front-side angles: components lit from the back are scanned at
+    /// theta 180 - theta), over the exit hemispheres the components leave on, at the default
+    /// step, peaks refined with [`Refinement::square_for_beam`] of the sample's beam.
+    pub fn new(
+        incident_deg: &[(f64, f64)],
+        components: Vec<Component>,
+        beam_fwhm_deg: f64,
+    ) -> VirtualScan {
+        let lit = |side: Side| components.iter().any(|c| c.incident_side() == side);
+        let leave = |side: Side| components.iter().any(|c| c.exit_side() == side);
+        let mut incident = Vec::new();
+        if lit(Side::Front) {
+            incident.extend(incident_deg.iter().copied());
+        }
+        if lit(Side::Back) {
+            incident.extend(incident_deg.iter().map(|&(t, p)| (180.0 - t, p)));
+        }
+        let coverage = match (leave(Side::Front), leave(Side::Back)) {
+            (true, false) => Coverage::Front,
+            (false, true) => Coverage::Back,
+            _ => Coverage::Sphere,
+        };
+        VirtualScan {
+            plan: ScanPlan {
+                incident,
+                coverage,
+                step_deg: Self::DEFAULT_STEP_DEG,
+                refinement: Some(Refinement::square_for_beam(beam_fwhm_deg)),
+            },
             components,
-            grid_step_deg: 5.0,
-            patch_half_width_deg: None,
-            patch_step_deg: None,
             noise_relative: 0.02,
             noise_floor_per_sr: 2e-4,
             seed: 2021,
         }
     }
+
     /// Six incidences in one plane: 0, 15, ..., 75 degrees.
-    pub fn isotropic6(components: Vec<Component>) -> ScanPlan {
-        Self::with_incidents((0..6).map(|k| (15.0 * k as f64, 0.0)).collect(), components)
+    pub fn isotropic6(components: Vec<Component>, beam_fwhm_deg: f64) -> VirtualScan {
+        let incident: Vec<(f64, f64)> = (0..6).map(|k| (15.0 * k as f64, 0.0)).collect();
+        Self::new(&incident, components, beam_fwhm_deg)
     }
+
     /// Normal incidence and 15..75 degrees at azimuths 0, 30, 60, 90 (one quadrant).
-    pub fn quadrilateral21(components: Vec<Component>) -> ScanPlan {
+    pub fn quadrilateral21(components: Vec<Component>, beam_fwhm_deg: f64) -> VirtualScan {
         let mut v = vec![(0.0, 0.0)];
         for t in 1..6 {
             for p in [0.0, 30.0, 60.0, 90.0] {
                 v.push((15.0 * t as f64, p));
             }
         }
-        Self::with_incidents(v, components)
+        Self::new(&v, components, beam_fwhm_deg)
     }
+
     /// Normal incidence and 15..75 degrees at eight azimuths.
-    pub fn anisotropic41(components: Vec<Component>) -> ScanPlan {
+    pub fn anisotropic41(components: Vec<Component>, beam_fwhm_deg: f64) -> VirtualScan {
         let mut v = vec![(0.0, 0.0)];
         for t in 1..6 {
             for p in 0..8 {
                 v.push((15.0 * t as f64, 45.0 * p as f64));
             }
         }
-        Self::with_incidents(v, components)
+        Self::new(&v, components, beam_fwhm_deg)
+    }
+
+    /// The same scan with another first-pass step.
+    pub fn with_step_deg(mut self, step_deg: f64) -> VirtualScan {
+        self.plan.step_deg = step_deg;
+        self
     }
 }
 
-/// The exit directions of one scan (theta from the exit side's normal, phi), hemisphere first.
-pub fn exit_path(plan: &ScanPlan, spec: Option<&Direction>, beam_fwhm_deg: f64) -> Vec<(f64, f64)> {
-    let step = plan.grid_step_deg;
-    let mut out = Vec::new();
-    let mut rings: Vec<f64> = (0..)
-        .map(|k| k as f64 * step)
-        .take_while(|t| *t < 90.0 - 1e-9)
-        .collect();
-    rings.push(89.0);
-    for t in rings {
-        let n = if t == 0.0 {
-            1
-        } else {
-            ((360.0 * t.to_radians().sin() / step).round() as usize).max(4)
+/// Scans `sample` along `scan`: one incident scan per kept component and incident direction lit
+/// from that component's side, component by component.
+pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> MeasurementSet {
+    let mut rng = SplitMix64::new(scan.seed);
+    let mut per_component: Vec<Vec<IncidentScan>> = vec![Vec::new(); scan.components.len()];
+    for &(theta_in, phi_in) in &scan.plan.incident {
+        let (Ok(inc), Some(side)) = (
+            Direction::from_angles_deg(theta_in, phi_in),
+            Side::of_theta_deg(theta_in),
+        ) else {
+            continue;
         };
-        for k in 0..n {
-            out.push((t, k as f64 * 360.0 / n as f64));
-        }
-    }
-    if let Some(s) = spec {
-        let half = plan
-            .patch_half_width_deg
-            .unwrap_or(3.0 * beam_fwhm_deg)
-            .max(2.0 * step.min(1.0));
-        let dstep = plan.patch_step_deg.unwrap_or(beam_fwhm_deg / 5.0);
-        let t0 = s.abs_cos_theta().acos().to_degrees();
-        let p0 = s.phi_deg();
-        let n = (half / dstep).round() as i64;
-        for a in -n..=n {
-            for b in -n..=n {
-                // A square patch on the sphere: theta steps, and phi steps scaled by 1/sin theta.
-                let t = t0 + a as f64 * dstep;
-                if !(0.0..=89.9).contains(&t) {
-                    continue;
-                }
-                let p =
-                    p0 + b as f64 * dstep / t.to_radians().sin().max((0.5 * dstep).to_radians());
-                out.push((t, wrap_phi_deg(p)));
-            }
-        }
-    }
-    out
-}
-
-/// Scans `sample` along `plan`: one incident scan per incident direction and component.
-pub fn scan_sample(sample: &dyn AnalyticBsdf, plan: &ScanPlan) -> MeasurementSet {
-    let mut rng = SplitMix64::new(plan.seed);
-    let mut scans = Vec::new();
-    for &c in &plan.components {
-        for &(t, p) in &plan.incident_deg {
-            let theta_in = if c.incident_side() == Side::Back {
-                180.0 - t
-            } else {
-                t
+        // (where, component, reading)
+        let mut read = |s: &Sample, points: &mut Vec<(UnitVector3<f64>, Component, ScanPoint)>| {
+            let Some(exit) = Direction::from_xyz(s.exit.x, s.exit.y, s.exit.z) else {
+                return;
             };
-            let inc = Direction::from_angles_deg(theta_in, p).expect("plan angles");
-            let s = specular(c, &inc);
-            let spec = (sample.specular_fraction(c, &inc) > 0.0).then_some(s);
-            let mut points = Vec::new();
-            for (te, pe) in exit_path(plan, spec.as_ref(), sample.beam_fwhm_deg()) {
-                let theta_out = if c.exit_side() == Side::Back {
-                    180.0 - te
-                } else {
-                    te
-                };
-                let exit = Direction::from_angles_deg(theta_out, pe).expect("path angles");
-                let f = sample.measured_per_sr(c, &inc, &exit);
-                let v = f * (1.0 + plan.noise_relative * rng.normal())
-                    + plan.noise_floor_per_sr * rng.normal();
-                points.push(ScanPoint {
-                    theta_out_deg: theta_out,
-                    phi_out_deg: pe,
-                    bsdf_per_sr: v,
-                    xz_per_sr: None,
-                });
+            // The engine takes no reading where |cos theta_out| < 1e-3.
+            let Some(c) = component_between(&inc, &exit)
+                .filter(|c| scan.components.contains(c) && exit.abs_cos_theta() >= 1e-3)
+            else {
+                return;
+            };
+            let f = sample.measured_per_sr(c, &inc, &exit);
+            let v = f * (1.0 + scan.noise_relative * rng.normal())
+                + scan.noise_floor_per_sr * rng.normal();
+            let (theta_out_deg, phi_out_deg) = exit.to_angles_deg();
+            let point = ScanPoint {
+                theta_out_deg,
+                phi_out_deg,
+                bsdf_per_sr: v,
+                xz_per_sr: None,
+            };
+            points.push((s.exit, c, point));
+        };
+        let mut points = Vec::new();
+        for s in first_pass_samples(&scan.plan, from_angles_deg(theta_in, phi_in)) {
+            read(&s, &mut points);
+        }
+        let first: Vec<(UnitVector3<f64>, f64)> =
+            points.iter().map(|p| (p.0, p.2.bsdf_per_sr)).collect();
+        if let Some(pass) = refinement_pass(&scan.plan, &first) {
+            for s in pass.patches.iter().flatten() {
+                read(s, &mut points);
             }
-            scans.push(IncidentScan {
+        }
+        for (k, &c) in scan.components.iter().enumerate() {
+            if c.incident_side() != side {
+                continue;
+            }
+            per_component[k].push(IncidentScan {
                 component: c,
                 theta_in_deg: theta_in,
                 phi_in_deg: if theta_in == 0.0 || theta_in == 180.0 {
                     0.0
                 } else {
-                    p
+                    phi_in
                 },
                 colorimetry: Colorimetry::CieY,
-                points,
+                points: points.iter().filter(|p| p.1 == c).map(|p| p.2).collect(),
                 metadata: vec![
                     ("beam_fwhm_deg".into(), sample.beam_fwhm_deg().to_string()),
                     ("sample_label".into(), sample.name()),
@@ -164,7 +179,7 @@ pub fn scan_sample(sample: &dyn AnalyticBsdf, plan: &ScanPlan) -> MeasurementSet
     }
     MeasurementSet {
         sample_name: Some(sample.name()),
-        scans,
+        scans: per_component.into_iter().flatten().collect(),
     }
 }
 

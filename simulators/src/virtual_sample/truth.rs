@@ -3,7 +3,7 @@
 use super::{AnalyticBsdf, specular};
 use gonio_core::component::Component;
 use gonio_core::fit::grid::from_disk;
-use gonio_core::geom::Direction;
+use gonio_core::geom::{Direction, Side};
 use gonio_core::klems::{KlemsBasis, KlemsMatrix, PatchIndex, patch_quadrature};
 use serde::Serialize;
 
@@ -26,6 +26,31 @@ pub fn true_total(sample: &dyn AnalyticBsdf, c: Component, incident: &Direction)
         }
     }
     sum * 2.0 * w * w + sample.specular_fraction(c, incident)
+}
+
+/// Hemispherical totals for one incident direction: the integral of BSDF x |cos theta_out| over
+/// the transmission (opposite) and the reflection (same side) hemispheres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Totals {
+    pub transmission: f64,
+    pub reflection: f64,
+}
+
+/// Both totals of light from `incident` (0 for a component the sample does not scatter into).
+pub fn true_totals(sample: &dyn AnalyticBsdf, incident: &Direction) -> Totals {
+    let side = incident.side().unwrap_or(Side::Front);
+    let total = |exit: Side| {
+        let c = Component::from_sides(side, exit);
+        if sample.components().contains(&c) {
+            true_total(sample, c, incident)
+        } else {
+            0.0
+        }
+    };
+    Totals {
+        transmission: total(side.opposite()),
+        reflection: total(side),
+    }
 }
 
 /// The exact Klems table: smooth part averaged over both patches (4 x 4 incident and 6 x 6

@@ -6,7 +6,7 @@
 use clap::Parser;
 use gonio_core::component::Component;
 use gonio_core::fit::{FitSettings, fit};
-use gonio_sim::virtual_sample::plan::{ScanPlan, scan_sample};
+use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample};
 use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
 use gonio_store::{Store, StoreOptions};
 use std::io::{BufRead, BufReader};
@@ -43,12 +43,13 @@ fn main() -> anyhow::Result<()> {
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         let store = Store::connect(&a.database, &StoreOptions::default()).await?;
+        let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
         let set = scan_sample(
-            &RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-            &ScanPlan::isotropic6(vec![
-                Component::InteriorToExterior,
-                Component::InteriorReflection,
-            ]),
+            &fabric,
+            &VirtualScan::isotropic6(
+                vec![Component::InteriorToExterior, Component::InteriorReflection],
+                fabric.beam_fwhm_deg,
+            ),
         );
         let (model, reports) = fit(&set, &FitSettings::default())?;
         let fitted =

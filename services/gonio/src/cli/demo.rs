@@ -5,10 +5,12 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_client::Client;
+use gonio_core::geom::Direction;
 use gonio_service::auth::{Scope, create_token};
 use gonio_service::config::Settings;
 use gonio_service::serve::Service;
-use gonio_sim::sample::{RollerShade, VirtualSample};
+use gonio_sim::virtual_sample::RollerShadeFabric;
+use gonio_sim::virtual_sample::truth::true_totals;
 use gonio_workers::certify::{CertificateFile, LabKey, read_public_key, verify};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -195,7 +197,7 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         requests.push(format!("basis=ttree&k={k}"));
     }
     let http = reqwest::Client::new();
-    let truth = RollerShade::default();
+    let truth = RollerShadeFabric::lab_default();
     let mut all_ok = true;
     for query in &requests {
         let t = Instant::now();
@@ -291,7 +293,7 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             let th = e["theta_in_deg"].as_f64().unwrap_or(0.0);
             let ph = e["phi_in_deg"].as_f64().unwrap_or(0.0);
             let comp = e["component"].as_str().unwrap_or("");
-            let tot = truth.totals(gonio_drivers::gonio::kinematics::from_angles_deg(th, ph));
+            let tot = true_totals(&truth, &Direction::from_angles_deg(th, ph)?);
             let true_total = if comp.starts_with('t') {
                 tot.transmission
             } else {

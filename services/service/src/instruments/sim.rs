@@ -65,7 +65,7 @@ pub async fn connect(
                 seed: cfg.settings.sim_seed,
                 ..LabConfig::default()
             };
-            let sample = Arc::new(gonio_sim::sample::RollerShade::default());
+            let sample = Arc::new(gonio_sim::virtual_sample::RollerShadeFabric::lab_default());
             let lab = SimLab::start(&sim_dir(cfg), config, sample)
                 .await
                 .map_err(|e| SourceFault::Open(format!("simulated lab: {e}")))?;
