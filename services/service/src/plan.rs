@@ -6,7 +6,7 @@
 //! luminance meter read every `interval_ms` for `duration_s`).
 
 use gonio_drivers::gonio::kinematics::{Kinematics, from_angles_deg};
-use gonio_drivers::gonio::scan::{self, Coverage, Pattern, Refinement};
+use gonio_drivers::gonio::scan::{self, Coverage, Refinement, ScanPlan};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -28,35 +28,6 @@ pub struct IncidentAngles {
     pub phi_deg: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum CoverageSpec {
-    Sphere,
-    Front,
-    Back,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum PatternSpec {
-    Square,
-    Spiral,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RefinementSpec {
-    pub pattern: PatternSpec,
-    pub step_deg: f64,
-    pub radius_deg: f64,
-    #[serde(default = "default_max_peaks")]
-    pub max_peaks: usize,
-}
-
-fn default_max_peaks() -> usize {
-    3
-}
-
 fn default_chunk_points() -> usize {
     64
 }
@@ -65,11 +36,12 @@ fn default_chunk_points() -> usize {
 #[serde(deny_unknown_fields)]
 pub struct BsdfPlan {
     pub incident: Vec<IncidentAngles>,
-    pub coverage: CoverageSpec,
+    pub coverage: Coverage,
     /// First-pass step over the exit sphere.
     pub step_deg: f64,
+    /// The scan engine's own refinement settings; pattern, step and radius are required.
     #[serde(default)]
-    pub refinement: Option<RefinementSpec>,
+    pub refinement: Option<Refinement>,
     /// Points per stored chunk: a checkpoint follows each chunk.
     #[serde(default = "default_chunk_points")]
     pub chunk_points: usize,
@@ -191,30 +163,20 @@ fn check_angle(
 }
 
 impl BsdfPlan {
-    pub fn coverage(&self) -> Coverage {
-        match self.coverage {
-            CoverageSpec::Sphere => Coverage::Sphere,
-            CoverageSpec::Front => Coverage::Front,
-            CoverageSpec::Back => Coverage::Back,
+    /// What the scan engine runs for incident direction `index` of the plan.
+    pub fn scan_plan_of(&self, index: usize) -> ScanPlan {
+        let a = &self.incident[index];
+        ScanPlan {
+            incident: vec![(a.theta_deg, a.phi_deg)],
+            coverage: self.coverage,
+            step_deg: self.step_deg,
+            refinement: self.refinement.clone(),
         }
-    }
-
-    pub fn refinement(&self) -> Option<Refinement> {
-        self.refinement.as_ref().map(|r| Refinement {
-            pattern: match r.pattern {
-                PatternSpec::Square => Pattern::Square,
-                PatternSpec::Spiral => Pattern::Spiral,
-            },
-            step_deg: r.step_deg,
-            radius_deg: r.radius_deg,
-            max_peaks: r.max_peaks,
-            ..Refinement::default()
-        })
     }
 
     /// Exit samples per incident direction in the first pass, with the two probes.
     pub fn first_pass_len(&self) -> usize {
-        scan::first_pass(self.coverage(), self.step_deg).len() + 2
+        scan::first_pass(self.coverage, self.step_deg).len() + 2
     }
 
     fn validate(&self, at: &str, errors: &mut Vec<FieldError>) {
@@ -271,6 +233,19 @@ impl BsdfPlan {
                     format!("{} is outside (0, 30] degrees", r.radius_deg),
                 ));
             }
+            if !(r.min_fraction_of_max.is_finite() && (0.0..=1.0).contains(&r.min_fraction_of_max))
+            {
+                errors.push(FieldError::new(
+                    format!("{at}/refinement/min_fraction_of_max"),
+                    format!("{} is outside 0..=1", r.min_fraction_of_max),
+                ));
+            }
+            if !(r.min_over_median.is_finite() && (1.0..=1e9).contains(&r.min_over_median)) {
+                errors.push(FieldError::new(
+                    format!("{at}/refinement/min_over_median"),
+                    format!("{} is outside 1..=1e9", r.min_over_median),
+                ));
+            }
             if r.max_peaks > 10 {
                 errors.push(FieldError::new(
                     format!("{at}/refinement/max_peaks"),
@@ -296,10 +271,10 @@ impl BsdfPlan {
     }
 
     pub fn refinement_points_max(&self) -> usize {
-        match self.refinement() {
+        match &self.refinement {
             None => 0,
             Some(r) => {
-                let per_peak = scan::refinement(from_angles_deg(0.0, 0.0), &r).0.len();
+                let per_peak = scan::refinement(from_angles_deg(0.0, 0.0), r).0.len();
                 per_peak * r.max_peaks * self.incident.len()
             }
         }
@@ -367,7 +342,7 @@ impl PlanSpec {
             PlanSpec::Bsdf(p) => {
                 let mut violations = Vec::new();
                 let mut unreachable = 0;
-                let first = scan::first_pass(p.coverage(), p.step_deg);
+                let first = scan::first_pass(p.coverage, p.step_deg);
                 for (i, a) in p.incident.iter().enumerate() {
                     match kinematics.sample_pose(a.theta_deg, a.phi_deg) {
                         Err(e) => violations.push(FieldError::new(
@@ -415,7 +390,7 @@ mod tests {
                 theta_deg: 0.0,
                 phi_deg: 0.0,
             }],
-            coverage: CoverageSpec::Sphere,
+            coverage: Coverage::Sphere,
             step_deg: step,
             refinement: None,
             chunk_points: 64,

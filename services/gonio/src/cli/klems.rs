@@ -1,13 +1,13 @@
 //! `gonio klems`: a Klems BSDF file from a fitted model.
 
+use super::inputs::{MaterialArgs, load_model};
 use super::{EXIT_CHECKS_FAILED, EXIT_OK, print_qa};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use gonio_core::fit::read_model;
 use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
 use gonio_core::qa::{QaSettings, check_document};
 use gonio_core::xml::write_bsdf_xml;
-use gonio_workers::bsdf::{klems_document, model_material};
+use gonio_workers::bsdf::klems_document;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -41,12 +41,8 @@ pub struct KlemsArgs {
     /// Largest flux change per exit patch between quadrature levels that counts as converged.
     #[arg(long, default_value_t = KlemsSettings::default().flux_tolerance)]
     tolerance: f64,
-    #[arg(long)]
-    manufacturer: Option<String>,
-    #[arg(long)]
-    device_type: Option<String>,
-    #[arg(long)]
-    thickness_mm: Option<f64>,
+    #[command(flatten)]
+    material: MaterialArgs,
     /// Write the Klems statistics and QA report as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -54,11 +50,7 @@ pub struct KlemsArgs {
 
 pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
     let t0 = Instant::now();
-    let model = read_model(&mut std::io::BufReader::new(
-        std::fs::File::open(&args.model)
-            .with_context(|| format!("{}: cannot open", args.model.display()))?,
-    ))
-    .with_context(|| format!("{}", args.model.display()))?;
+    let model = load_model(&args.model)?;
     if model.interpolants.is_empty() {
         bail!("{}: the model holds no component", args.model.display());
     }
@@ -97,12 +89,7 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
         stats.push((it.component, s));
         tables.push((it.component, m));
     }
-    let material = model_material(
-        &model,
-        args.manufacturer.clone(),
-        args.device_type.clone(),
-        args.thickness_mm,
-    );
+    let material = args.material.material(&model);
     let doc = klems_document(&model, tables, &basis, material);
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(&args.output)

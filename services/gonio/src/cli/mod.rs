@@ -5,6 +5,7 @@ mod convert;
 #[cfg(feature = "sim")]
 mod demo;
 mod fit;
+mod inputs;
 mod key;
 mod klems;
 mod peaks;

@@ -1,10 +1,10 @@
 //! `gonio peaks`: what Radiance's aBSDF material would extract as the through component of a
 //! BSDF file, per incidence, beside the model's direct-direct fraction.
 
+use super::inputs::load_model;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use gonio_core::component::Component;
-use gonio_core::fit::read_model;
 use gonio_core::geom::{Direction, Side};
 use gonio_core::peak::{Purpose, analyse_through, recommend, transmission_for};
 use gonio_core::xml::read_bsdf_xml;
@@ -49,15 +49,7 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
     };
     let (component, view) = transmission_for(&doc, side)
         .with_context(|| format!("{}: no Visible transmission block", args.file.display()))?;
-    let model = match &args.model {
-        Some(p) => Some(
-            read_model(&mut std::io::BufReader::new(
-                std::fs::File::open(p).with_context(|| format!("{}: cannot open", p.display()))?,
-            ))
-            .with_context(|| format!("{}", p.display()))?,
-        ),
-        None => None,
-    };
+    let model = args.model.as_deref().map(load_model).transpose()?;
     let want = Component::from_sides(side, side.opposite());
     let interp = model.as_ref().and_then(|m| m.interpolant(want));
     let onto = |d: Direction| {

@@ -7,10 +7,10 @@
 //! - `totals`: a file's per-incidence hemispherical totals against its model's and the
 //!   measured scans', over incident theta.
 
+use super::inputs::{component_of, load_model};
 use anyhow::{Context, anyhow, bail};
 use clap::{Args, Subcommand};
 use gonio_core::component::Component;
-use gonio_core::fit::{Model, read_model};
 use gonio_core::geom::{Direction, Side};
 use gonio_core::pabopto::read_pabopto;
 use gonio_core::qa::{QaSettings, check_document};
@@ -103,12 +103,6 @@ pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
 fn component(name: &str) -> anyhow::Result<Component> {
     Component::from_radiance_name(name.trim())
         .ok_or_else(|| anyhow!("--component {name:?}: expected tb, tf, rb or rf"))
-}
-
-fn load_model(path: &Path) -> anyhow::Result<Model> {
-    let f =
-        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
-    read_model(&mut std::io::BufReader::new(f)).with_context(|| format!("{}", path.display()))
 }
 
 fn load_document(path: &Path) -> anyhow::Result<BsdfDocument> {
@@ -276,13 +270,7 @@ fn hemisphere(a: HemisphereArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(path) = &a.model {
         let model = load_model(path)?;
-        let it = model.interpolant(c).ok_or_else(|| {
-            anyhow!(
-                "{}: the model has no {} component",
-                path.display(),
-                c.radiance_name()
-            )
-        })?;
+        let it = component_of(&model, path, c)?;
         sample = sample.or(model.sample_name.clone());
         let b = it.blend(&incident);
         panels.push(panel("model".into(), exit_side, a.dsf, |e| {
@@ -414,13 +402,7 @@ fn totals(a: TotalsArgs) -> anyhow::Result<ExitCode> {
     let mut sample = Some(doc.material.name.clone()).filter(|s| !s.is_empty());
     if let Some(path) = &a.model {
         let model = load_model(path)?;
-        let it = model.interpolant(c).ok_or_else(|| {
-            anyhow!(
-                "{}: the model has no {} component",
-                path.display(),
-                c.radiance_name()
-            )
-        })?;
+        let it = component_of(&model, path, c)?;
         sample = sample.or(model.sample_name.clone());
         let side = c.incident_side();
         let line: Vec<(f64, f64)> = (0..=178)

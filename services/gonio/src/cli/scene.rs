@@ -1,17 +1,17 @@
 //! `gonio scene`: a scene profile's incident directions, and the scan plan the scene needs.
 
+use super::inputs::load_model;
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_core::component::Component;
+use gonio_core::fit::Interpolant;
 use gonio_core::fit::symmetry::Symmetry;
-use gonio_core::fit::{Interpolant, read_model};
 use gonio_core::geom::Side;
 use gonio_core::scene::{PlanProposal, PlanSettings, Scene, SceneSource, propose_plan};
 use gonio_drivers::gonio::kinematics::Kinematics;
+use gonio_drivers::gonio::scan::{Coverage, Pattern, Refinement};
 use gonio_service::instruments::DEFAULT_SECONDS_PER_POINT;
-use gonio_service::plan::{
-    BsdfPlan, CoverageSpec, IncidentAngles, PatternSpec, PlanRequest, PlanSpec, RefinementSpec,
-};
+use gonio_service::plan::{BsdfPlan, IncidentAngles, PlanRequest, PlanSpec};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -75,13 +75,14 @@ fn bsdf_plan(incident: &[(f64, f64)], exit_step_deg: f64) -> BsdfPlan {
             .map(|&(theta_deg, phi_deg)| IncidentAngles { theta_deg, phi_deg })
             .collect(),
         // Reflection and transmission of the lit side in one pass.
-        coverage: CoverageSpec::Sphere,
+        coverage: Coverage::Sphere,
         step_deg: exit_step_deg,
-        refinement: Some(RefinementSpec {
-            pattern: PatternSpec::Square,
+        refinement: Some(Refinement {
+            pattern: Pattern::Square,
             step_deg: 0.5,
             radius_deg: 3.0,
             max_peaks: 3,
+            ..Refinement::default()
         }),
         chunk_points: 64,
     }
@@ -180,15 +181,7 @@ pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
 
-    let model = match &a.model {
-        Some(p) => Some(
-            read_model(&mut std::io::BufReader::new(
-                std::fs::File::open(p).with_context(|| format!("{}: cannot open", p.display()))?,
-            ))
-            .with_context(|| format!("{}", p.display()))?,
-        ),
-        None => None,
-    };
+    let model = a.model.as_deref().map(load_model).transpose()?;
     if model.is_none() && a.spacing_deg.is_none() {
         bail!("--propose-plan needs --model M.gmod or --spacing-deg");
     }

@@ -1,10 +1,10 @@
 //! `gonio ttree`: a Radiance tensor-tree BSDF file from a fitted model.
 
+use super::inputs::{MaterialArgs, load_model};
 use super::{EXIT_CHECKS_FAILED, EXIT_OK, print_qa};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use gonio_core::component::Component;
-use gonio_core::fit::read_model;
 use gonio_core::qa::{QaSettings, check_document};
 use gonio_core::scene::Scene;
 use gonio_core::ttree::generate::{
@@ -14,7 +14,6 @@ use gonio_core::ttree::generate::{IncidentRegion, compare_trees};
 use gonio_core::ttree::{PeakPlacement, TensorTree, TreeSettings, tree_document};
 use gonio_core::xml::BsdfDocument;
 use gonio_core::xml::{ScatteringData, write_bsdf_xml};
-use gonio_workers::bsdf::model_material;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -55,12 +54,8 @@ pub struct TtreeArgs {
     /// Only these components (rf, rb, tf, tb; comma-separated). Default: every measured one.
     #[arg(long, value_delimiter = ',')]
     components: Vec<String>,
-    #[arg(long)]
-    manufacturer: Option<String>,
-    #[arg(long)]
-    device_type: Option<String>,
-    #[arg(long)]
-    thickness_mm: Option<f64>,
+    #[command(flatten)]
+    material: MaterialArgs,
     /// A scene profile (TOML): only its components are built, and only the incident cells its
     /// directions reach (with its margin) at full resolution.
     #[arg(long)]
@@ -84,11 +79,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             args.k
         );
     }
-    let model = read_model(&mut std::io::BufReader::new(
-        std::fs::File::open(&args.model)
-            .with_context(|| format!("{}: cannot open", args.model.display()))?,
-    ))
-    .with_context(|| format!("{}", args.model.display()))?;
+    let model = load_model(&args.model)?;
     let mut components = Vec::new();
     for c in &args.components {
         components.push(
@@ -162,12 +153,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             .collect(),
         ..TreeSettings::default()
     };
-    let material = model_material(
-        &model,
-        args.manufacturer.clone(),
-        args.device_type.clone(),
-        args.thickness_mm,
-    );
+    let material = args.material.material(&model);
     let (doc, stats) = tree_document(&model, &components, &settings, material.clone());
     let built_s = t0.elapsed().as_secs_f64();
     let mut scene_report = None;

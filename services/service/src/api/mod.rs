@@ -100,8 +100,9 @@ where
     components(schemas(
         Problem, crate::plan::FieldError, crate::plan::ScanRequest, crate::plan::PlanRequest,
         crate::plan::PlanSpec, crate::plan::BsdfPlan, crate::plan::MeterLogPlan,
-        crate::plan::IncidentAngles, crate::plan::RefinementSpec, crate::plan::CoverageSpec,
-        crate::plan::PatternSpec, crate::plan::DryRun,
+        crate::plan::IncidentAngles, gonio_drivers::gonio::scan::Refinement,
+        gonio_drivers::gonio::scan::Coverage, gonio_drivers::gonio::scan::Pattern,
+        crate::plan::DryRun,
         gonio_store::NewSample, gonio_store::Sample, gonio_store::InstrumentRecord,
         gonio_store::PlanRecord, gonio_store::ScanRecord, gonio_store::ScanState,
         gonio_store::Control, gonio_store::RunRecord, gonio_store::EventRecord,

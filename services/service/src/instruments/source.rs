@@ -7,7 +7,6 @@
 use super::{InstrumentConfig, InstrumentKind};
 use crate::plan::BsdfPlan;
 use gonio_drivers::exchange::ExchangeTiming;
-use gonio_drivers::gonio::scan::ScanPlan;
 use gonio_drivers::gonio::{ScanError, ScanEvent};
 use gonio_drivers::instrument::{Detector, LuminanceMeter, MotionAxis, Photometer};
 use gonio_drivers::ls100::Ls100;
@@ -80,13 +79,7 @@ where
         index: usize,
         points: UnboundedSender<BsdfPoint>,
     ) -> Result<(), SourceFault> {
-        let a = &plan.incident[index];
-        let one = ScanPlan {
-            incident: vec![(a.theta_deg, a.phi_deg)],
-            coverage: plan.coverage(),
-            step_deg: plan.step_deg,
-            refinement: plan.refinement(),
-        };
+        let one = plan.scan_plan_of(index);
         #[cfg(feature = "sim")]
         let mut sim = self.sim.as_mut();
         self.gonio
@@ -189,21 +182,13 @@ pub(super) fn open(
         .map_err(|e| SourceFault::Open(format!("{}: {e}", path.display())))
 }
 
-/// Zaber device numbers on the goniophotometer's chain (the simulated lab uses the same).
-const TILT: u8 = 1;
-const ROTATION: u8 = 2;
-const AZIMUTH: u8 = 3;
-const ELEVATION: u8 = 4;
-const SLIDE: u8 = 5;
-
 /// A goniophotometer from its serial ports and settings, composed as the drivers define it.
 async fn connect_serial_gonio(
     cfg: &InstrumentConfig,
     t: ExchangeTiming,
 ) -> Result<SerialGonio, SourceFault> {
-    use gonio_drivers::gonio::kinematics::Limits;
-    use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer, SampleSlide};
-    use gonio_drivers::zaber::{Zaber, ZaberAxis};
+    use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer};
+    use gonio_drivers::zaber::Zaber;
     let s = &cfg.settings;
     let detector_port = s.detector_port.as_deref().ok_or_else(|| {
         SourceFault::Open(format!(
@@ -220,25 +205,12 @@ async fn connect_serial_gonio(
         t.clone(),
     )));
     let k = cfg.kinematics();
-    let axis = |device, lim: Limits, per| ZaberAxis {
-        bus: Arc::clone(&bus),
-        device,
-        axis: 1,
-        steps_per_unit: per,
-        min: lim.min,
-        max: lim.max,
-    };
-    let axes = Axes {
-        sample_tilt: axis(TILT, k.tilt, s.steps_per_deg),
-        sample_rotation: axis(ROTATION, k.rotation, s.steps_per_deg),
-        detector_azimuth: axis(AZIMUTH, k.azimuth, s.steps_per_deg),
-        detector_elevation: axis(ELEVATION, k.elevation, s.steps_per_deg),
-        sample_slide: s.slide_out_mm.map(|out| SampleSlide {
-            axis: axis(SLIDE, Limits { min: 0.0, max: out }, s.steps_per_mm),
-            in_beam_mm: 0.0,
-            out_of_beam_mm: out,
-        }),
-    };
+    let axes = Axes::on_zaber_chain(
+        bus,
+        &k,
+        s.steps_per_deg,
+        s.slide_out_mm.map(|out| (out, s.steps_per_mm)),
+    );
     let mut detector = gonio_drivers::p9710::P9710::new(
         open(
             std::path::Path::new(detector_port),
