@@ -17,7 +17,7 @@ use std::time::Duration;
 use gonio_core::geom::Direction;
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::kinematics::{DetectorPose, Kinematics, SamplePose};
-use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer, SampleSlide};
+use gonio_drivers::gonio::{Axes, GonioOptions, Goniophotometer};
 use gonio_drivers::instrument::{Detector, PhotocurrentMeter};
 use gonio_drivers::keithley6485::Keithley6485;
 use gonio_drivers::p9710::P9710;
@@ -38,12 +38,7 @@ use crate::virtual_sample::truth::true_totals;
 use crate::virtual_sample::{AnalyticBsdf, beam_solid_angle_sr, kappa_for_fwhm, vmf};
 use crate::zaber::{AxisState, ChainState, ZaberSim};
 
-/// Zaber device numbers of the goniophotometer's axes.
-pub const TILT: u8 = 1;
-pub const ROTATION: u8 = 2;
-pub const AZIMUTH: u8 = 3;
-pub const ELEVATION: u8 = 4;
-pub const SLIDE: u8 = 5;
+pub use gonio_drivers::gonio::chain::{AZIMUTH, ELEVATION, ROTATION, SLIDE, TILT};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DetectorKind {
@@ -398,33 +393,12 @@ async fn connect_with<D: Detector>(
         .max(Duration::from_micros(500));
     let bus = Arc::new(tokio::sync::Mutex::new(bus));
     let c = &lab.config;
-    let axis = |device, lim: gonio_drivers::gonio::kinematics::Limits, per| ZaberAxis {
-        bus: Arc::clone(&bus),
-        device,
-        axis: 1,
-        steps_per_unit: per,
-        min: lim.min,
-        max: lim.max,
-    };
-    let k = &c.kinematics;
-    let axes = Axes {
-        sample_tilt: axis(TILT, k.tilt, c.steps_per_deg),
-        sample_rotation: axis(ROTATION, k.rotation, c.steps_per_deg),
-        detector_azimuth: axis(AZIMUTH, k.azimuth, c.steps_per_deg),
-        detector_elevation: axis(ELEVATION, k.elevation, c.steps_per_deg),
-        sample_slide: Some(SampleSlide {
-            axis: axis(
-                SLIDE,
-                gonio_drivers::gonio::kinematics::Limits {
-                    min: 0.0,
-                    max: c.slide_out_mm,
-                },
-                c.steps_per_mm,
-            ),
-            in_beam_mm: 0.0,
-            out_of_beam_mm: c.slide_out_mm,
-        }),
-    };
+    let axes = Axes::on_zaber_chain(
+        bus,
+        &c.kinematics,
+        c.steps_per_deg,
+        Some((c.slide_out_mm, c.steps_per_mm)),
+    );
     let mut monitor = T10a::new(
         open(lab.monitor.path(), gonio_drivers::t10a::codec::PORT)?,
         "monitor",

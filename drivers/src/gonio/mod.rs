@@ -6,19 +6,25 @@
 //!
 //! with I_ref the current of the unobstructed beam (sample slid out, detector in the beam),
 //! Omega_det the detector's solid angle seen from the sample, and E the lamp monitor's reading
-//! (lamp drift). Source: DESIGN.md section 5; Ward et al. 2021 section 2 and Fig. 2.
+//! (lamp drift). Source: Ward et al. 2021 section 2 and Fig. 2.
 
 pub mod kinematics;
 pub mod scan;
 
 use std::time::{Duration, Instant};
 
-use kinematics::{DetectorPose, Kinematics, SamplePose, THROUGH_BEAM, Unreachable, to_angles_deg};
+use kinematics::{
+    DetectorPose, Kinematics, Limits, SamplePose, THROUGH_BEAM, Unreachable, to_angles_deg,
+};
 use nalgebra::UnitVector3;
 use scan::{Measured, Refinement, Sample, ScanPlan};
 
 use crate::fault::DeviceFault;
 use crate::instrument::{Detector, MotionAxis, Photometer};
+use crate::transport::Transport;
+use crate::zaber::{Zaber, ZaberAxis};
+use std::sync::Arc;
+use tokio::sync::Mutex;
 
 /// The goniophotometer's axes.
 #[derive(Debug)]
@@ -37,6 +43,54 @@ pub struct SampleSlide<A> {
     pub axis: A,
     pub in_beam_mm: f64,
     pub out_of_beam_mm: f64,
+}
+
+/// Device numbers of the goniophotometer's axes on its Zaber chain (the simulated lab's chain is
+/// numbered the same).
+pub mod chain {
+    pub const TILT: u8 = 1;
+    pub const ROTATION: u8 = 2;
+    pub const AZIMUTH: u8 = 3;
+    pub const ELEVATION: u8 = 4;
+    pub const SLIDE: u8 = 5;
+}
+
+impl<T: Transport> Axes<ZaberAxis<T>> {
+    /// The axes on one Zaber chain, numbered as [`chain`] says, each limited as `k` says. The
+    /// sample slide, when there is one, runs from 0 (in the beam) to `slide_out_mm`.
+    pub fn on_zaber_chain(
+        bus: Arc<Mutex<Zaber<T>>>,
+        k: &Kinematics,
+        steps_per_deg: f64,
+        slide: Option<(f64, f64)>,
+    ) -> Self {
+        let axis = |device, lim: Limits, steps_per_unit| ZaberAxis {
+            bus: Arc::clone(&bus),
+            device,
+            axis: 1,
+            steps_per_unit,
+            min: lim.min,
+            max: lim.max,
+        };
+        Axes {
+            sample_tilt: axis(chain::TILT, k.tilt, steps_per_deg),
+            sample_rotation: axis(chain::ROTATION, k.rotation, steps_per_deg),
+            detector_azimuth: axis(chain::AZIMUTH, k.azimuth, steps_per_deg),
+            detector_elevation: axis(chain::ELEVATION, k.elevation, steps_per_deg),
+            sample_slide: slide.map(|(out_mm, steps_per_mm)| SampleSlide {
+                axis: axis(
+                    chain::SLIDE,
+                    Limits {
+                        min: 0.0,
+                        max: out_mm,
+                    },
+                    steps_per_mm,
+                ),
+                in_beam_mm: 0.0,
+                out_of_beam_mm: out_mm,
+            }),
+        }
+    }
 }
 
 /// The unobstructed-beam reference.
