@@ -61,6 +61,16 @@ impl IncidentScan {
         Direction::from_angles_deg(self.theta_in_deg, self.phi_in_deg)
     }
 
+    /// The usable readings as (exit direction, BSDF): finite values at valid angles. What the
+    /// fit and the certification gate integrate.
+    pub fn exit_readings(&self) -> Vec<(Direction, f64)> {
+        self.points
+            .iter()
+            .filter(|p| p.bsdf_per_sr.is_finite())
+            .filter_map(|p| p.exit().ok().map(|d| (d, p.bsdf_per_sr)))
+            .collect()
+    }
+
     /// Readings below zero (kept: they are the noise around zero, and clamping them would bias
     /// the totals upwards).
     pub fn negative_count(&self) -> usize {

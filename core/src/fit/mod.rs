@@ -569,24 +569,13 @@ pub fn fit(
             if inc.side() != Some(component.incident_side()) {
                 return Err(FitError::MixedSides { component });
             }
-            let pts: Vec<(Direction, f64)> = s
-                .points
-                .iter()
-                .filter(|p| p.bsdf_per_sr.is_finite())
-                .filter_map(|p| p.exit().ok().map(|d| (d, p.bsdf_per_sr)))
-                .collect();
+            let pts = s.exit_readings();
             if pts.is_empty() {
                 return Err(bad("no usable readings".into()));
             }
             readings.push((inc, pts));
         }
-        let floor = noise_floor(
-            readings
-                .iter()
-                .flat_map(|(_, p)| p.iter().map(|x| x.1))
-                .collect::<Vec<_>>()
-                .into_iter(),
-        );
+        let floor = noise_floor(readings.iter().flat_map(|(_, p)| p.iter().map(|x| x.1)));
         let scale = Scale {
             floor,
             asinh: settings.asinh,

@@ -138,16 +138,7 @@ impl Reading {
                 .scans
                 .iter()
                 .filter(|s| s.component == component)
-                .filter_map(|s| {
-                    let inc = s.incident().ok()?;
-                    let pts: Vec<(Direction, f64)> = s
-                        .points
-                        .iter()
-                        .filter(|p| p.bsdf_per_sr.is_finite())
-                        .filter_map(|p| p.exit().ok().map(|d| (d, p.bsdf_per_sr)))
-                        .collect();
-                    Some((inc, pts))
-                })
+                .filter_map(|s| Some((s.incident().ok()?, s.exit_readings())))
                 .collect();
             let floor = noise_floor(scans.iter().flat_map(|(_, p)| p.iter().map(|x| x.1)));
             for (incident, pts) in scans {
