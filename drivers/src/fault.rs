@@ -1,4 +1,4 @@
-//! Typed faults of one device exchange, as DESIGN.md section 5 lists them: timeout, disconnected,
+//! Typed faults of one device exchange, as the drivers list them: timeout, disconnected,
 //! protocol (unparseable reply), device error (the device's own code) and over range.
 //! Source of the fault catalogue: reference/instruments.md section 5 ("Fault modes seen in the field").
 

@@ -1,6 +1,6 @@
 //! Byte transports: the link between a driver and one instrument. A transport moves bytes and knows
 //! time only as a read timeout; framing belongs to the codecs, retries to the drivers.
-//! Design: DESIGN.md section 5; the trait follows stphnt/zproto `src/backend.rs` in spirit.
+//! Design: docs/ARCHITECTURE.md (drivers); the trait follows stphnt/zproto `src/backend.rs` in spirit.
 
 pub mod pty;
 pub mod recording;

@@ -1,5 +1,5 @@
-//! Transcripts of serial sessions, JSON Lines (DESIGN.md section 5): a header line naming the device
-//! and port settings and the start time, then one line per chunk,
+//! Transcripts of serial sessions, JSON Lines (see docs/ARCHITECTURE.md, drivers): a header line
+//! naming the device and port settings and the start time, then one line per chunk,
 //! `{"t_ms": 12, "dir": "tx"|"rx", "data": "<text>"}`. Text keeps JSON's own escapes (`\r`, `\n`,
 //! `\u0002` for STX); a chunk holding bytes above 0x7F is written as `"hex"` instead.
 //! The format follows reference/instruments.md 4.6.
