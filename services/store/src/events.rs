@@ -3,7 +3,6 @@
 //! it.
 
 use super::record::{Record, Tx, get, json};
-use super::scans::ScanRecord;
 use super::{Store, StoreResult, now_ms};
 use serde::{Deserialize, Serialize};
 use sqlx::Row;
@@ -60,17 +59,6 @@ pub(crate) async fn push_event(
     .execute(&mut **tx)
     .await?;
     Ok(seq)
-}
-
-/// The payload of a state event: where the scan is and how far it got.
-pub(crate) fn state_event(scan: &ScanRecord) -> serde_json::Value {
-    serde_json::json!({
-        "state": scan.state,
-        "reason": scan.reason,
-        "points_done": scan.points_done,
-        "points_total": scan.points_total,
-        "chunks_done": scan.chunks_done,
-    })
 }
 
 impl Store {

@@ -2,7 +2,7 @@
 //! request's fingerprint and the answer, in the creating transaction; a retry with the same key
 //! gets the same answer and writes nothing.
 
-use super::record::{Tx, get, json};
+use super::row::{Tx, get, json};
 use super::{Store, StoreError, StoreResult};
 use sqlx::any::AnyRow;
 

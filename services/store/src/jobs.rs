@@ -6,7 +6,6 @@
 //! out and whose job was claimed again therefore writes nothing.
 
 use super::files::NewBsdfFile;
-use super::models::FittedModel;
 use super::record::{Page, Record, Tx, get, json, select};
 use super::{Dialect, Store, StoreError, StoreResult, now_ms};
 use serde::{Deserialize, Serialize};
@@ -220,33 +219,6 @@ impl Store {
         .rows_affected();
         tx.commit().await?;
         Ok(n == 1)
-    }
-
-    /// Completes a fit job with its model, if `fence` still holds it.
-    pub async fn complete_fit(
-        &self,
-        job: &JobRecord,
-        fence: i64,
-        m: &FittedModel,
-    ) -> StoreResult<()> {
-        let mut tx = self.write().await?;
-        finish_fenced(&mut tx, job.id, fence, "done", None).await?;
-        sqlx::query(
-            "UPDATE models SET state = 'ready', reason = NULL, gmod = $2, gmod_sha256 = $3, fit_report_json = $4, \
-             metadata_json = $5, points = $6, fit_ms = $7, updated_ms = $8 WHERE id = $1",
-        )
-        .bind(job.model_id)
-        .bind(m.gmod.clone())
-        .bind(&m.gmod_sha256)
-        .bind(m.fit_report.to_string())
-        .bind(m.metadata.to_string())
-        .bind(m.points)
-        .bind(m.fit_ms)
-        .bind(now_ms())
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(())
     }
 
     /// Completes a generate job with its file, if `fence` still holds it. The file's key

@@ -25,6 +25,7 @@ mod jobs;
 mod models;
 mod plans;
 mod record;
+mod row;
 mod runs;
 mod samples;
 mod scans;

@@ -1,7 +1,7 @@
 //! Models: fits of stored scans (or imported `.gmod` files), with the fit's report, kept as the
 //! model file's bytes and what the generators need to know about it.
 
-use super::jobs::{JobRecord, MAX_ATTEMPTS};
+use super::jobs::{JobRecord, MAX_ATTEMPTS, finish_fenced};
 use super::record::{Page, Record, get, json_opt};
 use super::{Store, StoreError, StoreResult, now_ms};
 use serde::{Deserialize, Serialize};
@@ -67,6 +67,33 @@ impl Record for ModelRecord {
 }
 
 impl Store {
+    /// Completes a fit job with its model, if `fence` still holds it.
+    pub async fn complete_fit(
+        &self,
+        job: &JobRecord,
+        fence: i64,
+        m: &FittedModel,
+    ) -> StoreResult<()> {
+        let mut tx = self.write().await?;
+        finish_fenced(&mut tx, job.id, fence, "done", None).await?;
+        sqlx::query(
+            "UPDATE models SET state = 'ready', reason = NULL, gmod = $2, gmod_sha256 = $3, fit_report_json = $4, \
+             metadata_json = $5, points = $6, fit_ms = $7, updated_ms = $8 WHERE id = $1",
+        )
+        .bind(job.model_id)
+        .bind(m.gmod.clone())
+        .bind(&m.gmod_sha256)
+        .bind(m.fit_report.to_string())
+        .bind(m.metadata.to_string())
+        .bind(m.points)
+        .bind(m.fit_ms)
+        .bind(now_ms())
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
     /// A model to fit from `scan_ids`, and its fit job, in one transaction.
     pub async fn create_model(
         &self,

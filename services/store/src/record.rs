@@ -3,12 +3,9 @@
 //! create under an Idempotency-Key. The resource modules say only what differs.
 
 use super::idempotency::{IdempotencyRecord, IdempotencyWrite, idempotency_in, keep_key};
-use super::{Store, StoreError, StoreResult};
-use sqlx::Row as _;
+pub(crate) use super::row::{Tx, get, json, json_opt, parsed};
+use super::{Store, StoreResult};
 use sqlx::any::AnyRow;
-
-/// A write transaction.
-pub(crate) type Tx = sqlx::Transaction<'static, sqlx::Any>;
 
 /// A record kept in one table.
 pub(crate) trait Record: Sized + Send + Unpin {
@@ -52,40 +49,6 @@ impl Page {
             limit: Some(limit),
         }
     }
-}
-
-/// Reads a column, with sqlx's error when it does not decode.
-pub(crate) fn get<T>(row: &AnyRow, col: &str) -> StoreResult<T>
-where
-    T: for<'r> sqlx::Decode<'r, sqlx::Any> + sqlx::Type<sqlx::Any>,
-{
-    Ok(row.try_get::<T, _>(col)?)
-}
-
-/// A TEXT column holding JSON.
-pub(crate) fn json(row: &AnyRow, col: &str) -> StoreResult<serde_json::Value> {
-    let text: String = get(row, col)?;
-    serde_json::from_str(&text).map_err(|_| StoreError::Corrupt(text))
-}
-
-/// A nullable TEXT column holding JSON.
-pub(crate) fn json_opt(row: &AnyRow, col: &str) -> StoreResult<Option<serde_json::Value>> {
-    match get::<Option<String>>(row, col)? {
-        None => Ok(None),
-        Some(t) => Ok(Some(
-            serde_json::from_str(&t).map_err(|_| StoreError::Corrupt(t))?,
-        )),
-    }
-}
-
-/// A TEXT column holding one of an enum's names.
-pub(crate) fn parsed<T>(
-    row: &AnyRow,
-    col: &str,
-    parse: impl Fn(&str) -> Option<T>,
-) -> StoreResult<T> {
-    let text: String = get(row, col)?;
-    parse(&text).ok_or(StoreError::Corrupt(text))
 }
 
 /// `SELECT <columns> FROM <table>`, for the resource modules' own conditions.

@@ -3,9 +3,9 @@
 //! stopped service left behind.
 
 use super::chunks::{self, ChunkPoints};
-use super::events::{push_event, state_event};
+use super::events::push_event;
 use super::record::{Record, get, select};
-use super::scans::{ScanRecord, ScanState, scan_in};
+use super::scans::{ScanRecord, ScanState, scan_in, state_event};
 use super::{Dialect, Store, StoreError, StoreResult, now_ms};
 use serde::{Deserialize, Serialize};
 use sqlx::Row;

@@ -2,7 +2,7 @@
 //! requests (pause, stop, abort, resume, move) that change it. Runs, chunks and recovery are in
 //! `runs`, the event log in `events`.
 
-use super::events::{push_event, state_event};
+use super::events::push_event;
 use super::idempotency::{IdempotencyRecord, IdempotencyWrite};
 use super::record::{Numbered, Page, Record, Tx, commit_create, get, json_opt, parsed, select};
 use super::{Store, StoreError, StoreResult, now_ms};
@@ -186,6 +186,17 @@ pub(crate) async fn scan_in(tx: &mut Tx, id: i64) -> StoreResult<ScanRecord> {
             id: id.to_string(),
         })?;
     ScanRecord::from_row(&row)
+}
+
+/// The payload of a state event: where the scan is and how far it got.
+pub(crate) fn state_event(scan: &ScanRecord) -> serde_json::Value {
+    serde_json::json!({
+        "state": scan.state,
+        "reason": scan.reason,
+        "points_done": scan.points_done,
+        "points_total": scan.points_total,
+        "chunks_done": scan.chunks_done,
+    })
 }
 
 impl Store {

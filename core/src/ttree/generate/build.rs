@@ -1,9 +1,9 @@
 //! The adaptive top-down construction: a node is split where the interpolant varies inside it
 //! (see the module doc of [`super`]).
 
-use super::document::rank_for;
-use super::peak::{PeakBox, PeakCells};
-use super::settings::{MAX_LOG2_RES, MIN_LOG2_RES, PeakPlacement, TreeSettings, TreeStats};
+use super::settings::{
+    MAX_LOG2_RES, MIN_LOG2_RES, PeakPlacement, TreeSettings, TreeStats, rank_for,
+};
 use super::{NORMALISE_POINTS, residual_factor};
 use crate::fit::{Blend, Interpolant};
 use crate::geom::Direction;
@@ -17,6 +17,14 @@ const LAMBERTIAN_HIGH_PER_SR: f64 = 1.5 / std::f64::consts::PI;
 
 /// Exit points per dimension at which a node's child is sampled.
 const EXIT_SAMPLES: usize = 2;
+
+/// Peak flux of one finest incident cell: (exit cell index a * n + b, value in 1/sr). The
+/// `peak` module fills these in.
+pub(super) type PeakCells = Vec<(u32, f64)>;
+
+/// Exit-square bounding box [a_lo, b_lo, a_hi, b_hi] of peak cells; empty when lo > hi.
+pub(super) type PeakBox = [f32; 4];
+pub(super) const NO_PEAK: PeakBox = [2.0, 2.0, -1.0, -1.0];
 
 /// One component's build: the interpolant, the settings, and what is prepared before the
 /// top-down pass (blends per level, peak cells and their boxes, the scene's reach).

@@ -1,19 +1,9 @@
 //! The WINDOW XML document of a model's trees.
 
 use super::build::generate_tree_of_rank;
-use super::settings::{TreeSettings, TreeStats};
+use super::settings::{TreeSettings, TreeStats, rank_for};
 use crate::component::Component;
-use crate::fit::Interpolant;
 use crate::ttree::Rank;
-
-/// TensorTree3 for an isotropic interpolant, TensorTree4 otherwise.
-pub fn rank_for(interp: &Interpolant) -> Rank {
-    if interp.symmetry == crate::fit::symmetry::Symmetry::Isotropic {
-        Rank::Three
-    } else {
-        Rank::Four
-    }
-}
 
 /// A tree document of every component of a model that `settings` keeps (Visible band).
 pub fn tree_document(

@@ -34,9 +34,9 @@ mod settings;
 
 pub use build::{generate_tree, generate_tree_of_rank};
 pub use compare::{IncidenceError, compare_trees, compare_with_interpolant, judging_incidences};
-pub use document::{rank_for, tree_document};
+pub use document::tree_document;
 pub use settings::{
-    IncidentRegion, MAX_LOG2_RES, MIN_LOG2_RES, PeakPlacement, TreeSettings, TreeStats,
+    IncidentRegion, MAX_LOG2_RES, MIN_LOG2_RES, PeakPlacement, TreeSettings, TreeStats, rank_for,
 };
 
 use super::exit_from_square;

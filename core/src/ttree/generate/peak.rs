@@ -2,7 +2,7 @@
 //! its direction for a narrow through peak), made extractable for `aBSDF` on request, with the
 //! bounding boxes of those cells up the levels so the builder knows which nodes to split.
 
-use super::build::{Builder, boxes_per_side};
+use super::build::{Builder, NO_PEAK, PeakBox, PeakCells, boxes_per_side};
 use super::settings::PeakPlacement;
 use crate::fit::Blend;
 use crate::geom::{Direction, disk_to_square};
@@ -12,13 +12,6 @@ use rayon::prelude::*;
 const FWHM_PER_SIGMA: f64 = 2.354_820_045;
 /// Peaks up to this FWHM count as a through component (a fabric's openness seen by a beam).
 const DELTA_FWHM_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
-
-/// Peak flux of one finest incident cell: (exit cell index a * n + b, value in 1/sr).
-pub(super) type PeakCells = Vec<(u32, f64)>;
-
-/// Exit-square bounding box [a_lo, b_lo, a_hi, b_hi] of peak cells; empty when lo > hi.
-pub(super) type PeakBox = [f32; 4];
-pub(super) const NO_PEAK: PeakBox = [2.0, 2.0, -1.0, -1.0];
 
 impl Builder<'_> {
     /// The peak cells of every finest incident cell, and their bounding boxes up the levels.

@@ -1,8 +1,20 @@
 //! What a tree build is asked for, and what it did.
 
 use crate::component::Component;
+use crate::fit::Interpolant;
+use crate::fit::symmetry::Symmetry;
 use crate::geom::Direction;
+use crate::ttree::Rank;
 use serde::Serialize;
+
+/// TensorTree3 for an isotropic interpolant, TensorTree4 otherwise.
+pub fn rank_for(interp: &Interpolant) -> Rank {
+    if interp.symmetry == Symmetry::Isotropic {
+        Rank::Three
+    } else {
+        Rank::Four
+    }
+}
 
 /// Finest resolution accepted (2^9 cells per side: 2^36 cells for rank 4 if it were dense).
 pub const MAX_LOG2_RES: u8 = 9;

@@ -5,7 +5,7 @@
 //! every exit, panics included, ends the run in the store and puts the instrument in its safe
 //! state (axes parked, detector idle).
 
-use super::source::{self, Device, MeterSource, ScanSource, Simulators, SourceFault};
+use super::source::{Device, MeterSource, ScanSource, Simulators, SourceFault};
 use super::{ActorCommand, InstrumentConfig};
 use crate::events::EventHub;
 use crate::plan::{BsdfPlan, MeterLogPlan, PlanSpec};
@@ -149,7 +149,7 @@ async fn connect(
     store: &Store,
     device: &mut Option<(Device, Simulators)>,
 ) {
-    match source::connect(config).await {
+    match super::connect::connect(config).await {
         Ok(d) => {
             *device = Some(d);
             let _ = store.set_instrument_state(&config.id, "idle", None).await;

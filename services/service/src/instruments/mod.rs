@@ -4,6 +4,7 @@
 //! byte-exact simulators of gonio-sim on pseudo-terminals, reached through the same drivers.
 
 pub mod actor;
+pub mod connect;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod source;

@@ -4,7 +4,7 @@
 //! fault after so many points (`sim_fault_after_points`).
 
 use super::source::{
-    Device, EngineSource, Simulators, SourceFault, illuminance_meter, luminance_meter,
+    Device, EngineSource, PointHook, Simulators, SourceFault, illuminance_meter, luminance_meter,
 };
 use super::{InstrumentConfig, InstrumentKind};
 use gonio_drivers::exchange::ExchangeTiming;
@@ -32,9 +32,9 @@ pub struct InjectedFault {
     pub fired: bool,
 }
 
-impl SimHarness {
+impl PointHook for SimHarness {
     /// Counts a point the scan took, and fires the injected fault when its time has come.
-    pub fn point_taken(&mut self) {
+    fn point_taken(&mut self) {
         let Some(f) = self.fault.as_mut() else {
             return;
         };
@@ -79,7 +79,7 @@ pub async fn connect(
             Ok((
                 Device::Gonio(Box::new(EngineSource {
                     gonio,
-                    sim: Some(SimHarness { lab, fault }),
+                    hook: Some(Box::new(SimHarness { lab, fault })),
                 })),
                 Simulators { port: None },
             ))

@@ -1,8 +1,9 @@
 //! The seam between the service and the instruments: a [`ScanSource`] measures one incident
 //! direction of a BSDF plan and streams its points; a [`MeterSource`] takes one reading. The
 //! implementations here wrap the drivers' scan engine (`gonio_drivers::gonio::Goniophotometer`)
-//! and meter drivers; `sim://` instruments (the `sim` feature, [`super::sim`]) get gonio-sim's
-//! simulated lab on pseudo-terminals, reached through exactly the same drivers.
+//! and meter drivers on serial ports; `sim://` instruments (the `sim` feature, `super::sim`) get
+//! gonio-sim's simulated lab on pseudo-terminals, reached through exactly the same drivers, and
+//! `super::connect` picks one or the other.
 
 use super::{InstrumentConfig, InstrumentKind};
 use crate::plan::BsdfPlan;
@@ -52,13 +53,17 @@ pub trait MeterSource: Send {
     fn read(&mut self) -> impl Future<Output = Result<f64, SourceFault>> + Send;
 }
 
+/// Told of every point a scan takes. A sim:// goniophotometer keeps its simulated lab in one
+/// (dropping it closes the ports) and injects a detector fault on cue.
+pub trait PointHook: Send + std::fmt::Debug {
+    fn point_taken(&mut self);
+}
+
 /// The drivers' goniophotometer, whatever its axes and detector.
 #[derive(Debug)]
 pub struct EngineSource<A, D, P> {
     pub gonio: gonio_drivers::gonio::Goniophotometer<A, D, P>,
-    /// sim:// only: the simulated lab behind the ports, and the faults it is asked for.
-    #[cfg(feature = "sim")]
-    pub sim: Option<super::sim::SimHarness>,
+    pub hook: Option<Box<dyn PointHook>>,
 }
 
 impl<A, D, P> ScanSource for EngineSource<A, D, P>
@@ -80,8 +85,7 @@ where
         points: UnboundedSender<BsdfPoint>,
     ) -> Result<(), SourceFault> {
         let one = plan.scan_plan_of(index);
-        #[cfg(feature = "sim")]
-        let mut sim = self.sim.as_mut();
+        let mut hook = self.hook.as_mut();
         self.gonio
             .scan(&one, |e| {
                 if let ScanEvent::Point(p) = e {
@@ -93,8 +97,7 @@ where
                         phi_out_deg: p.phi_out_deg,
                         bsdf_per_sr: p.bsdf_per_sr,
                     });
-                    #[cfg(feature = "sim")]
-                    if let Some(h) = sim.as_mut() {
+                    if let Some(h) = hook.as_mut() {
                         h.point_taken();
                     }
                 }
@@ -261,28 +264,17 @@ fn detector_solid_angle_sr(cfg: &InstrumentConfig) -> Result<f64, SourceFault> {
     )))
 }
 
-/// Opens an instrument's ports (starting its simulator for sim://) and brings it to remote mode.
-pub async fn connect(cfg: &InstrumentConfig) -> Result<(Device, Simulators), SourceFault> {
-    let t = timing(cfg);
-    if cfg.is_simulated() {
-        #[cfg(feature = "sim")]
-        return super::sim::connect(cfg, t).await;
-        #[cfg(not(feature = "sim"))]
-        return Err(SourceFault::Open(format!(
-            "{}: {} is a simulated instrument, and this build has no simulators (the `sim` feature)",
-            cfg.id, cfg.port
-        )));
-    }
+/// Opens an instrument on its serial ports and brings it to remote mode.
+pub(super) async fn connect_serial(
+    cfg: &InstrumentConfig,
+    t: ExchangeTiming,
+) -> Result<(Device, Simulators), SourceFault> {
     let path = PathBuf::from(&cfg.port);
     match cfg.kind {
         InstrumentKind::Goniophotometer => {
             let gonio = connect_serial_gonio(cfg, t).await?;
             Ok((
-                Device::Gonio(Box::new(EngineSource {
-                    gonio,
-                    #[cfg(feature = "sim")]
-                    sim: None,
-                })),
+                Device::Gonio(Box::new(EngineSource { gonio, hook: None })),
                 Simulators::default(),
             ))
         }
