@@ -240,3 +240,40 @@ fn a_wrong_symmetry_shows_in_the_report_and_in_the_error() {
         right[0].4
     );
 }
+
+#[test]
+fn the_glossy_and_the_narrow_star_fabrics_on_dense_and_sparse_grids() {
+    // Samples that do not flatter: reflection with a glossy lobe (not flat), and a star whose
+    // arms (0.6 degrees) are narrower than the sparse grid's step, each scanned with the scan
+    // engine's own pattern on a 1.5 and a 5 degree first pass. Tolerances per case, on both
+    // components: total error in range and beyond, mean patch L1, direct-direct (relative).
+    // Known limits, measured when this was written: on the 5 degree grid the narrow arms fall
+    // between the rings, and the tf total in range is off by 0.008 (0.003 on 1.5 degrees); arms
+    // that cross the refined square around the through peak are partly taken for it, so the
+    // direct-direct fraction is 5.5 % high on either grid.
+    let glossy = RollerShadeFabric::glossy();
+    let narrow = RollerShadeFabric::narrow_star(StarSymmetry::Isotropic);
+    let cases = [
+        (&glossy, 1.5, [0.001, 0.004, 0.006, 0.02]),
+        (&glossy, 5.0, [0.001, 0.002, 0.008, 0.02]),
+        (&narrow, 1.5, [0.004, 0.002, 0.006, 0.08]),
+        (&narrow, 5.0, [0.012, 0.001, 0.016, 0.08]),
+    ];
+    for (sample, step, [tol_in, tol_beyond, tol_l1, tol_direct]) in cases {
+        let plan = VirtualScan::isotropic6(vec![TF, RF], sample.beam_fwhm_deg).with_step_deg(step);
+        for (c, in_range, beyond, direct, l1) in
+            fit_and_score(sample, &plan, &FitSettings::default())
+        {
+            let what = format!("{} on {step} degrees, {c}", sample.name());
+            assert!(in_range <= tol_in, "{what}: in range {in_range}");
+            assert!(beyond <= tol_beyond, "{what}: beyond {beyond}");
+            assert!(l1 <= tol_l1, "{what}: mean patch L1 {l1}");
+            for (got, want) in direct {
+                assert!(
+                    (got - want).abs() <= tol_direct * want + 1e-12,
+                    "{what}: direct {got} vs {want}"
+                );
+            }
+        }
+    }
+}

@@ -1,7 +1,9 @@
 //! A roller-shade fabric (the paper's case, its MS6216 screen): light through the openness of
 //! the weave (falling with incidence), a forward lobe about the through direction, Lambertian
 //! transmission and reflection, and a four-armed star: light spread along the warp and weft,
-//! which the paper's measurements show as arms along the sample's x and y axes.
+//! which the paper's measurements show as arms along the sample's x and y axes. A coated or
+//! satin fabric adds a glossy lobe about the mirror direction ([`RollerShadeFabric::glossy`]);
+//! a fine weave draws its star in narrow arms ([`RollerShadeFabric::narrow_star`]).
 
 use super::{AnalyticBsdf, kappa_for_fwhm, vmf};
 use gonio_core::component::Component;
@@ -33,6 +35,9 @@ pub struct RollerShadeFabric {
     pub lobe_fwhm_deg: f64,
     pub diffuse_transmittance: f64,
     pub diffuse_reflectance: f64,
+    /// A lobe about the mirror direction: its reflectance (0: none) and width.
+    pub gloss_reflectance: f64,
+    pub gloss_fwhm_deg: f64,
     pub star: StarSymmetry,
     /// Peak BSDF of an arm, 1/sr.
     pub star_per_sr: f64,
@@ -52,6 +57,8 @@ impl Default for RollerShadeFabric {
             lobe_fwhm_deg: 20.0,
             diffuse_transmittance: 0.08,
             diffuse_reflectance: 0.55,
+            gloss_reflectance: 0.0,
+            gloss_fwhm_deg: 15.0,
             star: StarSymmetry::Quadrilateral,
             star_per_sr: 0.15,
             star_width: 0.05,
@@ -74,6 +81,32 @@ impl RollerShadeFabric {
         RollerShadeFabric {
             star,
             ..Self::default()
+        }
+    }
+
+    /// A satin-finish screen: a 15-degree glossy lobe of 0.04 over Lambertian 0.30 in reflection;
+    /// in transmission the 20-degree forward lobe and a through peak read by a 1-degree beam.
+    /// No star. Reflection is no longer flat, which a Lambertian fabric would hide.
+    pub fn glossy() -> Self {
+        RollerShadeFabric {
+            beam_fwhm_deg: 1.0,
+            diffuse_reflectance: 0.30,
+            gloss_reflectance: 0.04,
+            gloss_fwhm_deg: 15.0,
+            star: StarSymmetry::None,
+            ..Self::default()
+        }
+    }
+
+    /// A fine weave: the star's arms five times narrower (0.01 in sin theta, about 0.6 degrees
+    /// half-width near the through direction) and five times brighter, the same flux.
+    pub fn narrow_star(star: StarSymmetry) -> Self {
+        let d = Self::default();
+        RollerShadeFabric {
+            star,
+            star_width: d.star_width / 5.0,
+            star_per_sr: d.star_per_sr * 5.0,
+            ..d
         }
     }
 
@@ -108,7 +141,14 @@ impl RollerShadeFabric {
 
 impl AnalyticBsdf for RollerShadeFabric {
     fn name(&self) -> String {
-        format!("virtual roller-shade fabric ({:?} star)", self.star)
+        let mut name = format!("virtual roller-shade fabric ({:?} star", self.star);
+        if self.star != StarSymmetry::None && self.star_width < Self::default().star_width {
+            name.push_str(", narrow arms");
+        }
+        if self.gloss_reflectance > 0.0 {
+            name.push_str(", glossy");
+        }
+        name + ")"
     }
     fn components(&self) -> Vec<Component> {
         Component::ALL.to_vec()
@@ -118,7 +158,14 @@ impl AnalyticBsdf for RollerShadeFabric {
     }
     fn smooth_per_sr(&self, c: Component, incident: &Direction, exit: &Direction) -> f64 {
         if !c.is_transmission() {
-            return self.diffuse_reflectance / PI;
+            let gloss = if self.gloss_reflectance > 0.0 {
+                let m = incident.mirror();
+                self.gloss_reflectance * vmf(m.dot(exit), kappa_for_fwhm(self.gloss_fwhm_deg))
+                    / m.abs_cos_theta().max(1e-3)
+            } else {
+                0.0
+            };
+            return self.diffuse_reflectance / PI + gloss;
         }
         let t = incident.through();
         let cos_in = incident.abs_cos_theta();
