@@ -70,19 +70,32 @@ impl Radiance {
 
     /// Radiance's directional-hemispherical totals: for (theta, phi, reflection?) queries.
     pub fn totals(&self, file: &Path, queries: &[(f64, f64, bool)]) -> Vec<f64> {
+        let input: String = queries
+            .iter()
+            .map(|(t, p, r)| format!("{t} {p} {}\n", if *r { "R" } else { "T" }))
+            .collect();
+        self.numbers("totals", file, &input)
+    }
+
+    /// What Radiance's renderer passes straight through an aBSDF material made from `file`, for
+    /// a view from the front side at each (theta, phi): the through component aBSDF extracts, 0
+    /// where it extracts none (rtrace, `-ab 0`, a glow of radiance 1 behind the sample).
+    pub fn through(&self, file: &Path, views: &[(f64, f64)]) -> Vec<f64> {
+        let input: String = views.iter().map(|(t, p)| format!("{t} {p}\n")).collect();
+        self.numbers("through", file, &input)
+    }
+
+    /// Runs the oracle's `command` on `file` with `input` on stdin; one number per output line.
+    fn numbers(&self, command: &str, file: &Path, input: &str) -> Vec<f64> {
         let mut child = Command::new(&self.python)
             .arg(&self.script)
-            .arg("totals")
+            .arg(command)
             .arg(file)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .expect("run the oracle");
-        let mut input = String::new();
-        for (t, p, r) in queries {
-            input.push_str(&format!("{t} {p} {}\n", if *r { "R" } else { "T" }));
-        }
         child
             .stdin
             .take()

@@ -1,5 +1,6 @@
-//! gonio against Radiance's own BSDF library and checkBSDF: hemispherical totals of every
-//! fixture, of files gonio writes, and of tensor trees and half/quarter Klems files made here.
+//! gonio against Radiance's own BSDF library, checkBSDF and renderer: hemispherical totals of
+//! every fixture, of files gonio writes, and of tensor trees and half/quarter Klems files made
+//! here; the through component Radiance's aBSDF material extracts from gonio's trees.
 
 use gonio_core::component::Component;
 use gonio_core::klems::{KlemsBasis, KlemsMatrix};
@@ -251,10 +252,10 @@ fn half_and_quarter_klems_files_written_by_gonio_have_radiances_totals() {
     }
 }
 
-/// A virtual fabric scanned, fitted and built into a tensor tree by gonio.
-fn generated_tree(star: gonio_sim::virtual_sample::StarSymmetry, k: u8) -> BsdfDocument {
+/// A virtual fabric scanned by the scan engine's pattern and fitted by gonio: six incidences in
+/// one plane for the isotropic star, 21 over a quadrant otherwise.
+fn fitted_fabric(star: gonio_sim::virtual_sample::StarSymmetry) -> gonio_core::fit::Model {
     use gonio_core::fit::{FitSettings, fit};
-    use gonio_core::ttree::{TreeSettings, tree_document};
     use gonio_sim::virtual_sample::RollerShadeFabric;
     use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample};
     let comps = vec![Component::InteriorToExterior, Component::InteriorReflection];
@@ -265,8 +266,14 @@ fn generated_tree(star: gonio_sim::virtual_sample::StarSymmetry, k: u8) -> BsdfD
         }
         _ => VirtualScan::quadrilateral21(comps, fabric.beam_fwhm_deg),
     };
-    let set = scan_sample(&fabric, &plan);
-    let (model, _) = fit(&set, &FitSettings::default()).unwrap();
+    fit(&scan_sample(&fabric, &plan), &FitSettings::default())
+        .unwrap()
+        .0
+}
+
+/// gonio's tensor-tree document of a model at resolution k.
+fn tree_of(model: &gonio_core::fit::Model, k: u8) -> BsdfDocument {
+    use gonio_core::ttree::{TreeSettings, tree_document};
     let settings = TreeSettings {
         log2_res: k,
         ..TreeSettings::default()
@@ -275,7 +282,12 @@ fn generated_tree(star: gonio_sim::virtual_sample::StarSymmetry, k: u8) -> BsdfD
         name: "virtual fabric".into(),
         ..Material::default()
     };
-    tree_document(&model, &[], &settings, material).0
+    tree_document(model, &[], &settings, material).0
+}
+
+/// A virtual fabric scanned, fitted and built into a tensor tree by gonio.
+fn generated_tree(star: gonio_sim::virtual_sample::StarSymmetry, k: u8) -> BsdfDocument {
+    tree_of(&fitted_fabric(star), k)
 }
 
 #[test]
@@ -299,5 +311,84 @@ fn generated_tensor_trees_load_in_radiance_with_gonio_s_totals() {
         let want = if rank == Rank::Three { 20 } else { 1000 };
         assert!(n >= want, "{n} directions compared");
         max_totals_agree(&radiance, &path, &rep);
+    }
+}
+
+#[test]
+fn radiance_s_renderer_passes_through_what_gonio_s_trees_hold() {
+    // Radiance's aBSDF extracts a through component from a tree whose peak stands in cells of
+    // the finest size; rtrace (-ab 0, a glow behind the sample) returns exactly that component.
+    // Judged against it: gonio's emulation of the extraction (core::peak, which `gonio peaks`
+    // and the certification gate use) and the model's direct-direct fraction at the incidence.
+    let Some(radiance) = Radiance::find() else {
+        return;
+    };
+    use gonio_core::geom::{Direction, Side};
+    use gonio_core::peak::{analyse_through, transmission_for};
+    use gonio_sim::virtual_sample::StarSymmetry;
+    let thetas = [0.0, 15.0, 30.0, 45.0, 60.0, 70.0, 75.0];
+    // Largest relative error of the rendered through component against the model's
+    // direct-direct fraction, per (rank, k). The 5 % for k >= 6 holds for rank 3; rank 4 at
+    // k = 6, and both ranks at k = 5, are off near grazing (70-75 degrees), where an incident
+    // cell spans several degrees and the fraction falls as cos^2: measured 16 % (rank 3, k = 5),
+    // 40 % (rank 4, k = 5) and 16 % (rank 4, k = 6) at 75 degrees. These bounds keep what is
+    // reached from slipping; the incident quantisation is what the tree builder has to fix.
+    let model_tolerance = |rank: Rank, k: u8| match (rank, k) {
+        (Rank::Three, 6..) => 0.05,
+        (Rank::Three, _) => 0.17,
+        (Rank::Four, 6..) => 0.17,
+        (Rank::Four, _) => 0.41,
+    };
+    for (star, rank, phis, ks) in [
+        (
+            StarSymmetry::Isotropic,
+            Rank::Three,
+            &[0.0][..],
+            &[5u8, 6, 7][..],
+        ),
+        (
+            StarSymmetry::Quadrilateral,
+            Rank::Four,
+            &[0.0, 30.0][..],
+            &[5u8, 6][..],
+        ),
+    ] {
+        let model = fitted_fabric(star);
+        let tf = model.interpolant(Component::InteriorToExterior).unwrap();
+        for &k in ks {
+            let doc = tree_of(&model, k);
+            assert!(matches!(&doc.data, BsdfData::TensorTree { rank: r, .. } if *r == rank));
+            let path = scratch(&format!("through-{rank:?}-k{k}.xml"));
+            write(&doc, &path);
+            let views: Vec<(f64, f64)> = thetas
+                .iter()
+                .flat_map(|&t| phis.iter().map(move |&p| (t, p)))
+                .filter(|&(t, p)| t > 0.0 || p == 0.0)
+                .collect();
+            let rendered = radiance.through(&path, &views);
+            assert_eq!(rendered.len(), views.len());
+            let (_, view) = transmission_for(&doc, Side::Front).unwrap();
+            for (&(t, p), &r) in views.iter().zip(&rendered) {
+                let inc = Direction::from_angles_deg(t, p).unwrap();
+                let emulated = analyse_through(&view, &inc).through.unwrap_or(0.0);
+                let dd = tf.blend(&inc).peak_fraction;
+                let at = format!("rank {rank:?} k {k} at ({t}, {p})");
+                assert!(r > 0.0, "{at}: Radiance extracts nothing");
+                // At 30 degrees the through direction's exit position (and, in rank 4, the
+                // incident one) lies on a cell edge at every k (sin 30 = 1/2), and which of the
+                // two cells a lookup lands in is down to rounding: the emulation reads the other
+                // cell than the renderer there, by up to 4 % (rank 4), and agrees elsewhere.
+                let on_edge = t == 30.0 && rank == Rank::Four;
+                let agree = if on_edge { 0.05 } else { 0.002 };
+                assert!(
+                    close(emulated, r, agree, 1e-5),
+                    "{at}: emulated {emulated} against rendered {r}"
+                );
+                assert!(
+                    close(r, dd, model_tolerance(rank, k), 0.0),
+                    "{at}: rendered {r} against the model's {dd}"
+                );
+            }
+        }
     }
 }

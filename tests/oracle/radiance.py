@@ -6,14 +6,20 @@
   radiance.py totals FILE           read "theta phi R|T" lines on stdin; print one
                                     directional-hemispherical total per line, as Radiance's
                                     BSDF library computes it (SDdirectHemi)
+  radiance.py through FILE          read "theta phi" lines on stdin (a view from the front side);
+                                    print what Radiance's renderer passes straight through an
+                                    aBSDF material made from FILE: rtrace with -ab 0 looking
+                                    through the sample at a glow of radiance 1, one ray per line
 
 Install the wheel with scripts/install-oracles.sh.
 """
 import json
+import math
 import os
 import re
 import subprocess
 import sys
+import tempfile
 
 
 def radiance_dirs():
@@ -64,6 +70,42 @@ def totals(path):
         print(repr(bsdf.direct_hemi(sd, float(theta), float(phi), flags[kind])))
 
 
+# The sample in z = 0, normal +z (Radiance's front on the measured side), up vector +y; behind it
+# a glow of radiance 1 facing it. With -ab 0 and no light sources a view ray is carried on only by
+# the through component aBSDF extracts, so the value returned is that component (0 if none).
+THROUGH_SCENE = """void glow bright 0 0 4 1 1 1 0
+bright polygon backdrop 0 0 12  -1000 -1000 -50  1000 -1000 -50  1000 1000 -50  -1000 1000 -50
+void aBSDF fabric 5 {file} 0 1 0 . 0 0
+fabric polygon sample 0 0 12  -100 -100 0  100 -100 0  100 100 0  -100 100 0
+"""
+
+
+def through(path):
+    bindir, libdir = radiance_dirs()
+    path = os.path.abspath(path)
+    rays = []
+    for line in sys.stdin:
+        if not line.strip():
+            continue
+        theta, phi = (math.radians(float(x)) for x in line.split())
+        d = (math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta))
+        rays.append("%.12g %.12g %.12g %.12g %.12g %.12g" % (5 * d[0], 5 * d[1], 5 * d[2], -d[0], -d[1], -d[2]))
+    env = dict(os.environ, RAYPATH=os.pathsep.join([".", os.path.dirname(path), libdir]))
+    with tempfile.TemporaryDirectory() as tmp:
+        scene = os.path.join(tmp, "scene.rad")
+        with open(scene, "w") as f:
+            f.write(THROUGH_SCENE.format(file=path))
+        octree = os.path.join(tmp, "scene.oct")
+        with open(octree, "wb") as f:
+            subprocess.run([os.path.join(bindir, "oconv"), scene], stdout=f, check=True, env=env, cwd=tmp)
+        proc = subprocess.run(
+            [os.path.join(bindir, "rtrace"), "-h", "-ab", "0", "-av", "0", "0", "0", "-as", "0", "-ov", octree],
+            input="\n".join(rays) + "\n", capture_output=True, text=True, check=True, env=env, cwd=tmp)
+    for line in proc.stdout.splitlines():
+        if line.strip():
+            print(repr(float(line.split()[0])))
+
+
 def main():
     cmd = sys.argv[1] if len(sys.argv) > 1 else ""
     if cmd == "available":
@@ -73,6 +115,8 @@ def main():
         print(json.dumps(checkbsdf(sys.argv[2])))
     elif cmd == "totals":
         totals(sys.argv[2])
+    elif cmd == "through":
+        through(sys.argv[2])
     else:
         sys.exit(__doc__)
 
