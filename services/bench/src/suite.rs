@@ -138,6 +138,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     } else {
         None
     };
+    // The through component of every tree is asked of Radiance's own renderer when it is here.
+    let renderer = radiance.as_ref().map(|(bin, lib)| bench_trees::Renderer {
+        bin: bin.clone(),
+        raypath: format!(".:{}", lib.display()),
+    });
     for name in &args.sets {
         let (sample, plan) = set_of(name, components)?;
         let dir = args.dir.join(name);
@@ -233,6 +238,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 &sample,
                 components,
                 &through_incidences,
+                renderer.as_ref(),
             )?);
         }
         rows.push(Row {
@@ -278,6 +284,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                         &sample,
                         components,
                         &through_incidences,
+                        renderer.as_ref(),
                     )?);
                 }
             }

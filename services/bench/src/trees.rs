@@ -1,6 +1,8 @@
 //! The tensor-tree part of `gonio bench`: `gonio ttree` beside Radiance's bsdf2ttree on the
 //! same fit inputs, both scored against the virtual sample's truth: totals per incidence, the
-//! through component as Radiance's aBSDF would extract it, file size, time and memory.
+//! through component Radiance's aBSDF extracts (asked of Radiance's renderer when it is there,
+//! with gonio's emulation checked against it; the emulation alone otherwise), file size, time
+//! and memory.
 
 use crate::timing::timed;
 use anyhow::{Context, bail};
@@ -11,8 +13,9 @@ use gonio_core::peak::{ComponentView, analyse_through};
 use gonio_core::xml::{ScatteringData, read_bsdf_xml};
 use gonio_sim::virtual_sample::AnalyticBsdf;
 use gonio_sim::virtual_sample::truth::true_total;
-use std::path::Path;
-use std::process::Command;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 
 /// One tree file scored.
 #[derive(Debug, Clone)]
@@ -30,6 +33,93 @@ pub struct TreeRow {
     /// largest relative error of what it extracts against the truth at the incidence and at
     /// the incidence of the file's cell.
     pub through: (usize, usize, f64, f64),
+    /// With the renderer: the largest |emulated - rendered| through value, and at how many
+    /// incidences the two disagree on whether there is one.
+    pub emulation_gap: Option<(f64, usize)>,
+}
+
+/// Radiance's renderer, asked what an aBSDF material made from a file passes straight through:
+/// rtrace with `-ab 0` and no light sources looks through the sample (z = 0, normal +z, up +y)
+/// at a glow of radiance 1, so each view ray returns the through component aBSDF extracts, 0
+/// where it extracts none.
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    pub bin: PathBuf,
+    pub raypath: String,
+}
+
+impl Renderer {
+    /// The through component for a view from each of `views` (front-side directions).
+    pub fn through(&self, xml: &Path, views: &[Direction]) -> anyhow::Result<Vec<f64>> {
+        let xml = std::fs::canonicalize(xml)?;
+        let tmp = std::env::temp_dir().join(format!("gonio-through-{}", std::process::id()));
+        std::fs::create_dir_all(&tmp)?;
+        let scene = tmp.join("scene.rad");
+        std::fs::write(
+            &scene,
+            format!(
+                "void glow bright 0 0 4 1 1 1 0\n\
+                 bright polygon backdrop 0 0 12 -1000 -1000 -50 1000 -1000 -50 1000 1000 -50 -1000 1000 -50\n\
+                 void aBSDF fabric 5 {} 0 1 0 . 0 0\n\
+                 fabric polygon sample 0 0 12 -100 -100 0 100 -100 0 100 100 0 -100 100 0\n",
+                xml.display()
+            ),
+        )?;
+        let octree = tmp.join("scene.oct");
+        let oct = Command::new(self.bin.join("oconv"))
+            .arg(&scene)
+            .env("RAYPATH", &self.raypath)
+            .current_dir(&tmp)
+            .output()?;
+        if !oct.status.success() {
+            bail!("oconv: {}", String::from_utf8_lossy(&oct.stderr));
+        }
+        std::fs::write(&octree, oct.stdout)?;
+        let mut child = Command::new(self.bin.join("rtrace"))
+            .args(["-h", "-ab", "0", "-av", "0", "0", "0", "-as", "0", "-ov"])
+            .arg(&octree)
+            .env("RAYPATH", &self.raypath)
+            .current_dir(&tmp)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()?;
+        let rays: String = views
+            .iter()
+            .map(|d| {
+                let (x, y, z) = (d.x(), d.y(), d.z().abs());
+                format!("{} {} {} {} {} {}\n", 5.0 * x, 5.0 * y, 5.0 * z, -x, -y, -z)
+            })
+            .collect();
+        child
+            .stdin
+            .take()
+            .context("rtrace stdin")?
+            .write_all(rays.as_bytes())?;
+        let out = child.wait_with_output()?;
+        let _ = std::fs::remove_dir_all(&tmp);
+        if !out.status.success() {
+            bail!("rtrace: {}", String::from_utf8_lossy(&out.stderr));
+        }
+        let values: Vec<f64> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter(|l| !l.trim().is_empty())
+            .map(|l| {
+                l.split_whitespace()
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .context("an rtrace value")
+            })
+            .collect::<anyhow::Result<_>>()?;
+        if values.len() != views.len() {
+            bail!(
+                "rtrace returned {} values for {} rays",
+                values.len(),
+                views.len()
+            );
+        }
+        Ok(values)
+    }
 }
 
 /// Incidences on the incident side of `c`: theta 0 to 85 by 5 deg, azimuths by 30 deg.
@@ -60,6 +150,7 @@ pub fn score(
     sample: &dyn AnalyticBsdf,
     components: [Component; 2],
     through_incidences: &[Direction],
+    renderer: Option<&Renderer>,
 ) -> anyhow::Result<TreeRow> {
     let text = std::fs::read_to_string(xml).with_context(|| format!("{}", xml.display()))?;
     let doc = read_bsdf_xml(&text).with_context(|| format!("{}", xml.display()))?;
@@ -83,14 +174,37 @@ pub fn score(
     }
     let tf = components[0];
     let view = ComponentView::of(&doc, tf).with_context(|| format!("no {tf}"))?;
+    let emulated: Vec<Option<f64>> = through_incidences
+        .iter()
+        .map(|inc| analyse_through(&view, inc).through)
+        .collect();
+    let (judged, emulation_gap) = match renderer {
+        None => (emulated, None),
+        Some(r) => {
+            let rendered: Vec<Option<f64>> = r
+                .through(xml, through_incidences)?
+                .into_iter()
+                .map(|v| (v > 0.0).then_some(v))
+                .collect();
+            let mut gap = (0.0f64, 0usize);
+            for (e, r) in emulated.iter().zip(&rendered) {
+                match (e, r) {
+                    (Some(e), Some(r)) => gap.0 = gap.0.max((e - r).abs()),
+                    (None, None) => {}
+                    _ => gap.1 += 1,
+                }
+            }
+            (rendered, Some(gap))
+        }
+    };
     let (mut expected, mut extracted, mut worst, mut worst_at_cell) = (0, 0, 0.0f64, 0.0f64);
-    for inc in through_incidences {
+    for (inc, got) in through_incidences.iter().zip(&judged) {
         let want = sample.specular_fraction(tf, inc);
         if want < 0.0005 {
             continue;
         }
         expected += 1;
-        if let Some(got) = analyse_through(&view, inc).through {
+        if let Some(got) = *got {
             extracted += 1;
             worst = worst.max((got / want - 1.0).abs());
             // The file holds the value of its cell's own incidence.
@@ -108,6 +222,7 @@ pub fn score(
         values,
         totals,
         through: (expected, extracted, worst, worst_at_cell),
+        emulation_gap,
     })
 }
 
@@ -156,9 +271,12 @@ pub fn table(rows: &[TreeRow]) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "| set | tool | k | seconds | peak MiB | file MB | values | max dT transmission, in range / beyond | max dT reflection, in range / beyond | through extracted | through max rel. error at the incidence / at its cell |"
+        "| set | tool | k | seconds | peak MiB | file MB | values | max dT transmission, in range / beyond | max dT reflection, in range / beyond | through extracted | through max rel. error at the incidence / at its cell | emulation against renderer: max difference, disagreements |"
     );
-    let _ = writeln!(md, "|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|");
+    let _ = writeln!(
+        md,
+        "|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|---:|"
+    );
     for r in rows {
         let t = |i: usize| {
             r.totals
@@ -169,7 +287,7 @@ pub fn table(rows: &[TreeRow]) -> String {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {:.2} | {} | {:.2} | {} | {} | {} | {} of {} | {} |",
+            "| {} | {} | {} | {:.2} | {} | {:.2} | {} | {} | {} | {} of {} | {} | {} |",
             r.set,
             r.tool,
             r.log2_res,
@@ -189,7 +307,9 @@ pub fn table(rows: &[TreeRow]) -> String {
                 )
             } else {
                 "-".into()
-            }
+            },
+            r.emulation_gap
+                .map_or("-".into(), |(d, n)| format!("{d:.5}, {n}"))
         );
     }
     md
