@@ -29,7 +29,9 @@ use crate::trees as bench_trees;
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// Sets to run: iso6 (isotropic fabric, 6 incidences), quad21 (quadrilateral star, 21),
-    /// aniso41 (anisotropic star, 41).
+    /// aniso41 (anisotropic star, 41), glossy6 (glossy reflection, no star, 6), narrow6 and
+    /// narrow41 (star arms five times narrower, 6 and 41); NAME:STEP for a first pass of STEP
+    /// degrees (default 5), e.g. glossy6:1.5.
     #[arg(long, value_delimiter = ',', default_value = "iso6,quad21,aniso41")]
     sets: Vec<String>,
     /// Run Radiance's pabopto2bsdf + bsdf2klems on the same files (needs the pyradiance wheel:
@@ -67,27 +69,59 @@ const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::In
 const EXTERIOR_COMPONENTS: [Component; 2] =
     [Component::ExteriorToInterior, Component::ExteriorReflection];
 
+/// A named set: a virtual sample and how it is scanned. `NAME:STEP` scans it with a first pass
+/// of STEP degrees instead of the default 5 (e.g. `glossy6:1.5`, a dense grid).
 fn set_of(
     name: &str,
     components: [Component; 2],
 ) -> anyhow::Result<(RollerShadeFabric, VirtualScan)> {
     let comps = components.to_vec();
-    let beam = RollerShadeFabric::default().beam_fwhm_deg;
-    Ok(match name {
+    let (base, step) = match name.split_once(':') {
+        None => (name, None),
+        Some((b, s)) => (
+            b,
+            Some(
+                s.parse::<f64>()
+                    .ok()
+                    .filter(|s| (0.5..=15.0).contains(s))
+                    .with_context(|| {
+                        format!("set {name:?}: the step after ':' is 0.5 to 15 degrees")
+                    })?,
+            ),
+        ),
+    };
+    type Preset = fn(Vec<Component>, f64) -> VirtualScan;
+    let (sample, scan): (RollerShadeFabric, Preset) = match base {
         "iso6" => (
             RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-            VirtualScan::isotropic6(comps, beam),
+            VirtualScan::isotropic6,
         ),
         "quad21" => (
             RollerShadeFabric::with_star(StarSymmetry::Quadrilateral),
-            VirtualScan::quadrilateral21(comps, beam),
+            VirtualScan::quadrilateral21,
         ),
         "aniso41" => (
             RollerShadeFabric::with_star(StarSymmetry::Anisotropic),
-            VirtualScan::anisotropic41(comps, beam),
+            VirtualScan::anisotropic41,
         ),
-        other => bail!("unknown set {other:?}: iso6, quad21 or aniso41"),
-    })
+        "glossy6" => (RollerShadeFabric::glossy(), VirtualScan::isotropic6),
+        "narrow6" => (
+            RollerShadeFabric::narrow_star(StarSymmetry::Isotropic),
+            VirtualScan::isotropic6,
+        ),
+        "narrow41" => (
+            RollerShadeFabric::narrow_star(StarSymmetry::Anisotropic),
+            VirtualScan::anisotropic41,
+        ),
+        other => bail!(
+            "unknown set {other:?}: iso6, quad21, aniso41, glossy6, narrow6 or narrow41 (with :STEP for another first-pass step)"
+        ),
+    };
+    let mut plan = scan(comps, sample.beam_fwhm_deg);
+    if let Some(step) = step {
+        plan = plan.with_step_deg(step);
+    }
+    Ok((sample, plan))
 }
 
 fn radiance_dirs() -> anyhow::Result<(PathBuf, PathBuf)> {
@@ -145,7 +179,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     });
     for name in &args.sets {
         let (sample, plan) = set_of(name, components)?;
-        let dir = args.dir.join(name);
+        let dir = args.dir.join(name.replace(':', "-step"));
         let _ = std::fs::remove_dir_all(&dir);
         let set = scan_sample(&sample, &plan);
         let mut files: Vec<(Component, Vec<PathBuf>)> = Vec::new();
@@ -423,4 +457,29 @@ fn sweep(name: &str) -> anyhow::Result<String> {
         }
     }
     Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_set_is_a_sample_and_the_scan_engine_s_plan_at_its_step() {
+        let (glossy, dense) = set_of("glossy6:1.5", COMPONENTS).unwrap();
+        assert_eq!(glossy, RollerShadeFabric::glossy());
+        assert_eq!(dense.plan.step_deg, 1.5);
+        assert_eq!(dense.plan.incident.len(), 6);
+        // The refinement resolves the sample's own beam (1 degree for the glossy fabric).
+        let r = dense.plan.refinement.as_ref().unwrap();
+        assert!((r.step_deg - 0.2).abs() < 1e-12, "{r:?}");
+        let (_, sparse) = set_of("glossy6", COMPONENTS).unwrap();
+        assert_eq!(sparse.plan.step_deg, VirtualScan::DEFAULT_STEP_DEG);
+        assert_eq!(
+            set_of("aniso41", COMPONENTS).unwrap().1.plan.incident.len(),
+            41
+        );
+        for bad in ["glossy6:0.1", "glossy6:x", "mirror3"] {
+            assert!(set_of(bad, COMPONENTS).is_err(), "{bad}");
+        }
+    }
 }

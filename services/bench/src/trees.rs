@@ -88,7 +88,17 @@ impl Renderer {
             .iter()
             .map(|d| {
                 let (x, y, z) = (d.x(), d.y(), d.z().abs());
-                format!("{} {} {} {} {} {}\n", 5.0 * x, 5.0 * y, 5.0 * z, -x, -y, -z)
+                // Twelve decimals: rtrace reads a number into a short buffer, and the digits of
+                // a full-length f64 near zero would be split into two numbers.
+                format!(
+                    "{:.12} {:.12} {:.12} {:.12} {:.12} {:.12}\n",
+                    5.0 * x,
+                    5.0 * y,
+                    5.0 * z,
+                    -x,
+                    -y,
+                    -z
+                )
             })
             .collect();
         child
