@@ -265,7 +265,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         for &k in &args.ttree {
             let out = dir.join(format!("gonio-k{k}.xml"));
             let timing = bench_trees::run_gonio(&gonio, &model, k, args.scene.as_deref(), &out)?;
-            tree_rows.push(bench_trees::score(
+            let mut row = bench_trees::score(
                 (name, "gonio", k),
                 &out,
                 timing,
@@ -273,7 +273,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 components,
                 &through_incidences,
                 renderer.as_ref(),
-            )?);
+            )?;
+            row.against_model = bench_trees::against_model(&out.with_extension("json"))?;
+            tree_rows.push(row);
         }
         rows.push(Row {
             set: name.clone(),
@@ -396,6 +398,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     }
     if !tree_rows.is_empty() {
         let _ = writeln!(md, "\n{}", bench_trees::table(&tree_rows));
+        let _ = writeln!(md, "\n{}", bench_trees::model_table(&tree_rows));
     }
     if args.sweep {
         let _ = writeln!(

@@ -36,6 +36,30 @@ pub struct TreeRow {
     /// With the renderer: the largest |emulated - rendered| through value, and at how many
     /// incidences the two disagree on whether there is one.
     pub emulation_gap: Option<(f64, usize)>,
+    /// gonio's trees against the model they were built from (`gonio ttree --report`), per
+    /// component: the largest |tree total - model total| / model total over the judging
+    /// incidences, and the exit distribution's L1 flux error, mean and max.
+    pub against_model: Vec<(Component, f64, f64, f64)>,
+}
+
+/// What `gonio ttree --report` says of each tree against its model.
+pub fn against_model(report: &Path) -> anyhow::Result<Vec<(Component, f64, f64, f64)>> {
+    let text = std::fs::read_to_string(report).with_context(|| format!("{}", report.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text)?;
+    let mut out = Vec::new();
+    for c in json["errors"].as_array().context("errors in the report")? {
+        let component: Component = serde_json::from_value(c["component"].clone())?;
+        let e = c["incidences"].as_array().context("incidences")?;
+        let num = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap_or(f64::NAN);
+        let rel = e
+            .iter()
+            .map(|x| (num(x, "tree_total") - num(x, "model_total")).abs() / num(x, "model_total"))
+            .fold(0.0, f64::max);
+        let l1: Vec<f64> = e.iter().map(|x| num(x, "l1_flux")).collect();
+        let mean = l1.iter().sum::<f64>() / l1.len().max(1) as f64;
+        out.push((component, rel, mean, l1.iter().copied().fold(0.0, f64::max)));
+    }
+    Ok(out)
 }
 
 /// Radiance's renderer, asked what an aBSDF material made from a file passes straight through:
@@ -233,6 +257,7 @@ pub fn score(
         totals,
         through: (expected, extracted, worst, worst_at_cell),
         emulation_gap,
+        against_model: Vec::new(),
     })
 }
 
@@ -250,7 +275,9 @@ pub fn run_gonio(
         .arg("-k")
         .arg(k.to_string())
         .arg("-o")
-        .arg(out);
+        .arg(out)
+        .arg("--report")
+        .arg(out.with_extension("json"));
     if let Some(s) = scene {
         cmd.arg("--scene").arg(s).arg("--no-full-comparison");
     }
@@ -273,6 +300,36 @@ pub fn run_radiance(
         .env("PATH", path)
         .env("RAYPATH", raypath);
     timed(cmd, Some(out))
+}
+
+/// The Markdown table of gonio's trees against their model, by set and k: error against time
+/// and size.
+pub fn model_table(rows: &[TreeRow]) -> String {
+    use std::fmt::Write as _;
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "| set | k | seconds | file MB | values | component | max total error against the model (relative) | L1 flux error, mean / max |"
+    );
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---|---:|---|");
+    for r in rows.iter().filter(|r| !r.against_model.is_empty()) {
+        for (c, rel, mean, max) in &r.against_model {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.2} | {:.2} | {} | {} | {:.2} % | {:.4} / {:.4} |",
+                r.set,
+                r.log2_res,
+                r.seconds,
+                r.bytes as f64 / 1e6,
+                r.values,
+                c.radiance_name(),
+                100.0 * rel,
+                mean,
+                max
+            );
+        }
+    }
+    md
 }
 
 /// The Markdown table of tree rows.
