@@ -333,8 +333,12 @@ async fn pages_queue_order_instruments_and_the_openapi_document() {
         first["reason"].as_str().unwrap().contains("not reachable"),
         "{first}"
     );
-    let inst = op.get("/v1/instruments/ls-off").await.unwrap();
-    assert_eq!(inst["state"], "offline", "{inst}");
+    // The actor records the instrument's state beside pausing the scan: not necessarily first.
+    eventually("the meter marked offline", || async {
+        let inst = op.get("/v1/instruments/ls-off").await.ok()?;
+        (inst["state"] == "offline").then_some(())
+    })
+    .await;
     let (status, p) = op
         .call(Method::POST, "/v1/instruments/ls-off/home", None, &[])
         .await

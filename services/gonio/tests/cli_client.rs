@@ -1,5 +1,6 @@
-//! `gonio token create`, `gonio serve` and `gonio scan submit|list|watch|pause|resume|abort`
-//! as a user runs them: real processes over loopback.
+//! `gonio token create|list|revoke`, `gonio serve` and
+//! `gonio scan submit|list|watch|pause|resume|abort` as a user runs them: real processes over
+//! loopback.
 
 mod support;
 
@@ -73,6 +74,33 @@ fn the_scan_client_submits_watches_and_controls() {
     assert!(t.status.success(), "{}", text(&t));
     let token = String::from_utf8(t.stdout).unwrap().trim().to_string();
     assert!(token.starts_with("gsk_"), "{token}");
+    let make = |name: &str, scope: &str, extra: &[&str]| {
+        let mut args = vec![
+            "token", "create", "--config", cfg, "--name", name, "--scope", scope,
+        ];
+        args.extend_from_slice(extra);
+        let o = gonio(&args, &[]);
+        assert!(o.status.success(), "{}", text(&o));
+        String::from_utf8(o.stdout).unwrap().trim().to_string()
+    };
+    let admin = make("cli admin", "admin", &["--expires-in", "30d"]);
+    let _spare = make("spare", "read", &[]);
+    let bad_life = gonio(
+        &[
+            "token",
+            "create",
+            "--config",
+            cfg,
+            "--name",
+            "y",
+            "--scope",
+            "read",
+            "--expires-in",
+            "3w",
+        ],
+        &[],
+    );
+    assert_eq!(bad_life.status.code(), Some(2), "{}", text(&bad_life));
 
     let mut child = Command::new(env!("CARGO_BIN_EXE_gonio"))
         .args(["serve", "--config", cfg])
@@ -93,6 +121,39 @@ fn the_scan_client_submits_watches_and_controls() {
         ("GONIO_SERVER", base.as_str()),
         ("GONIO_TOKEN", token.as_str()),
     ];
+
+    // Tokens listed and revoked by an admin, from the command line.
+    let admin_env = [
+        ("GONIO_SERVER", base.as_str()),
+        ("GONIO_TOKEN", admin.as_str()),
+    ];
+    let listed = gonio(&["token", "list", "--json"], &admin_env);
+    assert!(listed.status.success(), "{}", text(&listed));
+    let tokens: serde_json::Value = serde_json::from_slice(&listed.stdout).unwrap();
+    let spare_id = tokens
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "spare")
+        .unwrap()["id"]
+        .to_string();
+    let revoke = gonio(&["token", "revoke", &spare_id], &admin_env);
+    assert!(revoke.status.success(), "{}", text(&revoke));
+    let table = text(&gonio(&["token", "list"], &admin_env));
+    let row = |name: &str| {
+        table
+            .lines()
+            .find(|l| l.contains(name))
+            .unwrap_or_else(|| panic!("{name} in {table}"))
+            .to_string()
+    };
+    assert!(row("spare").ends_with("revoked"), "{table}");
+    assert!(row("cli admin").ends_with("active"), "{table}");
+    assert!(!table.contains(&admin), "no secret in the list");
+    // An operator may not list tokens: the service refuses (403), exit 4.
+    let refused = gonio(&["token", "list"], &env);
+    assert_eq!(refused.status.code(), Some(4), "{}", text(&refused));
+    assert!(text(&refused).contains("403"), "{}", text(&refused));
 
     let plan = dir.join("plan.json");
     std::fs::write(&plan, small_plan().to_string()).unwrap();

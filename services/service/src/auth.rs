@@ -2,11 +2,14 @@
 //! randomness (a secret, not a result, so the determinism rule does not apply); the store keeps
 //! only its SHA-256, which is how it is looked up. A fast hash is right for a high-entropy secret.
 //!
+//! A token may carry an expiry; a revoked or expired one is refused at the next request, and an
+//! event stream opened with it ends (see [`still_live`]). Each use is noted, to the minute.
+//!
 //! Scopes: `read` (everything that only looks), `operate` (schedule and control scans, home
 //! instruments, create samples and plans), `certify` (sign BSDF certificates), `admin` (tokens,
 //! and everything else). `admin` implies every scope; `operate` and `certify` imply `read`.
 
-use gonio_store::{Store, StoreError, sha256_hex};
+use gonio_store::{LAST_USED_RESOLUTION_MS, Store, StoreError, TokenRecord, now_ms, sha256_hex};
 use serde::{Deserialize, Serialize};
 use std::io::Read;
 
@@ -89,33 +92,67 @@ pub fn token_hash(secret: &str) -> String {
     sha256_hex(secret.as_bytes())
 }
 
-/// Creates a token; the secret is returned once and never stored.
+/// Creates a token, expiring at `expires_ms` when given; the secret is returned once and never
+/// stored.
 pub async fn create_token(
     store: &Store,
     name: &str,
     scopes: &[Scope],
+    expires_ms: Option<i64>,
 ) -> Result<(i64, String), TokenError> {
     let secret = format!("gsk_{}", random_hex(32)?);
-    let list: Vec<&str> = scopes.iter().map(|s| s.as_str()).collect();
     let id = store
-        .create_token(name, &token_hash(&secret), &secret[..10], &list.join(" "))
+        .create_token(
+            name,
+            &token_hash(&secret),
+            &secret[..10],
+            &scopes_text(scopes),
+            expires_ms,
+        )
         .await?;
     Ok((id, secret))
 }
 
-/// The principal behind a presented secret, if it is a live token.
+/// Scopes as the store keeps them: space-separated.
+pub fn scopes_text(scopes: &[Scope]) -> String {
+    scopes
+        .iter()
+        .map(|s| s.as_str())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The scopes of a stored token.
+pub fn scopes_of(t: &TokenRecord) -> Vec<Scope> {
+    t.scopes.split(' ').filter_map(Scope::parse).collect()
+}
+
+/// The principal behind a presented secret, if it is a live token (not revoked, not expired);
+/// the use is noted.
 pub async fn authenticate(store: &Store, secret: &str) -> Result<Option<Principal>, StoreError> {
     let Some(t) = store.token_by_hash(&token_hash(secret)).await? else {
         return Ok(None);
     };
-    if t.revoked {
+    let now = now_ms();
+    if !t.live_at(now) {
         return Ok(None);
+    }
+    if t.last_used_ms
+        .is_none_or(|u| u <= now - LAST_USED_RESOLUTION_MS)
+    {
+        store.touch_token(t.id, now).await?;
     }
     Ok(Some(Principal {
         token_id: t.id,
+        scopes: scopes_of(&t),
         name: t.name,
-        scopes: t.scopes.split(' ').filter_map(Scope::parse).collect(),
     }))
+}
+
+/// Whether the token behind a principal may still be used: what an open event stream asks
+/// before it waits for more.
+pub async fn still_live(store: &Store, token_id: i64) -> bool {
+    matches!(store.get_token(token_id).await, Ok(Some(t)) if t.live_at(now_ms()))
 }
 
 #[cfg(test)]

@@ -23,6 +23,14 @@ impl EventHub {
         let _ = self.tx.send(scan_id);
     }
 
+    /// Every reader should look again (a token was revoked: streams check theirs when woken).
+    pub fn notify_all(&self) {
+        let _ = self.tx.send(Self::ALL);
+    }
+
+    /// What [`Self::notify_all`] sends: no scan has this id.
+    pub const ALL: i64 = -1;
+
     pub fn subscribe(&self) -> broadcast::Receiver<i64> {
         self.tx.subscribe()
     }

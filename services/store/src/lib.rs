@@ -48,7 +48,7 @@ pub use record::Page;
 pub use runs::{Claim, RunRecord, StoredChunk};
 pub use samples::{NewSample, Sample};
 pub use scans::{Control, NewScan, ScanRecord, ScanState};
-pub use tokens::TokenRecord;
+pub use tokens::{LAST_USED_RESOLUTION_MS, TokenRecord};
 
 use sqlx::any::AnyPoolOptions;
 use sqlx::{AnyPool, Executor};

@@ -330,9 +330,37 @@ async fn idempotency_keys_tokens_and_artifacts() {
             .await
             .unwrap();
         let token = store
-            .create_token("ci", "hash-1", "gsk_ab", "read operate")
+            .create_token("ci", "hash-1", "gsk_ab", "read operate", None)
             .await
             .unwrap();
+        // An expiry, a last use kept to the minute, and the list.
+        let soon = store
+            .create_token("short", "hash-2", "gsk_cd", "read", Some(1_000))
+            .await
+            .unwrap();
+        let short = store.get_token(soon).await.unwrap().unwrap();
+        assert!(short.live_at(999) && !short.live_at(1_000), "{db}");
+        store.touch_token(token, 5_000_000).await.unwrap();
+        store.touch_token(token, 5_030_000).await.unwrap();
+        assert_eq!(
+            store.get_token(token).await.unwrap().unwrap().last_used_ms,
+            Some(5_000_000),
+            "{db}: a second use within the minute writes nothing"
+        );
+        store.touch_token(token, 5_060_000).await.unwrap();
+        assert_eq!(
+            store.get_token(token).await.unwrap().unwrap().last_used_ms,
+            Some(5_060_000),
+            "{db}"
+        );
+        let names: Vec<String> = store
+            .list_tokens(Page::ALL)
+            .await
+            .unwrap()
+            .into_iter()
+            .map(|t| t.name)
+            .collect();
+        assert_eq!(names, ["ci", "short"], "{db}");
         assert_eq!(
             store.token_by_hash("hash-1").await.unwrap().unwrap().scopes,
             "read operate",
@@ -376,9 +404,11 @@ async fn idempotency_keys_tokens_and_artifacts() {
                 .await
                 .unwrap()
                 .unwrap()
-                .revoked,
+                .revoked_ms
+                .is_some(),
             "{db}"
         );
+        assert!(!store.revoke_token(token).await.unwrap(), "{db}: once");
         let sha = store
             .put_artifact("text/csv", "scan 1", b"t_ms,value\n")
             .await

@@ -68,9 +68,13 @@ async fn main() -> anyhow::Result<()> {
     let service = gonio_service::serve::Service::start(&settings).await?;
     let base = format!("http://{}", service.local_addr()?);
     let store = service.app.store.clone();
-    let (_, token) =
-        gonio_service::auth::create_token(&store, "load", &[gonio_service::auth::Scope::Operate])
-            .await?;
+    let (_, token) = gonio_service::auth::create_token(
+        &store,
+        "load",
+        &[gonio_service::auth::Scope::Operate],
+        None,
+    )
+    .await?;
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let server = tokio::spawn(service.run(async {
         let _ = stop_rx.await;

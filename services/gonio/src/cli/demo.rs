@@ -110,8 +110,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
     let service = Service::start(&settings).await?;
     let base = format!("http://{}", service.local_addr()?);
     let store = service.app.store.clone();
-    let (_, operator) = create_token(&store, "demo operator", &[Scope::Operate]).await?;
-    let (_, reviewer) = create_token(&store, "demo reviewer", &[Scope::Certify]).await?;
+    let (_, operator) = create_token(&store, "demo operator", &[Scope::Operate], None).await?;
+    let (_, reviewer) = create_token(&store, "demo reviewer", &[Scope::Certify], None).await?;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let server = tokio::spawn(service.run(async {
         let _ = rx.await;

@@ -71,7 +71,10 @@ pub async fn start(database: &str, instruments_toml: &str) -> Running {
         ("certify", Scope::Certify),
         ("admin", Scope::Admin),
     ] {
-        tokens.insert(name, create_token(&store, name, &[scope]).await.unwrap().1);
+        tokens.insert(
+            name,
+            create_token(&store, name, &[scope], None).await.unwrap().1,
+        );
     }
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let task = tokio::spawn(async move {

@@ -8,7 +8,7 @@ mod plans;
 pub mod problem;
 mod samples;
 mod scans;
-mod tokens;
+pub mod tokens;
 
 use crate::auth::{self, Principal, Scope};
 use crate::events::EventHub;
@@ -92,7 +92,7 @@ where
         scans::create, scans::list, scans::get_one, scans::pause, scans::resume, scans::stop,
         scans::abort, scans::runs, scans::events, scans::queue, scans::move_in_queue, scans::history,
         data::json, data::pabopto_list, data::pabopto_file, data::csv, data::artifact,
-        tokens::create,
+        tokens::create, tokens::list, tokens::revoke,
         models::create, models::list, models::get_one, models::gmod, models::bsdf, models::jobs,
         models::job, models::file, models::file_xml, models::certify, models::certificate,
         models::certificates,
@@ -108,7 +108,7 @@ where
         gonio_store::Control, gonio_store::RunRecord, gonio_store::EventRecord,
         gonio_store::BsdfPoint, gonio_store::MeterReading,
         scans::Operation, scans::ScanPage, scans::MoveRequest, tokens::TokenRequest,
-        tokens::TokenCreated, crate::auth::Scope, data::ScanData, data::PaboptoEntry,
+        tokens::TokenCreated, tokens::TokenView, crate::auth::Scope, data::ScanData, data::PaboptoEntry,
         models::ModelRequest, models::ModelCreated, models::ModelView, models::FileView,
         models::JobAccepted, models::CertifiedEntry, gonio_store::JobRecord,
         gonio_store::ModelRecord, gonio_store::BsdfFileRecord,

@@ -335,7 +335,7 @@ pub async fn events(
     headers: HeaderMap,
     q: Result<Query<EventsQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
-    caller.require(Scope::Read)?;
+    let token_id = caller.require(Scope::Read)?.token_id;
     let q = parse_query(q)?;
     scan_or_404(&app, id).await?;
     let last = match headers.get("last-event-id") {
@@ -348,12 +348,14 @@ pub async fn events(
             })?,
         None => q.after.unwrap_or(0),
     };
-    Ok(Sse::new(event_stream(app, id, last)).keep_alive(KeepAlive::default()))
+    Ok(Sse::new(event_stream(app, id, last, token_id)).keep_alive(KeepAlive::default()))
 }
 
 struct Tail {
     app: App,
     scan: i64,
+    /// The token the stream was opened with: when it is revoked or expires, the stream ends.
+    token_id: i64,
     last: i64,
     buffer: VecDeque<gonio_store::EventRecord>,
     wake: tokio::sync::broadcast::Receiver<i64>,
@@ -361,12 +363,19 @@ struct Tail {
 }
 
 /// Replay and live tail are one loop: read the log after the last event sent; when it is empty,
-/// end if the scan is final, else wait for a wake-up (or a second, for writers elsewhere).
-fn event_stream(app: App, scan: i64, last: i64) -> impl Stream<Item = Result<Event, Infallible>> {
+/// end if the scan is final or the stream's token is no longer live, else wait for a wake-up
+/// (or a second, for writers elsewhere).
+fn event_stream(
+    app: App,
+    scan: i64,
+    last: i64,
+    token_id: i64,
+) -> impl Stream<Item = Result<Event, Infallible>> {
     let wake = app.hub.subscribe();
     let tail = Tail {
         app,
         scan,
+        token_id,
         last,
         buffer: VecDeque::new(),
         wake,
@@ -382,7 +391,7 @@ fn event_stream(app: App, scan: i64, last: i64) -> impl Stream<Item = Result<Eve
                     .data(e.payload.to_string());
                 return Some((Ok(ev), t));
             }
-            if t.done {
+            if t.done || !crate::auth::still_live(&t.app.store, t.token_id).await {
                 return None;
             }
             match t.app.store.events_after(t.scan, t.last, 256).await {
@@ -411,7 +420,7 @@ fn event_stream(app: App, scan: i64, last: i64) -> impl Stream<Item = Result<Eve
             let wait = async {
                 loop {
                     match t.wake.recv().await {
-                        Ok(id) if id == t.scan => return,
+                        Ok(id) if id == t.scan || id == crate::events::EventHub::ALL => return,
                         Ok(_) => continue,
                         Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => return,
                         Err(_) => {
