@@ -1,6 +1,6 @@
 //! Jobs with leases and fencing: real `gonio worker` processes on PostgreSQL, one killed mid-job;
-//! generated files over HTTP (202, then 200 with a strong ETag, Content-Digest, 304), the
-//! certification gate, and `gonio demo` end to end.
+//! an operator's retry of a failed job; generated files over HTTP (202, then 200 with a strong
+//! ETag, Content-Digest, 304), the certification gate, and `gonio demo` end to end.
 
 mod support;
 
@@ -239,6 +239,134 @@ async fn two_workers_claim_different_jobs_and_every_job_is_done_once() {
             );
         }
         assert_eq!(store.count_bsdf_files(model.id).await.unwrap(), 2, "{db}");
+    }
+}
+
+/// A generate job fails (as when a worker's disk fills); an operator retries it over HTTP and
+/// from the command line's view, a worker then makes the file under the same canonical request,
+/// and the failed attempt's fencing token can write nothing.
+async fn retry_on(db: &str) {
+    use reqwest::Method;
+    // No worker in the service: this test plays the failing one.
+    let svc = start(db, "workers = 0\n").await;
+    let store = svc.store.clone();
+    let model = store
+        .import_model(&fabric_model(&GOOD_METADATA))
+        .await
+        .unwrap();
+    let op = svc.client("operate");
+    let path = format!("/v1/models/{}/bsdf?basis=klems-quarter", model.id);
+    let (code, accepted) = op.call(Method::GET, &path, None, &[]).await.unwrap();
+    assert_eq!(code.as_u16(), 202, "{db}: {accepted}");
+    let id = accepted["job"]["id"].as_i64().unwrap();
+    let held = store.claim_job("failing", 60_000).await.unwrap().unwrap();
+    assert_eq!(held.id, id);
+    store
+        .fail_job(&held, held.fence, "disk full")
+        .await
+        .unwrap();
+    let failed = op.get(&format!("/v1/jobs/{id}")).await.unwrap();
+    assert_eq!(
+        (failed["state"].as_str(), failed["reason"].as_str()),
+        (Some("failed"), Some("disk full")),
+        "{db}"
+    );
+
+    // A reader may not retry; an operator may, once; an unknown job is 404.
+    let retry = format!("/v1/jobs/{id}/retry");
+    let (code, _) = svc
+        .client("read")
+        .call(Method::POST, &retry, None, &[])
+        .await
+        .unwrap();
+    assert_eq!(code.as_u16(), 403);
+    let (code, queued) = op.call(Method::POST, &retry, None, &[]).await.unwrap();
+    assert_eq!(code.as_u16(), 202, "{db}: {queued}");
+    assert_eq!(queued["state"], "queued");
+    assert!(queued["reason"].is_null());
+    assert_eq!(queued["attempts"], 1);
+    assert_eq!(
+        queued["max_attempts"].as_i64(),
+        Some(1 + gonio_store::MAX_ATTEMPTS)
+    );
+    assert_eq!(
+        queued["request_key"], "basis=klems-quarter",
+        "the same canonical request"
+    );
+    let (code, problem) = op.call(Method::POST, &retry, None, &[]).await.unwrap();
+    assert_eq!(code.as_u16(), 409, "{db}: {problem}");
+    assert!(problem.to_string().contains("queued"), "{problem}");
+    let (code, _) = op
+        .call(Method::POST, "/v1/jobs/9999/retry", None, &[])
+        .await
+        .unwrap();
+    assert_eq!(code.as_u16(), 404);
+
+    // A worker does it now: the file comes under the same request, and only once.
+    let w = gonio_workers::worker::Worker {
+        store: store.clone(),
+        options: gonio_workers::worker::WorkerOptions::new("retrier"),
+    };
+    assert!(
+        w.once(&mut |_| {}).await.unwrap(),
+        "{db}: the retried job is claimable"
+    );
+    let done = store.get_job(id).await.unwrap().unwrap();
+    assert_eq!((done.state.as_str(), done.attempts), ("done", 2), "{db}");
+    let (code, _) = op.call(Method::GET, &path, None, &[]).await.unwrap();
+    assert_eq!(code.as_u16(), 200, "{db}: the file is served");
+    assert_eq!(store.count_bsdf_files(model.id).await.unwrap(), 1, "{db}");
+    let stale = NewBsdfFile {
+        bytes: b"<stale/>".to_vec(),
+        sha256: "0".repeat(64),
+        qa: serde_json::json!({}),
+        errors: serde_json::json!({}),
+        qa_passed: false,
+        run_ms: 0,
+    };
+    assert!(
+        matches!(
+            store.complete_generate(&held, held.fence, &stale).await,
+            Err(StoreError::JobFenced { .. })
+        ),
+        "{db}: the failed attempt cannot write"
+    );
+
+    // The command line sees the same: listed as done after two attempts.
+    let cli = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["jobs", "list", "--state", "done"])
+        .env("GONIO_SERVER", &svc.base)
+        .env("GONIO_TOKEN", &svc.tokens["read"])
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&cli.stdout).to_string();
+    assert!(cli.status.success(), "{table}");
+    assert!(
+        table
+            .lines()
+            .any(|l| l.contains("basis=klems-quarter") && l.contains("done") && l.contains("2/")),
+        "{table}"
+    );
+    let again = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["jobs", "retry", &id.to_string()])
+        .env("GONIO_SERVER", &svc.base)
+        .env("GONIO_TOKEN", &svc.tokens["operate"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        again.status.code(),
+        Some(4),
+        "a done job is refused: {:?}",
+        again
+    );
+    svc.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_operator_retries_a_failed_job_under_the_same_request() {
+    retry_on(&sqlite_url("retry")).await;
+    if let Some(url) = postgres_url("retry").await {
+        retry_on(&url).await;
     }
 }
 

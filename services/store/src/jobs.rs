@@ -254,6 +254,40 @@ impl Store {
         Ok(())
     }
 
+    /// Queues a failed job again, as an operator asks once the cause is dealt with: the same job
+    /// (so its model and canonical request, and with them the file's unique key, stay), its
+    /// attempts counted on with as many again allowed, the reason cleared; a fit's model is
+    /// fitting again. The fencing token rises at the next claim as always, so nothing of an
+    /// earlier attempt can be written. None when there is no failed job of that id.
+    pub async fn retry_job(&self, id: i64) -> StoreResult<Option<JobRecord>> {
+        let mut tx = self.write().await?;
+        let now = now_ms();
+        let sql = format!(
+            "UPDATE jobs SET state = 'queued', reason = NULL, max_attempts = attempts + $2, \
+             lease_owner = NULL, lease_expires_ms = NULL, finished_ms = NULL, updated_ms = $3 \
+             WHERE id = $1 AND state = 'failed' RETURNING {}",
+            JobRecord::COLUMNS
+        );
+        let row = sqlx::query(&sql)
+            .bind(id)
+            .bind(MAX_ATTEMPTS)
+            .bind(now)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let job = row.map(|r| JobRecord::from_row(&r)).transpose()?;
+        if let Some(j) = job.as_ref().filter(|j| j.kind == "fit") {
+            sqlx::query(
+                "UPDATE models SET state = 'fitting', reason = NULL, updated_ms = $2 WHERE id = $1",
+            )
+            .bind(j.model_id)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(job)
+    }
+
     /// Fails a job (an error that a retry would repeat), if `fence` still holds it; a failed
     /// fit fails its model.
     pub async fn fail_job(&self, job: &JobRecord, fence: i64, reason: &str) -> StoreResult<()> {

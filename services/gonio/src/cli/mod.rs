@@ -6,6 +6,7 @@ mod convert;
 mod demo;
 mod fit;
 mod inputs;
+mod jobs;
 mod key;
 mod klems;
 mod peaks;
@@ -94,6 +95,8 @@ enum Command {
     Scan(scan::ScanArgs),
     /// A standalone fit/generate worker on the service's database.
     Worker(worker::WorkerArgs),
+    /// The service's fit and generate jobs; retry a failed one.
+    Jobs(jobs::JobsArgs),
     /// The lab's signing key.
     Key(key::KeyArgs),
     /// Checks a BSDF file against its certificate, offline.
@@ -134,6 +137,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Token(a) => token::run(a),
         Command::Scan(a) => scan::run(a),
         Command::Worker(a) => worker::run(a),
+        Command::Jobs(a) => jobs::run(a),
         Command::Key(a) => key::run(a),
         Command::Verify(a) => verify::run(a),
         #[cfg(feature = "sim")]

@@ -94,7 +94,7 @@ where
         data::json, data::pabopto_list, data::pabopto_file, data::csv, data::artifact,
         tokens::create, tokens::list, tokens::revoke,
         models::create, models::list, models::get_one, models::gmod, models::bsdf, models::jobs,
-        models::job, models::file, models::file_xml, models::certify, models::certificate,
+        models::job, models::retry, models::file, models::file_xml, models::certify, models::certificate,
         models::certificates,
     ),
     components(schemas(

@@ -26,6 +26,7 @@ pub fn routes() -> Router<App> {
         .route("/models/{id}/bsdf", get(bsdf))
         .route("/jobs", get(jobs))
         .route("/jobs/{id}", get(job))
+        .route("/jobs/{id}/retry", post(retry))
         .route("/files/{id}", get(file))
         .route("/files/{id}/xml", get(file_xml))
         .route("/files/{id}/certificate", post(certify).get(certificate))
@@ -397,6 +398,31 @@ pub async fn job(
     Ok(Json(
         app.store.get_job(id).await?.ok_or(not_found("job", id))?,
     ))
+}
+
+/// Queues a failed fit or generate job again (operate scope): the same job, so the model and the
+/// canonical request (and the file's unique key) stay; its attempts go on. 409 when the job has
+/// not failed.
+#[utoipa::path(post, path = "/v1/jobs/{id}/retry", params(("id" = i64, Path, description = "the job's id")),
+    responses((status = 202, body = JobRecord), (status = 403, body = super::Problem),
+        (status = 404, body = super::Problem), (status = 409, body = super::Problem)))]
+pub async fn retry(
+    State(app): State<App>,
+    caller: Caller,
+    Path(id): Path<i64>,
+) -> Result<(StatusCode, Json<JobRecord>), ApiError> {
+    caller.require(Scope::Operate)?;
+    let job = app.store.get_job(id).await?.ok_or(not_found("job", id))?;
+    match app.store.retry_job(id).await? {
+        Some(j) => {
+            tracing::info!(job = id, attempts = j.attempts, "job queued again");
+            Ok((StatusCode::ACCEPTED, Json(j)))
+        }
+        None => Err(ApiError::Conflict(format!(
+            "job {id} is {}; only a failed job can be retried",
+            job.state
+        ))),
+    }
 }
 
 #[utoipa::path(get, path = "/v1/files/{id}", responses((status = 200, body = FileView)))]

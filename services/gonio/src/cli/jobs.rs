@@ -1,0 +1,103 @@
+//! `gonio jobs list|retry`: the service's fit and generate jobs, and an operator's retry of a
+//! failed one (the same job under the same canonical request, its attempts counted on).
+
+use clap::{Args, Subcommand};
+use gonio_client::Client;
+use serde_json::Value;
+use std::process::ExitCode;
+
+#[derive(Debug, Args)]
+pub struct JobsArgs {
+    /// The service's address.
+    #[arg(
+        long,
+        env = "GONIO_SERVER",
+        default_value = "http://127.0.0.1:8570",
+        global = true
+    )]
+    server: String,
+    /// A bearer token (read to list, operate to retry).
+    #[arg(
+        long,
+        env = "GONIO_TOKEN",
+        default_value = "",
+        hide_env_values = true,
+        global = true
+    )]
+    token: String,
+    #[command(subcommand)]
+    command: JobsCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum JobsCommand {
+    /// Lists jobs, newest first: kind, model, request, state and reason, attempts.
+    List {
+        /// queued, running, done or failed.
+        #[arg(long)]
+        state: Option<String>,
+        /// The service's JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Queues a failed job again.
+    Retry {
+        id: i64,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(a: JobsArgs) -> anyhow::Result<ExitCode> {
+    let client = Client::new(&a.server, &a.token);
+    let rt = tokio::runtime::Runtime::new()?;
+    match a.command {
+        JobsCommand::List { state, json } => {
+            let path = match state {
+                Some(s) => format!("/v1/jobs?state={s}"),
+                None => "/v1/jobs".into(),
+            };
+            let jobs = rt.block_on(client.get(&path))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&jobs)?);
+                return Ok(ExitCode::SUCCESS);
+            }
+            println!(
+                "{:>5}  {:<9} {:>6}  {:<28} {:<8} {:>8}  reason",
+                "id", "kind", "model", "request", "state", "attempts"
+            );
+            for j in jobs.as_array().into_iter().flatten() {
+                println!(
+                    "{:>5}  {:<9} {:>6}  {:<28} {:<8} {:>4}/{:<3}  {}",
+                    j["id"],
+                    j["kind"].as_str().unwrap_or(""),
+                    j["model_id"],
+                    j["request_key"].as_str().unwrap_or(""),
+                    j["state"].as_str().unwrap_or(""),
+                    j["attempts"],
+                    j["max_attempts"],
+                    j["reason"].as_str().unwrap_or("")
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        JobsCommand::Retry { id, json } => {
+            let job: Value = rt.block_on(client.ok(
+                reqwest::Method::POST,
+                &format!("/v1/jobs/{id}/retry"),
+                None,
+            ))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&job)?);
+            } else {
+                println!(
+                    "job {id} ({} {}) queued again after {} attempts",
+                    job["kind"].as_str().unwrap_or(""),
+                    job["request_key"].as_str().unwrap_or(""),
+                    job["attempts"]
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
