@@ -1,5 +1,6 @@
-//! What several subcommands read the same way: a model file, one of its components, and the
-//! Material fields a file made from it may be given on the command line.
+//! What several subcommands read the same way: a model file, one of its components, the
+//! Material fields a file made from it may be given on the command line, and where the service
+//! is with the token to call it by.
 
 use anyhow::{Context, anyhow};
 use clap::Args;
@@ -29,6 +30,34 @@ pub fn component_of<'m>(
             c.radiance_name()
         )
     })
+}
+
+/// The service's address and a bearer token, for the subcommands that call it.
+#[derive(Debug, Clone, Args)]
+pub struct ServiceArgs {
+    /// The service's address.
+    #[arg(
+        long,
+        env = "GONIO_SERVER",
+        default_value = "http://127.0.0.1:8570",
+        global = true
+    )]
+    pub server: String,
+    /// A bearer token (`gonio token create`).
+    #[arg(
+        long,
+        env = "GONIO_TOKEN",
+        default_value = "",
+        hide_env_values = true,
+        global = true
+    )]
+    pub token: String,
+}
+
+impl ServiceArgs {
+    pub fn client(&self) -> gonio_client::Client {
+        gonio_client::Client::new(&self.server, &self.token)
+    }
 }
 
 /// Material fields for the file's header; what is not given comes from the scans' headers.

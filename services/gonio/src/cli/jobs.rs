@@ -1,30 +1,15 @@
 //! `gonio jobs list|retry`: the service's fit and generate jobs, and an operator's retry of a
 //! failed one (the same job under the same canonical request, its attempts counted on).
 
+use super::inputs::ServiceArgs;
 use clap::{Args, Subcommand};
-use gonio_client::Client;
 use serde_json::Value;
 use std::process::ExitCode;
 
 #[derive(Debug, Args)]
 pub struct JobsArgs {
-    /// The service's address.
-    #[arg(
-        long,
-        env = "GONIO_SERVER",
-        default_value = "http://127.0.0.1:8570",
-        global = true
-    )]
-    server: String,
-    /// A bearer token (read to list, operate to retry).
-    #[arg(
-        long,
-        env = "GONIO_TOKEN",
-        default_value = "",
-        hide_env_values = true,
-        global = true
-    )]
-    token: String,
+    #[command(flatten)]
+    service: ServiceArgs,
     #[command(subcommand)]
     command: JobsCommand,
 }
@@ -49,7 +34,7 @@ enum JobsCommand {
 }
 
 pub fn run(a: JobsArgs) -> anyhow::Result<ExitCode> {
-    let client = Client::new(&a.server, &a.token);
+    let client = a.service.client();
     let rt = tokio::runtime::Runtime::new()?;
     match a.command {
         JobsCommand::List { state, json } => {

@@ -1,6 +1,7 @@
 //! `gonio scan submit|list|watch|pause|resume|stop|abort`: the service's client, with a live
 //! progress bar fed by the scan's event stream.
 
+use super::inputs::ServiceArgs;
 use clap::{Args, Subcommand};
 use futures::StreamExt;
 use gonio_client::Client;
@@ -11,23 +12,8 @@ use std::process::ExitCode;
 
 #[derive(Debug, Args)]
 pub struct ScanArgs {
-    /// The service's address.
-    #[arg(
-        long,
-        env = "GONIO_SERVER",
-        default_value = "http://127.0.0.1:8570",
-        global = true
-    )]
-    server: String,
-    /// A bearer token (`gonio token create`).
-    #[arg(
-        long,
-        env = "GONIO_TOKEN",
-        default_value = "",
-        hide_env_values = true,
-        global = true
-    )]
-    token: String,
+    #[command(flatten)]
+    service: ServiceArgs,
     #[command(subcommand)]
     command: ScanCommand,
 }
@@ -77,7 +63,7 @@ enum ScanCommand {
 }
 
 pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
-    let client = Client::new(&a.server, &a.token);
+    let client = a.service.client();
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {

@@ -2,8 +2,8 @@
 //! token cannot come from the API) and prints the secret once; `list` and `revoke` ask the
 //! service, with an admin token.
 
+use super::inputs::ServiceArgs;
 use clap::{Args, Subcommand};
-use gonio_client::Client;
 use gonio_service::auth;
 use gonio_store::{Store, StoreOptions, now_ms};
 use serde_json::Value;
@@ -12,23 +12,8 @@ use std::process::ExitCode;
 
 #[derive(Debug, Args)]
 pub struct TokenArgs {
-    /// The service's address (list, revoke).
-    #[arg(
-        long,
-        env = "GONIO_SERVER",
-        default_value = "http://127.0.0.1:8570",
-        global = true
-    )]
-    server: String,
-    /// An admin bearer token (list, revoke).
-    #[arg(
-        long,
-        env = "GONIO_TOKEN",
-        default_value = "",
-        hide_env_values = true,
-        global = true
-    )]
-    token: String,
+    #[command(flatten)]
+    service: ServiceArgs,
     #[command(subcommand)]
     command: TokenCommand,
 }
@@ -137,7 +122,7 @@ pub fn run(a: TokenArgs) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         TokenCommand::List { json } => {
-            let client = Client::new(&a.server, &a.token);
+            let client = a.service.client();
             let tokens = rt.block_on(client.get("/v1/tokens"))?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&tokens)?);
@@ -169,7 +154,7 @@ pub fn run(a: TokenArgs) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         TokenCommand::Revoke { id } => {
-            let client = Client::new(&a.server, &a.token);
+            let client = a.service.client();
             rt.block_on(client.ok(reqwest::Method::DELETE, &format!("/v1/tokens/{id}"), None))?;
             println!("token {id} revoked");
             Ok(ExitCode::SUCCESS)
