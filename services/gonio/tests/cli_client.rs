@@ -157,6 +157,91 @@ fn the_scan_client_submits_watches_and_controls() {
 
     let plan = dir.join("plan.json");
     std::fs::write(&plan, small_plan().to_string()).unwrap();
+
+    // Samples and plans from the command line: create, list, the dry run.
+    let sample = gonio(
+        &[
+            "samples",
+            "create",
+            "--name",
+            "RS-5 grey",
+            "--manufacturer",
+            "Example Fabrics",
+            "--product",
+            "RS-5",
+            "--thickness-mm",
+            "0.6",
+            "--openness",
+            "0.05",
+            "--device-type",
+            "Woven shade",
+            "--json",
+        ],
+        &env,
+    );
+    assert!(sample.status.success(), "{}", text(&sample));
+    let created: serde_json::Value = serde_json::from_slice(&sample.stdout).unwrap();
+    assert_eq!(created["product"], "RS-5");
+    let samples = text(&gonio(&["samples", "list"], &env));
+    assert!(
+        samples
+            .lines()
+            .any(|l| l.contains("RS-5 grey") && l.contains("Woven shade")),
+        "{samples}"
+    );
+    let dry = gonio(
+        &[
+            "plans",
+            "dry-run",
+            "--plan",
+            plan.to_str().unwrap(),
+            "--instrument",
+            "gonio-1",
+        ],
+        &env,
+    );
+    assert!(dry.status.success(), "{}", text(&dry));
+    assert!(
+        text(&dry).starts_with("bsdf: ")
+            && text(&dry).contains(" points ")
+            && text(&dry).contains("about 0:"),
+        "{}",
+        text(&dry)
+    );
+    let stored = gonio(
+        &[
+            "plans",
+            "create",
+            "--name",
+            "small",
+            "--plan",
+            plan.to_str().unwrap(),
+        ],
+        &env,
+    );
+    assert!(
+        text(&stored).contains("plan 1 created"),
+        "{}",
+        text(&stored)
+    );
+    let plans = text(&gonio(&["plans", "list", "--json"], &env));
+    assert!(plans.contains("\"small\""), "{plans}");
+    let bad_plan = dir.join("bad-plan.json");
+    std::fs::write(
+        &bad_plan,
+        r#"{"bsdf": {"incident": [], "coverage": "sphere", "step_deg": 30}}"#,
+    )
+    .unwrap();
+    let refused = gonio(
+        &["plans", "dry-run", "--plan", bad_plan.to_str().unwrap()],
+        &env,
+    );
+    assert_eq!(refused.status.code(), Some(1), "{}", text(&refused));
+    assert!(
+        text(&refused).contains("/plan/bsdf/incident"),
+        "{}",
+        text(&refused)
+    );
     let submit = gonio(
         &[
             "scan",

@@ -10,7 +10,9 @@ mod jobs;
 mod key;
 mod klems;
 mod peaks;
+mod plans;
 mod plot;
+mod samples;
 mod scan;
 mod scene;
 mod serve;
@@ -97,6 +99,10 @@ enum Command {
     Worker(worker::WorkerArgs),
     /// The service's fit and generate jobs; retry a failed one.
     Jobs(jobs::JobsArgs),
+    /// The service's sample records.
+    Samples(samples::SamplesArgs),
+    /// The service's scan plans, and the dry run.
+    Plans(plans::PlansArgs),
     /// The lab's signing key.
     Key(key::KeyArgs),
     /// Checks a BSDF file against its certificate, offline.
@@ -138,6 +144,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Scan(a) => scan::run(a),
         Command::Worker(a) => worker::run(a),
         Command::Jobs(a) => jobs::run(a),
+        Command::Samples(a) => samples::run(a),
+        Command::Plans(a) => plans::run(a),
         Command::Key(a) => key::run(a),
         Command::Verify(a) => verify::run(a),
         #[cfg(feature = "sim")]

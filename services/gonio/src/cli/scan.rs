@@ -142,7 +142,8 @@ pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-fn problem_text(v: &Value) -> String {
+/// A problem+json body as text: its detail, then each refused field with its pointer.
+pub(super) fn problem_text(v: &Value) -> String {
     let mut s = v["detail"].as_str().unwrap_or("").to_string();
     for e in v["errors"].as_array().into_iter().flatten() {
         s.push_str(&format!(
