@@ -97,6 +97,24 @@ impl Client {
         self.ok(reqwest::Method::POST, path, Some(body)).await
     }
 
+    /// A GET whose body is kept as bytes, with the status and the headers (files: their ETag
+    /// and Content-Digest are checked by the caller).
+    pub async fn get_bytes(
+        &self,
+        path: &str,
+    ) -> Result<(StatusCode, reqwest::header::HeaderMap, Vec<u8>), ClientError> {
+        let resp = self
+            .http
+            .get(format!("{}{path}", self.base))
+            .bearer_auth(&self.token)
+            .send()
+            .await?;
+        let status = resp.status();
+        let headers = resp.headers().clone();
+        let bytes = resp.bytes().await?.to_vec();
+        Ok((status, headers, bytes))
+    }
+
     pub async fn get_text(&self, path: &str) -> Result<String, ClientError> {
         let resp = self
             .http

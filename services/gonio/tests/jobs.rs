@@ -521,6 +521,77 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
         refused["detail"].as_str().unwrap().contains("metadata"),
         "{refused}"
     );
+    // From the command line: a file of another basis requested, waited for, downloaded with its
+    // ETag and Content-Digest checked, certified by the reviewer, verified offline.
+    let cli = |token: &str, args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_gonio"))
+            .args(args)
+            .env("GONIO_SERVER", &svc.base)
+            .env("GONIO_TOKEN", token)
+            .output()
+            .unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        (o.status.code(), text)
+    };
+    let half = dir.join("cli-half.xml");
+    let (code, got) = cli(
+        read,
+        &[
+            "files",
+            "get",
+            &good.id.to_string(),
+            "--basis",
+            "klems-half",
+            "-o",
+            half.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, Some(0), "{got}");
+    assert!(
+        got.contains("checked against its ETag and Content-Digest") && got.contains("QA passed"),
+        "{got}"
+    );
+    let half_id = got.split_whitespace().nth(1).unwrap().to_string();
+    let half_bytes = std::fs::read(&half).unwrap();
+    assert!(got.contains(&gonio_store::sha256_hex(&half_bytes)), "{got}");
+    let cert = dir.join("cli-half.cert.json");
+    let (code, refused) = cli(
+        &svc.tokens["operate"],
+        &["files", "certify", &half_id, "-o", cert.to_str().unwrap()],
+    );
+    assert_eq!(code, Some(1), "an operator may not certify: {refused}");
+    let (code, signed) = cli(
+        &svc.tokens["certify"],
+        &["files", "certify", &half_id, "-o", cert.to_str().unwrap()],
+    );
+    assert_eq!(code, Some(0), "{signed}");
+    let verified = Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args([
+            "verify",
+            half.to_str().unwrap(),
+            cert.to_str().unwrap(),
+            "--public-key",
+            dir.join("lab.pub").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(verified.status.success(), "{verified:?}");
+    let (code, missing) = cli(
+        read,
+        &[
+            "files",
+            "get",
+            "9999",
+            "-o",
+            dir.join("none.xml").to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, Some(1), "{missing}");
+    assert!(missing.contains("404"), "{missing}");
     svc.stop().await;
 }
 

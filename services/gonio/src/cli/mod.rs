@@ -4,6 +4,7 @@ mod check;
 mod convert;
 #[cfg(feature = "sim")]
 mod demo;
+mod files;
 mod fit;
 mod inputs;
 mod jobs;
@@ -103,6 +104,8 @@ enum Command {
     Samples(samples::SamplesArgs),
     /// The service's scan plans, and the dry run.
     Plans(plans::PlansArgs),
+    /// BSDF files of the service's models: download (checked), certify.
+    Files(files::FilesArgs),
     /// The lab's signing key.
     Key(key::KeyArgs),
     /// Checks a BSDF file against its certificate, offline.
@@ -146,6 +149,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Jobs(a) => jobs::run(a),
         Command::Samples(a) => samples::run(a),
         Command::Plans(a) => plans::run(a),
+        Command::Files(a) => files::run(a),
         Command::Key(a) => key::run(a),
         Command::Verify(a) => verify::run(a),
         #[cfg(feature = "sim")]
