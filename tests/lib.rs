@@ -1,5 +1,6 @@
-//! Helpers shared by gonio's end-to-end tests: where the fixtures are, and Radiance (from the
-//! `pyradiance` wheel, installed by `scripts/install-oracles.sh`) as an external oracle.
+//! Helpers shared by gonio's end-to-end tests: where the fixtures are, scans of a virtual fabric
+//! as pab-opto files, and Radiance (from the `pyradiance` wheel, installed by
+//! `scripts/install-oracles.sh`) as an external oracle.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -19,6 +20,30 @@ pub fn xml_fixtures() -> Vec<PathBuf> {
         .collect();
     v.sort();
     v
+}
+
+/// The isotropic-star roller-shade fabric scanned at six incidences (the scan engine's pattern)
+/// for `components`, written as pab-opto files under `dir/scans`: what `gonio fit` reads.
+pub fn fabric_scan_files(
+    dir: &Path,
+    components: &[gonio_core::component::Component],
+) -> Vec<String> {
+    use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
+    use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
+    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
+    let set = scan_sample(
+        &fabric,
+        &VirtualScan::isotropic6(components.to_vec(), fabric.beam_fwhm_deg),
+    );
+    write_pabopto_set(
+        &set,
+        &dir.join("scans"),
+        gonio_core::pabopto::ValueFormat::Dsf,
+    )
+    .expect("write the scans")
+    .iter()
+    .map(|p| p.to_string_lossy().into_owned())
+    .collect()
 }
 
 /// Radiance's BSDF library and checkBSDF, reached through `tests/oracle/radiance.py`.

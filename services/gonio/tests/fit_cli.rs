@@ -1,11 +1,8 @@
 //! `gonio fit` and `gonio klems` as a user runs them, on scans of a virtual fabric.
 
 use gonio_core::component::Component;
-use gonio_core::pabopto::ValueFormat;
 use gonio_core::xml::read_bsdf_xml;
-use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
-use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
-use gonio_tests::{Radiance, close};
+use gonio_tests::{Radiance, close, fabric_scan_files};
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -23,19 +20,10 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn fabric_files(dir: &std::path::Path) -> Vec<String> {
-    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
-    let set = scan_sample(
-        &fabric,
-        &VirtualScan::isotropic6(
-            vec![Component::InteriorToExterior, Component::InteriorReflection],
-            fabric.beam_fwhm_deg,
-        ),
-    );
-    write_pabopto_set(&set, &dir.join("scans"), ValueFormat::Dsf)
-        .unwrap()
-        .iter()
-        .map(|p| p.to_string_lossy().into_owned())
-        .collect()
+    fabric_scan_files(
+        dir,
+        &[Component::InteriorToExterior, Component::InteriorReflection],
+    )
 }
 
 #[test]

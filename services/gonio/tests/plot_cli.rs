@@ -2,13 +2,10 @@
 //! back pixel by pixel.
 
 use gonio_core::component::Component;
-use gonio_core::pabopto::ValueFormat;
 use gonio_core::ttree::{Rank, TensorTree};
 use gonio_core::xml::{
     BsdfData, BsdfDocument, DataBlock, Material, WavelengthData, write_bsdf_xml,
 };
-use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
-use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -108,19 +105,10 @@ fn brightest(img: &Image, (cx, cy, r): (f64, f64, f64)) -> (f64, f64) {
 #[test]
 fn the_through_peak_is_brightest_at_the_through_direction_in_every_panel() {
     let dir = scratch("peak");
-    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
-    let set = scan_sample(
-        &fabric,
-        &VirtualScan::isotropic6(
-            vec![Component::InteriorToExterior, Component::InteriorReflection],
-            fabric.beam_fwhm_deg,
-        ),
+    let files = gonio_tests::fabric_scan_files(
+        &dir,
+        &[Component::InteriorToExterior, Component::InteriorReflection],
     );
-    let files: Vec<String> = write_pabopto_set(&set, &dir.join("scans"), ValueFormat::Dsf)
-        .unwrap()
-        .iter()
-        .map(|p| p.to_string_lossy().into_owned())
-        .collect();
     let model = dir.join("fabric.gmod");
     let mut args = vec!["fit"];
     args.extend(files.iter().map(String::as_str));

@@ -4,10 +4,8 @@
 
 use gonio_core::component::Component;
 use gonio_core::geom::Direction;
-use gonio_core::pabopto::ValueFormat;
 use gonio_core::scene::Scene;
 use gonio_service::plan::{PlanRequest, PlanSpec};
-use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
 use gonio_sim::virtual_sample::truth::true_total;
 use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
 use std::path::{Path, PathBuf};
@@ -111,19 +109,10 @@ fn the_summary_and_a_spacing_plan_for_the_example_scene() {
 #[test]
 fn a_model_chooses_the_grid_and_its_error_estimate_holds_against_the_truth() {
     let dir = scratch("model");
-    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
-    let set = scan_sample(
-        &fabric,
-        &VirtualScan::isotropic6(
-            vec![Component::ExteriorToInterior, Component::ExteriorReflection],
-            fabric.beam_fwhm_deg,
-        ),
+    let files = gonio_tests::fabric_scan_files(
+        &dir,
+        &[Component::ExteriorToInterior, Component::ExteriorReflection],
     );
-    let files: Vec<String> = write_pabopto_set(&set, &dir.join("scans"), ValueFormat::Dsf)
-        .unwrap()
-        .iter()
-        .map(|p| p.to_string_lossy().into_owned())
-        .collect();
     let model = dir.join("fabric.gmod");
     let mut args = vec!["fit"];
     args.extend(files.iter().map(String::as_str));
@@ -163,6 +152,8 @@ fn a_model_chooses_the_grid_and_its_error_estimate_holds_against_the_truth() {
     // at the scene's sun directions: the true interpolation error stays within the target.
     let s = Scene::load(&scene).unwrap();
     let c = Component::ExteriorToInterior;
+    // The fabric `fabric_scan_files` scans.
+    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
     let total_at = |theta_n: f64| {
         true_total(
             &fabric,
