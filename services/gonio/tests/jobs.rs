@@ -271,6 +271,27 @@ async fn retry_on(db: &str) {
         (Some("failed"), Some("disk full")),
         "{db}"
     );
+    // The command line says the job failed, why, and how to retry it.
+    let got = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args([
+            "files",
+            "get",
+            &model.id.to_string(),
+            "--basis",
+            "klems-quarter",
+            "-o",
+        ])
+        .arg(scratch(&format!("retry-{}", db.len())).join("f.xml"))
+        .env("GONIO_SERVER", &svc.base)
+        .env("GONIO_TOKEN", &svc.tokens["read"])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&got.stderr).to_string();
+    assert_eq!(got.status.code(), Some(1), "{said}");
+    assert!(
+        said.contains("disk full") && said.contains("gonio jobs retry"),
+        "{said}"
+    );
 
     // A reader may not retry; an operator may, once; an unknown job is 404.
     let retry = format!("/v1/jobs/{id}/retry");

@@ -1,5 +1,5 @@
 //! `gonio files get|certify`: a BSDF file of a model from the service (requested, waited for
-//! while its generate job runs, downloaded with its ETag and Content-Digest checked against the
+//! while its generate job runs, a failed job reported with how to retry it, downloaded with its ETag and Content-Digest checked against the
 //! bytes), and the reviewer's certificate of one.
 
 use super::inputs::ServiceArgs;
@@ -67,12 +67,8 @@ fn check_digests(headers: &reqwest::header::HeaderMap, bytes: &[u8]) -> anyhow::
     if etag != format!("\"{sha}\"") {
         bail!("the ETag {etag} is not the SHA-256 of the bytes received ({sha})");
     }
-    let raw: Vec<u8> = (0..sha.len())
-        .step_by(2)
-        .map(|i| u8::from_str_radix(&sha[i..i + 2], 16).expect("hex"))
-        .collect();
     let digest = header("content-digest")?;
-    let want = format!("sha-256=:{}:", gonio_service::api::models::base64(&raw));
+    let want = gonio_service::api::models::content_digest(&sha);
     if digest != want {
         bail!("the Content-Digest {digest} is not that of the bytes received ({want})");
     }
@@ -98,15 +94,6 @@ async fn get_file(
             202 => {
                 let accepted: Value = serde_json::from_slice(&bytes).unwrap_or_default();
                 let job = &accepted["job"];
-                if job["state"] == "failed" {
-                    bar.finish_and_clear();
-                    return Ok(Err(format!(
-                        "job {} failed: {} (gonio jobs retry {} once the cause is dealt with)",
-                        job["id"],
-                        job["reason"].as_str().unwrap_or(""),
-                        job["id"]
-                    )));
-                }
                 bar.set_message(format!(
                     "generate job {} {} (attempt {})",
                     job["id"],
@@ -118,7 +105,19 @@ async fn get_file(
                 bar.finish_and_clear();
                 let body: Value = serde_json::from_slice(&bytes)
                     .unwrap_or_else(|_| Value::String(String::from_utf8_lossy(&bytes).into()));
-                return Ok(Err(format!("refused ({status}): {}", problem_text(&body))));
+                // A failed generate job is a 422 problem of type job-failed naming the job.
+                let hint = if body["type"]
+                    .as_str()
+                    .is_some_and(|t| t.ends_with("/job-failed"))
+                {
+                    " (once the cause is dealt with: gonio jobs list --state failed, gonio jobs retry ID)"
+                } else {
+                    ""
+                };
+                return Ok(Err(format!(
+                    "refused ({status}): {}{hint}",
+                    problem_text(&body)
+                )));
             }
         }
         if start.elapsed() > timeout {

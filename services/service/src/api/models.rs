@@ -254,6 +254,11 @@ pub fn base64(bytes: &[u8]) -> String {
     out
 }
 
+/// The Content-Digest header (RFC 9530) of bytes whose SHA-256 is `sha256_hex`.
+pub fn content_digest(sha256_hex: &str) -> String {
+    format!("sha-256=:{}:", base64(&hex_bytes(sha256_hex)))
+}
+
 fn hex_bytes(hex: &str) -> Vec<u8> {
     (0..hex.len() / 2)
         .filter_map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).ok())
@@ -285,10 +290,7 @@ async fn serve_file(
     let h = r.headers_mut();
     for (name, value) in [
         (header::ETAG.as_str(), etag.clone()),
-        (
-            "content-digest",
-            format!("sha-256=:{}:", base64(&hex_bytes(&f.sha256))),
-        ),
+        ("content-digest", content_digest(&f.sha256)),
         (
             header::CACHE_CONTROL.as_str(),
             "private, max-age=31536000, immutable".into(),
