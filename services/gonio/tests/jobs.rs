@@ -147,15 +147,29 @@ async fn a_worker_killed_mid_job_loses_its_lease_and_another_redoes_it_once() {
     .await;
     assert!(done.fence > first_fence, "{done:?}");
     assert_eq!(done.attempts, 2, "one claim by the killed worker, one redo");
-    let finisher: Vec<String> = others
+    // A worker prints its line after its write lands: wait for the line, then look for a second.
+    let done_line = format!("job {} fence {} done", job.id, done.fence);
+    let mut said = vec![Vec::<String>::new(); others.len()];
+    let start = std::time::Instant::now();
+    while said.iter().flatten().all(|l| !l.starts_with(&done_line)) {
+        assert!(
+            start.elapsed() < BOUND,
+            "no worker said {done_line:?}: {said:?}"
+        );
+        for (w, lines) in others.iter().zip(&mut said) {
+            lines.extend(w.lines.try_iter());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    for (w, lines) in others.iter().zip(&mut said) {
+        lines.extend(w.lines.try_iter());
+    }
+    let finisher = said
         .iter()
-        .filter_map(|w| {
-            w.lines
-                .try_iter()
-                .find(|l| l.starts_with(&format!("job {} fence {} done", job.id, done.fence)))
-        })
-        .collect();
-    assert_eq!(finisher.len(), 1, "exactly one worker finished it");
+        .filter(|lines| lines.iter().any(|l| l.starts_with(&done_line)))
+        .count();
+    assert_eq!(finisher, 1, "exactly one worker finished it");
     // Exactly one file, written under the redoing worker's token.
     assert_eq!(store.count_bsdf_files(model.id).await.unwrap(), 1);
     let file = store
