@@ -67,6 +67,11 @@ impl Component {
         Component::from_sides(self.exit_side(), self.incident_side())
     }
 
+    /// The same kind of component lit from the other side: `rf` <-> `rb`, `tf` <-> `tb`.
+    pub fn opposite_side(self) -> Component {
+        Component::from_sides(self.incident_side().opposite(), self.exit_side().opposite())
+    }
+
     /// Radiance's short name: `rf`, `rb`, `tf`, `tb`.
     pub fn radiance_name(self) -> &'static str {
         match self {

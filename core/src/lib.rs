@@ -1,6 +1,7 @@
 //! gonio-core: the numerics and file formats of gonio. No async, no I/O of its own: readers take
 //! text, writers take `impl Write`, the caller opens files.
 
+pub mod band;
 pub mod component;
 pub mod fit;
 pub mod gate;
@@ -13,4 +14,5 @@ pub mod peak;
 pub mod qa;
 pub mod scene;
 pub mod ttree;
+pub mod window;
 pub mod xml;

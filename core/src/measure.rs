@@ -2,6 +2,7 @@
 //! This is the boundary between instruments (or their files) and the fit. Angles are kept as
 //! measured, in the gonio frame (Radiance convention, "up" at phi = 90), values are BSDF in 1/sr.
 
+use crate::band::SpectralBand;
 use crate::component::Component;
 use crate::geom::{AngleError, Direction};
 use serde::{Deserialize, Serialize};
@@ -47,6 +48,9 @@ pub struct IncidentScan {
     pub component: Component,
     pub theta_in_deg: f64,
     pub phi_in_deg: f64,
+    /// The detector's band (Visible when a file does not say).
+    #[serde(default)]
+    pub band: SpectralBand,
     pub colorimetry: Colorimetry,
     pub points: Vec<ScanPoint>,
     /// Header lines the file carried beyond those gonio interprets (key, value), in order.
@@ -88,6 +92,14 @@ pub struct MeasurementSet {
 impl MeasurementSet {
     pub fn point_count(&self) -> usize {
         self.scans.iter().map(|s| s.points.len()).sum()
+    }
+
+    /// The bands present, in order.
+    pub fn bands(&self) -> Vec<SpectralBand> {
+        let mut b: Vec<SpectralBand> = self.scans.iter().map(|s| s.band).collect();
+        b.sort();
+        b.dedup();
+        b
     }
 
     /// The components present, in order.

@@ -3,13 +3,16 @@
 //! `reference/radiance-pipeline.md` section 2).
 //!
 //! Header lines read: `#sample_name "text"`, `#format: theta phi DSF|BSDF|BRDF|BTDF`,
-//! `#intheta`, `#inphi`, `#incident_angle theta phi`, `#upphi`, `#colorimetry: CIE-Y|CIE-XYZ`.
+//! `#intheta`, `#inphi`, `#incident_angle theta phi`, `#upphi`, `#colorimetry: CIE-Y|CIE-XYZ`,
+//! and gonio's `#band: Visible|Solar` (the detector: photopic or radiometric, see
+//! [`crate::band`]; Visible when absent, as every photopic file before it).
 //! Any other `#key value` line (`#sample_label`, `#datapoints_in_file`, `#front_integral`, ...)
 //! is kept as metadata; `#datapoints_in_file` is also checked against the data, which catches
 //! truncated files. Every azimuth is turned by 90 - upphi, as Radiance does, so that "up" is at
 //! phi = 90 in gonio's frame. Which component a file holds follows from the sides of the
 //! incident and exit directions. DSF (= BSDF x |cos theta_out|) exists only here.
 
+use crate::band::SpectralBand;
 use crate::component::Component;
 use crate::geom::{Side, wrap_phi_deg};
 use crate::measure::{Colorimetry, IncidentScan, Repairs, ScanPoint};
@@ -37,14 +40,27 @@ pub enum PaboptoErrorKind {
     #[error("incident theta = 90 deg lies in the sample plane, on neither side")]
     GrazingIncidence,
     #[error(
-        "`#format: theta phi {unit}` is raw detector current, not a BSDF: calibrate the readings against the \
-         unobstructed beam, then relabel the file `#format: theta phi DSF` (or BSDF)"
+        "`#format: theta phi {unit}` is raw detector current, not a BSDF: turn it into BSDF with \
+         `gonio calibrate` and the calibration's numbers (the unobstructed beam's current, the dark \
+         current, the detector's solid angle), or calibrate the readings yourself and relabel the \
+         file `#format: theta phi DSF` (or BSDF)"
     )]
     DetectorCurrent { unit: String },
+    #[error("current unit {0:?}: expected [A], [mA], [uA], [nA] or [pA]")]
+    UnknownCurrentUnit(String),
     #[error("unknown format {0:?}: expected `#format: theta phi DSF`, BSDF, BRDF or BTDF")]
     UnknownFormat(String),
     #[error("unknown colorimetry {0:?}: expected CIE-Y or CIE-XYZ")]
     UnknownColorimetry(String),
+    #[error(
+        "unknown band {0:?}: expected `#band: Visible` (photopic) or `#band: Solar` (radiometric)"
+    )]
+    UnknownBand(String),
+    #[error(
+        "`#colorimetry: CIE-XYZ` with `#band: Solar`: a radiometric detector reads no colour; \
+         measure colour with a photopic head (`#band: Visible`)"
+    )]
+    ColourOutsideVisible,
     #[error("no `#format:` line before the data")]
     MissingFormat,
     #[error("no incident angle: give `#intheta` and `#inphi`, or `#incident_angle theta phi`")]
@@ -78,6 +94,78 @@ pub enum ValueFormat {
     Bsdf,
 }
 
+/// The numbers that turn a goniophotometer's detector currents into BSDF: the unobstructed
+/// beam's current on the detector's axis, the dark current (read with the lamp shuttered), and
+/// the detector's solid angle seen from the sample. A reading I at an exit direction is
+/// BSDF = (I - I_dark) / ((I_beam - I_dark) x Omega x |cos theta_out|): the unobstructed beam
+/// reads what a sample sending everything into the detector's solid angle would.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    /// Names the calibration in every file made with it (and so in the model and certificate).
+    pub name: String,
+    pub beam_current_a: f64,
+    pub dark_current_a: f64,
+    pub detector_solid_angle_sr: f64,
+}
+
+impl Calibration {
+    /// Why these numbers cannot calibrate anything, if they cannot.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.detector_solid_angle_sr.is_finite() && self.detector_solid_angle_sr > 0.0) {
+            return Err(format!(
+                "the detector's solid angle {} sr is not positive",
+                self.detector_solid_angle_sr
+            ));
+        }
+        if !(self.dark_current_a.is_finite() && self.beam_current_a.is_finite())
+            || self.beam_current_a <= self.dark_current_a
+        {
+            return Err(format!(
+                "the beam current {} A is not above the dark current {} A",
+                self.beam_current_a, self.dark_current_a
+            ));
+        }
+        Ok(())
+    }
+
+    /// A current as DSF (BSDF x |cos theta_out|).
+    pub fn dsf(&self, current_a: f64) -> f64 {
+        (current_a - self.dark_current_a)
+            / ((self.beam_current_a - self.dark_current_a) * self.detector_solid_angle_sr)
+    }
+
+    /// The header lines a calibrated file carries (kept as metadata through the fit).
+    fn metadata(&self) -> Vec<(String, String)> {
+        vec![
+            ("calibration".into(), self.name.clone()),
+            (
+                "beam_current_a".into(),
+                format!("{:e}", self.beam_current_a),
+            ),
+            (
+                "dark_current_a".into(),
+                format!("{:e}", self.dark_current_a),
+            ),
+            (
+                "detector_solid_angle_sr".into(),
+                format!("{:e}", self.detector_solid_angle_sr),
+            ),
+        ]
+    }
+}
+
+/// Amperes per unit of a `[uA]`-style current unit.
+fn current_unit(unit: &str) -> Option<f64> {
+    Some(match unit.trim_start_matches('[').trim_end_matches(']') {
+        "A" => 1.0,
+        "mA" => 1e-3,
+        "uA" | "µA" => 1e-6,
+        "nA" => 1e-9,
+        "pA" => 1e-12,
+        _ => return None,
+    })
+}
+
 /// A file read, as a scan in gonio's frame, with the sample name it declared.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PaboptoFile {
@@ -85,10 +173,14 @@ pub struct PaboptoFile {
     pub scan: IncidentScan,
 }
 
-struct Header {
+struct Header<'c> {
     sample_name: Option<String>,
     format: Option<ValueFormat>,
+    /// Calibrating: raw currents are read, in amperes per file unit.
+    calibration: Option<&'c Calibration>,
+    amperes_per_unit: Option<f64>,
     colorimetry: Colorimetry,
+    band: SpectralBand,
     theta_in: Option<f64>,
     phi_in: Option<f64>,
     up_phi: f64,
@@ -117,7 +209,7 @@ fn theta(field: &'static str, token: &str) -> Result<f64, PaboptoErrorKind> {
     Ok(v)
 }
 
-impl Header {
+impl Header<'_> {
     fn line(&mut self, body: &str) -> Result<(), PaboptoErrorKind> {
         let body = body.trim();
         let (key, rest) = body
@@ -131,6 +223,14 @@ impl Header {
                 self.format = Some(match unit.to_ascii_uppercase().as_str() {
                     "DSF" => ValueFormat::Dsf,
                     "BSDF" | "BRDF" | "BTDF" => ValueFormat::Bsdf,
+                    _ if unit.starts_with('[') && self.calibration.is_some() => {
+                        self.amperes_per_unit =
+                            Some(current_unit(unit).ok_or_else(|| {
+                                PaboptoErrorKind::UnknownCurrentUnit(unit.into())
+                            })?);
+                        // Currents calibrate to DSF.
+                        ValueFormat::Dsf
+                    }
                     _ if unit.starts_with('[') => {
                         return Err(PaboptoErrorKind::DetectorCurrent {
                             unit: unit.to_string(),
@@ -145,6 +245,10 @@ impl Header {
                     "CIE-XYZ" => Colorimetry::CieXyz,
                     other => return Err(PaboptoErrorKind::UnknownColorimetry(other.to_string())),
                 }
+            }
+            "band:" => {
+                self.band = SpectralBand::parse(rest)
+                    .ok_or_else(|| PaboptoErrorKind::UnknownBand(rest.to_string()))?
             }
             "intheta" => self.theta_in = Some(theta("intheta", rest)?),
             "inphi" => self.phi_in = Some(number("inphi", rest)?),
@@ -177,6 +281,25 @@ impl Header {
 
 /// Reads one file. `path` only names the file in errors.
 pub fn read_pabopto(text: &str, path: &Path) -> Result<PaboptoFile, PaboptoError> {
+    read(text, path, None)
+}
+
+/// Reads a file of raw detector currents (`#format: theta phi [uA]`) as BSDF, with a
+/// calibration's numbers; the calibration is named in the scan's metadata. A file that is
+/// already BSDF or DSF reads as [`read_pabopto`] reads it (and is not touched).
+pub fn read_pabopto_calibrated(
+    text: &str,
+    path: &Path,
+    calibration: &Calibration,
+) -> Result<PaboptoFile, PaboptoError> {
+    read(text, path, Some(calibration))
+}
+
+fn read(
+    text: &str,
+    path: &Path,
+    calibration: Option<&Calibration>,
+) -> Result<PaboptoFile, PaboptoError> {
     let fail = |line: usize, kind: PaboptoErrorKind| PaboptoError {
         path: path.to_path_buf(),
         line,
@@ -185,7 +308,10 @@ pub fn read_pabopto(text: &str, path: &Path) -> Result<PaboptoFile, PaboptoError
     let mut h = Header {
         sample_name: None,
         format: None,
+        calibration,
+        amperes_per_unit: None,
         colorimetry: Colorimetry::CieY,
+        band: SpectralBand::Visible,
         theta_in: None,
         phi_in: None,
         up_phi: 0.0,
@@ -261,6 +387,9 @@ pub fn read_pabopto(text: &str, path: &Path) -> Result<PaboptoFile, PaboptoError
         (Some(t), None) if t < 1e-9 => (t, 0.0),
         _ => return Err(fail(0, PaboptoErrorKind::MissingIncidentAngle)),
     };
+    if h.band != SpectralBand::Visible && h.colorimetry == Colorimetry::CieXyz {
+        return Err(fail(0, PaboptoErrorKind::ColourOutsideVisible));
+    }
     let incident_side =
         Side::of_theta_deg(theta_in).ok_or_else(|| fail(0, PaboptoErrorKind::GrazingIncidence))?;
     if raw.is_empty() {
@@ -306,6 +435,11 @@ pub fn read_pabopto(text: &str, path: &Path) -> Result<PaboptoFile, PaboptoError
         let (t, mut p) = (v[0], wrap_phi_deg(v[1] + turn));
         let cos = t.to_radians().cos().abs();
         let to_bsdf = |x: f64| {
+            // A current is calibrated to DSF first.
+            let x = match (h.calibration, h.amperes_per_unit) {
+                (Some(c), Some(a)) => c.dsf(x * a),
+                _ => x,
+            };
             if format == ValueFormat::Dsf {
                 x / cos
             } else {
@@ -353,15 +487,20 @@ pub fn read_pabopto(text: &str, path: &Path) -> Result<PaboptoFile, PaboptoError
     } else {
         wrap_phi_deg(phi_in + turn)
     };
+    let mut metadata = h.metadata;
+    if let (Some(c), Some(_)) = (h.calibration, h.amperes_per_unit) {
+        metadata.extend(c.metadata());
+    }
     Ok(PaboptoFile {
         sample_name: h.sample_name,
         scan: IncidentScan {
             component: Component::from_sides(incident_side, exit_side),
             theta_in_deg: theta_in,
             phi_in_deg: phi_in,
+            band: h.band,
             colorimetry: h.colorimetry,
             points,
-            metadata: h.metadata,
+            metadata,
             repairs,
         },
     })
@@ -395,6 +534,9 @@ pub fn write_pabopto(
             Colorimetry::CieXyz => "CIE-XYZ",
         }
     );
+    if scan.band != SpectralBand::Visible {
+        let _ = writeln!(s, "#band: {}", scan.band.name());
+    }
     for (k, v) in &scan.metadata {
         let _ = writeln!(s, "#{k} {v}");
     }

@@ -8,12 +8,15 @@
 //! BSDF what the sample ([`AnalyticBsdf`]) reads through the lab's beam and seeded noise
 //! (relative and a floor); with the sample slid out it is the beam profile itself,
 //! I_beam * lamp(t) * Omega_det * vmf(angle to the beam axis), which is I_beam * lamp(t) on axis.
+//! The detector reads one band at a time ([`Scene::set_band`], as an operator swaps the photopic
+//! head for the radiometric one), and the sample is read as it is in that band.
 
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use gonio_core::band::SpectralBand;
 use gonio_core::geom::Direction;
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::kinematics::{DetectorPose, Kinematics, SamplePose};
@@ -103,6 +106,9 @@ pub struct Scene {
     axes: ChainState,
     config: LabConfig,
     sample: Arc<dyn AnalyticBsdf>,
+    /// The sample in each band ([`SpectralBand::ALL`]'s order), and the band the detector reads.
+    in_band: Vec<Arc<dyn AnalyticBsdf>>,
+    band: Mutex<SpectralBand>,
     rng: Mutex<SplitMix64>,
     /// Lamp output relative to its nominal, settable while the lab runs (an ageing lamp).
     lamp_output: Mutex<f64>,
@@ -128,6 +134,27 @@ impl Scene {
         if let Ok(mut o) = self.lamp_output.lock() {
             *o = relative;
         }
+    }
+
+    /// Puts the detector head of `band` on the goniophotometer.
+    pub fn set_band(&self, band: SpectralBand) {
+        if let Ok(mut b) = self.band.lock() {
+            *b = band;
+        }
+    }
+
+    pub fn band(&self) -> SpectralBand {
+        self.band.lock().map(|b| *b).unwrap_or_default()
+    }
+
+    /// The sample as the current detector reads it.
+    fn read_sample(&self) -> &dyn AnalyticBsdf {
+        let band = self.band();
+        SpectralBand::ALL
+            .iter()
+            .position(|b| *b == band)
+            .and_then(|k| self.in_band.get(k))
+            .map_or(self.sample.as_ref(), |s| s.as_ref())
     }
 
     fn position(&self, device: u8, now: Duration) -> f64 {
@@ -166,7 +193,7 @@ impl Scene {
         };
         scale
             * self
-                .sample
+                .read_sample()
                 .reading_per_sr(&i, &o, self.config.beam_fwhm_deg)
             * o.abs_cos_theta()
     }
@@ -237,6 +264,11 @@ impl Lab {
         let scene = Arc::new(Scene {
             axes: Arc::clone(&axes),
             config: config.clone(),
+            in_band: SpectralBand::ALL
+                .iter()
+                .map(|b| sample.in_band(*b))
+                .collect(),
+            band: Mutex::new(SpectralBand::Visible),
             sample,
             rng: Mutex::new(SplitMix64::new(config.seed)),
             lamp_output: Mutex::new(1.0),

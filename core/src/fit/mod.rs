@@ -21,6 +21,7 @@ mod trend;
 
 pub use model_file::{ModelFileError, read_model, write_model};
 
+use crate::band::SpectralBand;
 use crate::component::Component;
 use crate::geom::{Direction, Side};
 use crate::measure::MeasurementSet;
@@ -102,6 +103,8 @@ enum Mesh {
 #[derive(Debug, Clone)]
 pub struct Interpolant {
     pub component: Component,
+    /// The detector band its scans were read in.
+    pub band: SpectralBand,
     pub symmetry: Symmetry,
     pub scale: Scale,
     /// Gaussian sigma of the instrument beam (rad), if known.
@@ -147,6 +150,7 @@ impl Interpolant {
     /// Builds the interpolant from canonical (folded) scans.
     pub fn new(
         component: Component,
+        band: SpectralBand,
         symmetry: Symmetry,
         scale: Scale,
         beam_sigma_rad: Option<f64>,
@@ -245,6 +249,7 @@ impl Interpolant {
             .collect();
         Interpolant {
             component,
+            band,
             symmetry,
             scale,
             beam_sigma_rad,
@@ -495,6 +500,7 @@ pub struct ScanReport {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FitReport {
     pub component: Component,
+    pub band: SpectralBand,
     pub symmetry: SymmetryReport,
     pub floor_per_sr: f64,
     pub holdout: Option<HoldoutError>,
@@ -523,8 +529,28 @@ impl Model {
 }
 
 impl Model {
+    /// The Visible band's interpolant of a component: what Radiance's files hold.
     pub fn interpolant(&self, c: Component) -> Option<&Interpolant> {
-        self.interpolants.iter().find(|i| i.component == c)
+        self.interpolant_in(SpectralBand::Visible, c)
+    }
+
+    pub fn interpolant_in(&self, band: SpectralBand, c: Component) -> Option<&Interpolant> {
+        self.interpolants
+            .iter()
+            .find(|i| i.band == band && i.component == c)
+    }
+
+    /// The interpolants of one band, in the model's order.
+    pub fn in_band(&self, band: SpectralBand) -> impl Iterator<Item = &Interpolant> {
+        self.interpolants.iter().filter(move |i| i.band == band)
+    }
+
+    /// The bands the model holds, in order.
+    pub fn bands(&self) -> Vec<SpectralBand> {
+        let mut b: Vec<SpectralBand> = self.interpolants.iter().map(|i| i.band).collect();
+        b.sort();
+        b.dedup();
+        b
     }
 }
 
@@ -551,13 +577,24 @@ pub fn fit(
     }
     let mut interpolants = Vec::new();
     let mut reports = Vec::new();
-    for component in set.components() {
+    // One interpolant per band and component: a Solar scan never shapes a Visible table.
+    let groups: Vec<(SpectralBand, Component)> = set
+        .bands()
+        .into_iter()
+        .flat_map(|b| {
+            set.components()
+                .into_iter()
+                .filter(move |c| set.scans.iter().any(|s| s.band == b && s.component == *c))
+                .map(move |c| (b, c))
+        })
+        .collect();
+    for (band, component) in groups {
         let mut readings: Vec<(Direction, Vec<(Direction, f64)>)> = Vec::new();
         for (k, s) in set
             .scans
             .iter()
             .enumerate()
-            .filter(|(_, s)| s.component == component)
+            .filter(|(_, s)| s.band == band && s.component == component)
         {
             let bad = |m: String| FitError::BadScan {
                 scan: k,
@@ -583,7 +620,7 @@ pub fn fit(
         let beam_fwhm = settings.beam_fwhm_deg.or_else(|| {
             set.scans
                 .iter()
-                .find(|s| s.component == component)
+                .find(|s| s.band == band && s.component == component)
                 .and_then(|s| s.metadata.iter().find(|(k, _)| k == "beam_fwhm_deg"))
                 .and_then(|(_, v)| v.parse().ok())
         });
@@ -644,6 +681,7 @@ pub fn fit(
         let canonical = symmetry::fold(built, used, scale, component.exit_side());
         interpolants.push(Interpolant::new(
             component,
+            band,
             used,
             scale,
             beam_sigma_rad,
@@ -651,6 +689,7 @@ pub fn fit(
         ));
         reports.push(FitReport {
             component,
+            band,
             symmetry: sym,
             floor_per_sr: floor,
             holdout,

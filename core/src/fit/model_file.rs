@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! "GMOD" u16 version  str sample_name  u32 n_metadata (str key, str value)...  u32 n_interpolants
-//!   per interpolant: u8 component  u8 symmetry  f64 noise floor  u8 asinh scale
+//!   per interpolant: u8 component  u8 band (version 2; Visible in version 1)  u8 symmetry  f64 noise floor  u8 asinh scale
 //!                    f64 beam_sigma_rad (NaN: none)
 //!                    u32 n_scans, per scan: f64 x3 incident, u8 has_peak [f64 fraction, f64 sigma,
 //!                    f64 background, u32 points_used], f64 residual_total, f64 measured_total,
@@ -15,18 +15,21 @@ use super::peak::Peak;
 use super::scan::{Scale, ScanModel};
 use super::symmetry::Symmetry;
 use super::{Interpolant, Model};
+use crate::band::SpectralBand;
 use crate::component::Component;
 use crate::geom::Direction;
 use std::io::{self, Read, Write};
 
 const MAGIC: &[u8; 4] = b"GMOD";
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
+/// Version 1 had no band byte: every interpolant was Visible.
+const FIRST_VERSION: u16 = 1;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelFileError {
     #[error("not a gonio model file (no GMOD signature)")]
     NotAModel,
-    #[error("model file version {0}; this gonio reads version {VERSION}")]
+    #[error("model file version {0}; this gonio reads versions {FIRST_VERSION} to {VERSION}")]
     Version(u16),
     #[error("corrupt model file: {0}")]
     Corrupt(&'static str),
@@ -56,6 +59,12 @@ pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
             COMPONENT_CODES
                 .iter()
                 .position(|c| *c == it.component)
+                .unwrap_or(0) as u8,
+        );
+        b.push(
+            SpectralBand::ALL
+                .iter()
+                .position(|x| *x == it.band)
                 .unwrap_or(0) as u8,
         );
         b.push(it.symmetry.code());
@@ -121,7 +130,7 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
         return Err(ModelFileError::NotAModel);
     }
     let version = u16::from_le_bytes([bytes[4], bytes[5]]);
-    if version != VERSION {
+    if !(FIRST_VERSION..=VERSION).contains(&version) {
         return Err(ModelFileError::Version(version));
     }
     let mut c = Cursor { b: &bytes, pos: 6 };
@@ -146,6 +155,13 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
         let component = *COMPONENT_CODES
             .get(c.u8()? as usize)
             .ok_or(ModelFileError::Corrupt("component code"))?;
+        let band = if version >= 2 {
+            *SpectralBand::ALL
+                .get(c.u8()? as usize)
+                .ok_or(ModelFileError::Corrupt("band code"))?
+        } else {
+            SpectralBand::Visible
+        };
         let symmetry =
             Symmetry::from_code(c.u8()?).ok_or(ModelFileError::Corrupt("symmetry code"))?;
         let floor = c.f64()?;
@@ -193,6 +209,7 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
         }
         interpolants.push(Interpolant::new(
             component,
+            band,
             symmetry,
             scale,
             (!beam.is_nan()).then_some(beam),

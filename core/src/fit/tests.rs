@@ -56,6 +56,7 @@ fn scan(
         component,
         theta_in_deg: theta_in,
         phi_in_deg: phi_in,
+        band: Default::default(),
         colorimetry: Colorimetry::CieY,
         points,
         metadata: vec![],
@@ -232,6 +233,64 @@ fn the_model_file_round_trips_exactly() {
         read_model(&mut &b"XMOD"[..]),
         Err(ModelFileError::NotAModel)
     ));
+}
+
+#[test]
+fn each_band_gets_its_own_interpolant_and_keeps_it_in_the_model_file() {
+    let visible = iso_plan(Component::InteriorToExterior, &fabric, true);
+    let mut solar = visible.clone();
+    for s in &mut solar.scans {
+        s.band = SpectralBand::Solar;
+        for p in &mut s.points {
+            p.bsdf_per_sr *= 1.25;
+        }
+    }
+    let mut both = visible.clone();
+    both.scans.extend(solar.scans);
+    let (model, reports) = fit(&both, &FitSettings::default()).unwrap();
+    assert_eq!(model.bands(), SpectralBand::ALL.to_vec());
+    assert_eq!(reports.len(), 2);
+    let d = Direction::from_angles_deg(30.0, 0.0).unwrap();
+    let tf = Component::InteriorToExterior;
+    let total = |b| {
+        model
+            .interpolant_in(b, tf)
+            .unwrap()
+            .blend(&d)
+            .residual_total
+    };
+    let ratio = total(SpectralBand::Solar) / total(SpectralBand::Visible);
+    assert!((ratio - 1.25).abs() < 0.01, "solar / visible {ratio}");
+    assert_eq!(
+        model.interpolant(tf).unwrap().band,
+        SpectralBand::Visible,
+        "the plain lookup is Visible, what Radiance reads"
+    );
+
+    let mut bytes = Vec::new();
+    write_model(&model, &mut bytes).unwrap();
+    let back = read_model(&mut bytes.as_slice()).unwrap();
+    let bands: Vec<_> = back.interpolants.iter().map(|i| i.band).collect();
+    assert_eq!(bands, [SpectralBand::Visible, SpectralBand::Solar]);
+
+    // A version-1 file (no band byte) reads as Visible.
+    let (one, _) = fit(&visible, &FitSettings::default()).unwrap();
+    let mut v2 = Vec::new();
+    write_model(&one, &mut v2).unwrap();
+    let name_len = u32::from_le_bytes(v2[6..10].try_into().unwrap()) as usize;
+    let mut at = 10 + name_len;
+    let n_meta = u32::from_le_bytes(v2[at..at + 4].try_into().unwrap());
+    at += 4;
+    for _ in 0..2 * n_meta {
+        at += 4 + u32::from_le_bytes(v2[at..at + 4].try_into().unwrap()) as usize;
+    }
+    at += 4 + 1; // the interpolant count and the first component code
+    let mut v1 = v2.clone();
+    v1[4..6].copy_from_slice(&1u16.to_le_bytes());
+    v1.remove(at);
+    let old = read_model(&mut v1.as_slice()).unwrap();
+    assert_eq!(old.interpolants[0].band, SpectralBand::Visible);
+    assert_eq!(old.interpolants[0].scans, one.interpolants[0].scans);
 }
 
 /// A star of four arms along the sample's x and y axes around the through direction.
@@ -583,6 +642,7 @@ fn a_million_readings_in_one_file() {
         component: Component::InteriorReflection,
         theta_in_deg: 0.0,
         phi_in_deg: 0.0,
+        band: Default::default(),
         colorimetry: Colorimetry::CieY,
         points,
         metadata: vec![],

@@ -10,8 +10,12 @@
 //!   a tree, Radiance's aBSDF extracts a through peak within a tolerance of the model's
 //!   direct-direct fraction, and a reflection peak's brightest cell keeps a good part of it;
 //! - metadata: the Material names the sample, its maker, product, device type and thickness,
-//!   with no placeholders.
+//!   with no placeholders;
+//! - window (for a file of the WINDOW profile): WINDOW's engine reads it whole (both bands, all
+//!   four components on Klems Full, one block per WavelengthData, its Material fields), and
+//!   every component that was not measured is named with how it was derived.
 
+use crate::band::SpectralBand;
 use crate::component::Component;
 use crate::fit::peak::fit_peak;
 use crate::fit::scan::{specular, trapezoid_total};
@@ -22,6 +26,7 @@ use crate::measure::MeasurementSet;
 use crate::peak::{ComponentView, analyse_through};
 use crate::qa::{QaReport, QaSettings, check_document};
 use crate::ttree::{TensorTree, exit_from_square, tree_position};
+use crate::window::{Derived, window_problems};
 use crate::xml::{BsdfData, BsdfDocument, Material, ScatteringData};
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +52,17 @@ pub struct GateSettings {
     /// Trees: the exit resolution (log2 of cells per side) that brightest cell is judged at,
     /// the k the tree was made with.
     pub tree_log2_res: u8,
+    /// Who the file is for.
+    pub profile: GateProfile,
+}
+
+/// The consumer a file is certified for.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum GateProfile {
+    #[default]
+    Radiance,
+    /// WINDOW, with the components the file holds without having measured them.
+    Window { derived: Vec<Derived> },
 }
 
 impl Default for GateSettings {
@@ -59,6 +75,7 @@ impl Default for GateSettings {
             through_tolerance: 0.05,
             peak_cell_fraction: 0.25,
             tree_log2_res: 6,
+            profile: GateProfile::Radiance,
         }
     }
 }
@@ -93,6 +110,8 @@ pub struct Gate {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TotalError {
     pub component: String,
+    #[serde(default)]
+    pub band: SpectralBand,
     pub theta_in_deg: f64,
     pub phi_in_deg: f64,
     pub measured_total: f64,
@@ -103,6 +122,7 @@ pub struct TotalError {
 /// What the measurement says at one measured incidence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reading {
+    pub band: SpectralBand,
     pub component: Component,
     pub incident: Direction,
     /// The readings' hemispherical total (BSDF x |cos| integrated over their triangles).
@@ -119,6 +139,7 @@ impl Reading {
             .iter()
             .flat_map(|it| {
                 it.scans.iter().map(|sc| Reading {
+                    band: it.band,
                     component: it.component,
                     incident: sc.incident,
                     total: sc.measured_total,
@@ -133,17 +154,22 @@ impl Reading {
     /// left out; the fit refuses them with their place.
     pub fn of_set(set: &MeasurementSet, settings: &FitSettings) -> Vec<Reading> {
         let mut out = Vec::new();
-        for component in set.components() {
+        for (band, component) in set
+            .bands()
+            .into_iter()
+            .flat_map(|b| set.components().into_iter().map(move |c| (b, c)))
+        {
             let scans: Vec<(Direction, Vec<(Direction, f64)>)> = set
                 .scans
                 .iter()
-                .filter(|s| s.component == component)
+                .filter(|s| s.band == band && s.component == component)
                 .filter_map(|s| Some((s.incident().ok()?, s.exit_readings())))
                 .collect();
             let floor = noise_floor(scans.iter().flat_map(|(_, p)| p.iter().map(|x| x.1)));
             for (incident, pts) in scans {
                 let peak = fit_peak(&specular(component, &incident), &pts, floor, &settings.peak);
                 out.push(Reading {
+                    band,
                     component,
                     incident,
                     total: trapezoid_total(&pts),
@@ -191,13 +217,16 @@ pub fn check(
         },
     );
     let (totals_check, totals) = totals(doc, readings, settings);
-    let checks = vec![
+    let mut checks = vec![
         energy(&qa),
         reciprocity(&qa, settings),
         totals_check,
         peaks(doc, readings, truth, settings),
         metadata(&doc.material),
     ];
+    if let GateProfile::Window { derived } = &settings.profile {
+        checks.push(window(doc, derived));
+    }
     GateReport {
         gate: Gate {
             passed: checks.iter().all(|c| c.passed),
@@ -226,13 +255,22 @@ pub fn energy(qa: &QaReport) -> GateCheck {
 
 /// The QA report passed: reciprocity within its tolerance, no defects.
 pub fn reciprocity(qa: &QaReport, settings: &GateSettings) -> GateCheck {
+    // Name the band when there is more than one (a WINDOW file holds Visible and Solar).
+    let several_bands = qa
+        .components
+        .iter()
+        .any(|c| c.band != qa.components[0].band);
     let recip: Vec<String> = qa
         .components
         .iter()
         .filter_map(|c| {
-            c.reciprocity
-                .as_ref()
-                .map(|r| format!("{} {:.2} %", c.component, r.avg_pct))
+            c.reciprocity.as_ref().map(|r| {
+                if several_bands {
+                    format!("{} {} {:.2} %", c.band, c.component, r.avg_pct)
+                } else {
+                    format!("{} {:.2} %", c.component, r.avg_pct)
+                }
+            })
         })
         .collect();
     GateCheck {
@@ -255,9 +293,9 @@ pub fn reciprocity(qa: &QaReport, settings: &GateSettings) -> GateCheck {
     }
 }
 
-/// The file's component in the Visible band, as Klems or tree.
-fn view(doc: &BsdfDocument, c: Component) -> Option<ComponentView<'_>> {
-    match &doc.block("Visible", c)?.data {
+/// The file's component in a band, as Klems or tree.
+fn view(doc: &BsdfDocument, band: SpectralBand, c: Component) -> Option<ComponentView<'_>> {
+    match &doc.block(band.name(), c)?.data {
         ScatteringData::Klems(m) => Some(ComponentView::Klems(m)),
         ScatteringData::Tree(t) => Some(ComponentView::Tree(t)),
         _ => None,
@@ -284,9 +322,10 @@ pub fn totals(
     let totals: Vec<TotalError> = readings
         .iter()
         .filter_map(|r| {
-            let file_total = file_total(&view(doc, r.component)?, &r.incident);
+            let file_total = file_total(&view(doc, r.band, r.component)?, &r.incident);
             Some(TotalError {
                 component: r.component.radiance_name().into(),
+                band: r.band,
                 theta_in_deg: r.incident.theta_deg(),
                 phi_in_deg: r.incident.phi_deg(),
                 measured_total: r.total,
@@ -313,8 +352,8 @@ pub fn totals(
             settings.totals_abs,
             settings.totals_rel * 100.0,
             worst.map_or("-".into(), |w| format!(
-                "{:+.4} ({} at {:.1}, {:.1})",
-                w.difference, w.component, w.theta_in_deg, w.phi_in_deg
+                "{:+.4} ({} {} at {:.1}, {:.1})",
+                w.difference, w.band, w.component, w.theta_in_deg, w.phi_in_deg
             ))
         ),
     };
@@ -334,7 +373,7 @@ pub fn peaks(
         let Some(fraction) = r.peak_fraction.filter(|f| *f > settings.min_peak_fraction) else {
             continue;
         };
-        let Some(v) = view(doc, r.component) else {
+        let Some(v) = view(doc, r.band, r.component) else {
             continue;
         };
         checked += 1;
@@ -447,6 +486,34 @@ fn tree_reflection_peak(
     (cell_flux < settings.peak_cell_fraction * fraction).then(|| {
         format!("the brightest cell holds {cell_flux:.4} of the measured peak's {fraction:.4}")
     })
+}
+
+/// WINDOW's engine reads the file whole; what was not measured is said.
+pub fn window(doc: &BsdfDocument, derived: &[Derived]) -> GateCheck {
+    let problems = window_problems(doc);
+    let assumed = if derived.is_empty() {
+        "every component measured".to_string()
+    } else {
+        format!(
+            "assumed: {}",
+            derived
+                .iter()
+                .map(Derived::describe)
+                .collect::<Vec<_>>()
+                .join("; ")
+        )
+    };
+    GateCheck {
+        name: "window".into(),
+        passed: problems.is_empty(),
+        detail: if problems.is_empty() {
+            format!(
+                "Visible and Solar, four components each, on Klems Full; Material complete; {assumed}"
+            )
+        } else {
+            format!("{}; {assumed}", problems.join("; "))
+        },
+    }
 }
 
 fn placeholder(v: Option<&str>) -> bool {

@@ -67,6 +67,7 @@ fn scans() -> MeasurementSet {
             component: Component::InteriorToExterior,
             theta_in_deg: theta,
             phi_in_deg: 0.0,
+            band: Default::default(),
             colorimetry: Colorimetry::CieY,
             points,
             metadata: vec![],

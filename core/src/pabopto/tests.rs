@@ -257,3 +257,123 @@ fn write_then_read_is_exact() {
         }
     }
 }
+
+#[test]
+fn the_band_line_names_the_detector_and_survives_a_round_trip() {
+    let photopic = "#format: theta phi BSDF\n#intheta 0\n#inphi 0\n10 0 0.3\n";
+    assert_eq!(read(photopic).unwrap().scan.band, SpectralBand::Visible);
+    let solar = "#format: theta phi BSDF\n#band: Solar\n#intheta 0\n#inphi 0\n10 0 0.3\n";
+    let s = read(solar).unwrap().scan;
+    assert_eq!(s.band, SpectralBand::Solar);
+    assert!(
+        s.metadata.is_empty(),
+        "the band is read, not kept as metadata"
+    );
+    let mut out = Vec::new();
+    write_pabopto(None, &s, ValueFormat::Bsdf, &mut out).unwrap();
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.contains("#band: Solar\n"), "{text}");
+    assert_eq!(read(&text).unwrap().scan, s);
+    // A photopic scan is written as Radiance's tools write it: no band line.
+    let mut out = Vec::new();
+    write_pabopto(
+        None,
+        &read(photopic).unwrap().scan,
+        ValueFormat::Bsdf,
+        &mut out,
+    )
+    .unwrap();
+    assert!(!String::from_utf8(out).unwrap().contains("#band"));
+
+    let err = |t: &str| read(t).unwrap_err().kind;
+    assert_eq!(
+        err("#format: theta phi BSDF\n#band: NIR\n#intheta 0\n10 0 1\n"),
+        PaboptoErrorKind::UnknownBand("NIR".into())
+    );
+    assert_eq!(
+        err(
+            "#format: theta phi BSDF\n#band: radiometric\n#colorimetry: CIE-XYZ\n#intheta 0\n10 0 1 1 1\n"
+        ),
+        PaboptoErrorKind::ColourOutsideVisible
+    );
+}
+
+#[test]
+fn raw_currents_calibrate_to_the_bsdf_they_were_read_from() {
+    let cal = Calibration {
+        name: "beam 2026-12-20".into(),
+        beam_current_a: 12.5e-6,
+        dark_current_a: 2e-9,
+        detector_solid_angle_sr: 2.4e-4,
+    };
+    cal.check().unwrap();
+    // I = I_dark + (I_beam - I_dark) x Omega x BSDF x |cos theta_out|, in microamperes.
+    let bsdf = [(10.0, 0.0, 0.2), (40.0, 90.0, 0.05), (170.0, 30.0, 1.5)];
+    let mut text = String::from("#format: theta phi [uA]\n#intheta 20\n#inphi 0\n#upphi 90\n");
+    for (t, p, f) in bsdf {
+        let i = cal.dark_current_a
+            + (cal.beam_current_a - cal.dark_current_a)
+                * cal.detector_solid_angle_sr
+                * f
+                * f64::to_radians(t).cos().abs();
+        text.push_str(&format!("{t} {p} {}\n", i * 1e6));
+    }
+    // Mixed sides are refused as ever; take the reflection points only.
+    let reflection: String = text
+        .lines()
+        .filter(|l| !l.starts_with("170"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let s = read_pabopto_calibrated(&reflection, Path::new("raw.txt"), &cal)
+        .unwrap()
+        .scan;
+    for (p, (_, _, f)) in s.points.iter().zip(bsdf) {
+        assert!(
+            (p.bsdf_per_sr - f).abs() < 1e-12 * f.max(1.0),
+            "{} vs {f}",
+            p.bsdf_per_sr
+        );
+    }
+    let meta: Vec<&str> = s.metadata.iter().map(|(k, _)| k.as_str()).collect();
+    assert_eq!(
+        meta,
+        [
+            "calibration",
+            "beam_current_a",
+            "dark_current_a",
+            "detector_solid_angle_sr"
+        ]
+    );
+    // Written out, it is a DSF file that names its calibration and reads back the same.
+    let mut out = Vec::new();
+    write_pabopto(None, &s, ValueFormat::Dsf, &mut out).unwrap();
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.contains("#calibration beam 2026-12-20"), "{text}");
+    let back = read(&text).unwrap().scan;
+    for (a, b) in back.points.iter().zip(&s.points) {
+        assert!((a.bsdf_per_sr - b.bsdf_per_sr).abs() < 1e-9 * b.bsdf_per_sr.abs().max(1e-9));
+    }
+    // Without a calibration the raw file is refused, as before; a strange unit is named.
+    assert!(matches!(
+        read(&reflection).unwrap_err().kind,
+        PaboptoErrorKind::DetectorCurrent { .. }
+    ));
+    let e = read_pabopto_calibrated(
+        &reflection.replace("[uA]", "[furlong]"),
+        Path::new("raw.txt"),
+        &cal,
+    )
+    .unwrap_err();
+    assert_eq!(
+        e.kind,
+        PaboptoErrorKind::UnknownCurrentUnit("[furlong]".into())
+    );
+    assert!(
+        Calibration {
+            beam_current_a: 1e-9,
+            ..cal.clone()
+        }
+        .check()
+        .is_err()
+    );
+}

@@ -7,7 +7,7 @@
 //! writer emits one tag per line, DataDefinition before any Geometry block (other tools sniff
 //! the first lines for it), `BTDF` as every ScatteringDataType (the XSD has no BRDF), lengths
 //! in XSD units, and Klems values in Columns order: one line per exit patch, the incident
-//! patch running fastest.
+//! patch running fastest, each value followed by a comma (WINDOW's parser needs it).
 
 mod dom;
 mod read;
@@ -49,7 +49,48 @@ pub struct Material {
     pub width: Option<Length>,
     pub height: Option<Length>,
     pub device_type: Option<String>,
+    pub thermal: Thermal,
     pub extra: Vec<RawXml>,
+}
+
+/// The Material fields WINDOW's thermal and air-flow calculations read (dimensionless but for
+/// the conductivity, in W/(m K)). One TIR serves both sides.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Thermal {
+    pub conductivity_w_per_mk: Option<f64>,
+    pub emissivity_front: Option<f64>,
+    pub emissivity_back: Option<f64>,
+    pub tir: Option<f64>,
+    pub effective_openness: Option<f64>,
+    pub permeability_factor: Option<f64>,
+}
+
+impl Thermal {
+    /// (element name, value) in the schema's order.
+    pub fn fields(&self) -> [(&'static str, Option<f64>); 6] {
+        [
+            ("ThermalConductivity", self.conductivity_w_per_mk),
+            ("EmissivityFront", self.emissivity_front),
+            ("EmissivityBack", self.emissivity_back),
+            ("TIR", self.tir),
+            ("EffectiveOpennessFraction", self.effective_openness),
+            ("PermeabilityFactor", self.permeability_factor),
+        ]
+    }
+
+    pub(crate) fn set(&mut self, element: &str, v: f64) -> bool {
+        let slot = match element {
+            "ThermalConductivity" => &mut self.conductivity_w_per_mk,
+            "EmissivityFront" => &mut self.emissivity_front,
+            "EmissivityBack" => &mut self.emissivity_back,
+            "TIR" => &mut self.tir,
+            "EffectiveOpennessFraction" => &mut self.effective_openness,
+            "PermeabilityFactor" => &mut self.permeability_factor,
+            _ => return false,
+        };
+        *slot = Some(v);
+        true
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]

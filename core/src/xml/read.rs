@@ -3,7 +3,7 @@
 use super::dom::{self, Element};
 use super::{
     Band, BsdfData, BsdfDocument, DataBlock, Length, LengthUnit, Material, RawXml, ScatteringData,
-    WavelengthData, XmlError,
+    Thermal, WavelengthData, XmlError,
 };
 use crate::component::Component;
 use crate::klems::{KlemsBasis, KlemsMatrix, Ring};
@@ -169,6 +169,19 @@ fn read_material(cx: &Ctx<'_>, m: &Element) -> Result<Material, XmlError> {
         "Height",
         "DeviceType",
     ];
+    // The thermal fields as numbers; one that is not a number stays verbatim in `extra`.
+    let mut thermal = Thermal::default();
+    let mut typed_thermal: Vec<&str> = Vec::new();
+    for c in &m.children {
+        if let Ok(v) = c.text.trim().parse::<f64>()
+            && v.is_finite()
+            && c.attrs.is_empty()
+            && c.children.is_empty()
+            && thermal.set(&c.name, v)
+        {
+            typed_thermal.push(c.name.as_str());
+        }
+    }
     Ok(Material {
         name: m.child_text("Name").unwrap_or("").to_string(),
         product_name: non_empty(m.child_text("ProductName")),
@@ -177,10 +190,13 @@ fn read_material(cx: &Ctx<'_>, m: &Element) -> Result<Material, XmlError> {
         width: length("Width")?,
         height: length("Height")?,
         device_type: non_empty(m.child_text("DeviceType")),
+        thermal,
         extra: m
             .children
             .iter()
-            .filter(|c| !TYPED.contains(&c.name.as_str()))
+            .filter(|c| {
+                !TYPED.contains(&c.name.as_str()) && !typed_thermal.contains(&c.name.as_str())
+            })
             .map(|c| cx.raw(c))
             .collect(),
     })

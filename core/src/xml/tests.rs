@@ -133,7 +133,13 @@ fn the_measured_fabric_has_the_computed_reference_totals() {
     let direct = tf.get(PatchIndex(0), PatchIndex(0)) * tf.exit_basis().lambda_sr(PatchIndex(0));
     assert!((direct - 0.0128).abs() < 6e-5, "{direct}");
     assert_eq!(doc.material.manufacturer, None);
-    assert_eq!(doc.material.extra.len(), 5);
+    // WINDOW6's template values, read as the thermal fields they are.
+    assert_eq!(doc.material.thermal.conductivity_w_per_mk, Some(1.0));
+    assert_eq!(doc.material.thermal.emissivity_front, Some(0.9));
+    assert_eq!(doc.material.thermal.emissivity_back, Some(0.9));
+    assert_eq!(doc.material.thermal.tir, Some(0.1));
+    assert_eq!(doc.material.thermal.effective_openness, Some(0.05));
+    assert!(doc.material.extra.is_empty(), "{:?}", doc.material.extra);
 }
 
 #[test]
@@ -253,5 +259,8 @@ fn the_writer_puts_data_definition_first_and_one_tag_per_line() {
         .nth(1)
         .unwrap();
     assert_eq!(first_row.split(' ').count(), 145);
+    // Every value followed by a comma, as WINDOW's parser needs.
+    assert_eq!(first_row.matches(',').count(), 145);
+    assert!(first_row.ends_with(','), "{first_row}");
     assert!(text.contains("<ScatteringDataType>BTDF</ScatteringDataType>"));
 }

@@ -131,6 +131,11 @@ fn write_material(o: &mut Out, m: &Material) {
     if let Some(d) = &m.device_type {
         o.leaf(4, "DeviceType", d);
     }
+    for (tag, v) in m.thermal.fields() {
+        if let Some(v) = v {
+            o.leaf(4, tag, &format_number(v));
+        }
+    }
     for e in &m.extra {
         o.raw(4, e);
     }
@@ -263,12 +268,16 @@ fn write_wavelength_data(o: &mut Out, wd: &WavelengthData) {
     o.line(3, "</WavelengthData>");
 }
 
+/// One row of a Klems table, every value followed by a comma: WINDOW's parser splits on commas
+/// only (a space-separated row is one unparseable number to it, a row without its trailing
+/// comma runs into the next), and Radiance's skips them.
 fn push_row(s: &mut String, row: &[f64]) {
     for (k, v) in row.iter().enumerate() {
         if k > 0 {
             s.push(' ');
         }
         push_number(s, *v);
+        s.push(',');
     }
     s.push('\n');
 }

@@ -149,3 +149,125 @@ fn fit_refuses_what_it_cannot_use_and_says_why() {
     assert_eq!(out.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a gonio model file"));
 }
+
+#[test]
+fn klems_for_window_names_every_missing_field_and_derives_only_what_it_is_told() {
+    use gonio_core::band::SpectralBand;
+    use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
+    use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
+    let dir = scratch("window");
+    // The front side lit (tf and rf), by the photopic and by the radiometric detector.
+    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
+    let plan = VirtualScan::isotropic6(
+        vec![Component::InteriorToExterior, Component::InteriorReflection],
+        fabric.beam_fwhm_deg,
+    );
+    let mut files = Vec::new();
+    for band in SpectralBand::ALL {
+        let set = scan_sample(&fabric, &plan.clone().in_band(band));
+        let written = write_pabopto_set(
+            &set,
+            &dir.join(format!("scans-{band}")),
+            gonio_core::pabopto::ValueFormat::Dsf,
+        )
+        .unwrap();
+        let text = std::fs::read_to_string(&written[0]).unwrap();
+        assert_eq!(
+            text.contains("#band: Solar"),
+            band == SpectralBand::Solar,
+            "{text}"
+        );
+        files.extend(written.iter().map(|p| p.to_string_lossy().into_owned()));
+    }
+    let model = dir.join("fabric.gmod");
+    let mut args = vec!["fit"];
+    args.extend(files.iter().map(String::as_str));
+    args.extend(["-o", model.to_str().unwrap()]);
+    let out = gonio(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let xml = dir.join("window.xml");
+    let klems = |extra: &[&str]| {
+        let mut a = vec![
+            "klems",
+            model.to_str().unwrap(),
+            "-o",
+            xml.to_str().unwrap(),
+            "--profile",
+            "window",
+        ];
+        a.extend(extra);
+        let o = gonio(&a);
+        (
+            o.status.code(),
+            format!(
+                "{}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            ),
+        )
+    };
+    // Both sides accounted for (the statement), the Material empty: every field is named.
+    let (code, text) = klems(&["--same-both-sides"]);
+    assert_eq!(code, Some(3), "{text}");
+    for want in [
+        "Manufacturer",
+        "--manufacturer",
+        "ThermalConductivity",
+        "--conductivity",
+        "conductivity_w_per_mk",
+        "TIR",
+        "--tir",
+        "EmissivityFront",
+        "--emissivity-front",
+        "DeviceType",
+    ] {
+        assert!(text.contains(want), "{want} not named: {text}");
+    }
+    let material = [
+        "--manufacturer",
+        "Virtual Weavers",
+        "--device-type",
+        "Woven shade",
+        "--thickness-mm",
+        "0.8",
+        "--conductivity",
+        "0.15",
+        "--emissivity-front",
+        "0.8",
+        "--emissivity-back",
+        "0.8",
+        "--tir",
+        "0.05",
+        "--openness",
+        "0.05",
+    ];
+    let (code, text) = klems(&material);
+    assert_eq!(code, Some(3), "the back reflection is not made up: {text}");
+    assert!(text.contains("--same-both-sides"), "{text}");
+    let mut stated = material.to_vec();
+    stated.push("--same-both-sides");
+    let (code, text) = klems(&stated);
+    assert_eq!(code, Some(0), "{text}");
+    assert!(
+        text.contains("Visible Transmission Front (tb) not measured: derived from Transmission Back (tf) by reciprocity")
+            && text.contains("the sample stated to be the same on both sides"),
+        "{text}"
+    );
+    if let (Some(schema), Some(wincalc)) =
+        (gonio_tests::Schema::find(), gonio_tests::Wincalc::find())
+    {
+        schema.validate(&xml).unwrap();
+        let window = wincalc.totals(&xml).unwrap();
+        let doc = read_bsdf_xml(&std::fs::read_to_string(&xml).unwrap()).unwrap();
+        let ours = gonio_tests::window_totals_of(&doc);
+        assert!(
+            close(ours.solar[0].t, window.solar[0].t, 0.005, 1e-6)
+                && close(ours.photopic[1].r, window.photopic[1].r, 0.005, 1e-6),
+            "gonio {ours:?}, WINDOW {window:?}"
+        );
+    }
+}

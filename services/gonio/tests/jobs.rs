@@ -627,6 +627,25 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
     );
     assert_eq!(code, Some(1), "{missing}");
     assert!(missing.contains("404"), "{missing}");
+    // A WINDOW file of a model measured in one band: the generate job fails, and says what to
+    // measure.
+    let (code, window) = cli(
+        read,
+        &[
+            "files",
+            "get",
+            &good.id.to_string(),
+            "--profile",
+            "window",
+            "-o",
+            dir.join("window.xml").to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, Some(1), "{window}");
+    assert!(
+        window.contains("no Solar measurement") && window.contains("\"band\": \"Solar\""),
+        "{window}"
+    );
     svc.stop().await;
 }
 
@@ -659,6 +678,31 @@ fn the_demo_runs_from_nothing_and_its_files_verify_offline_and_tampering_fails()
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(text.contains("demo passed"), "{text}");
+    // The file a lab would publish for WINDOW: schema-valid, and WINDOW's engine reads from it
+    // the totals gonio's tables hold.
+    let window_file = dir.join("klems-full-profile-window.xml");
+    if let (Some(schema), Some(wincalc)) =
+        (gonio_tests::Schema::find(), gonio_tests::Wincalc::find())
+    {
+        schema.validate(&window_file).unwrap();
+        let window = wincalc.totals(&window_file).unwrap();
+        let doc = gonio_core::xml::read_bsdf_xml(&std::fs::read_to_string(&window_file).unwrap())
+            .unwrap();
+        let ours = gonio_tests::window_totals_of(&doc);
+        for (a, b) in [(ours.photopic, window.photopic), (ours.solar, window.solar)] {
+            for k in 0..2 {
+                assert!(
+                    gonio_tests::close(a[k].t, b[k].t, 0.005, 1e-6)
+                        && gonio_tests::close(a[k].r, b[k].r, 0.005, 1e-6),
+                    "gonio {ours:?}, WINDOW {window:?}"
+                );
+            }
+        }
+        assert!(
+            window.solar[0].t > 1.1 * window.photopic[0].t,
+            "the fabric transmits more of the solar spectrum: {window:?}"
+        );
+    }
     let xml = dir.join("klems-full.xml");
     let cert = dir.join("klems-full.cert.json");
     let key = dir.join("lab.pub");

@@ -380,10 +380,12 @@ async fn a_goniophotometer_configured_by_its_serial_ports_scans() {
     )
     .await
     .unwrap();
+    // Real hardware states its detector's solid angle (there is no default): here the lab's.
     let instrument = format!(
-        "[[instrument]]\nid = \"gonio-serial\"\nkind = \"goniophotometer\"\nport = \"{}\"\nsettings = {{ detector_port = \"{}\" }}\n",
+        "[[instrument]]\nid = \"gonio-serial\"\nkind = \"goniophotometer\"\nport = \"{}\"\nsettings = {{ detector_port = \"{}\", detector_solid_angle_sr = {:e} }}\n",
         lab.zaber.path().display(),
-        lab.detector.path().display()
+        lab.detector.path().display(),
+        lab.config.detector_solid_angle_sr()
     );
     let svc = start(&sqlite_url("serial"), &instrument).await;
     let op = svc.client("operate");

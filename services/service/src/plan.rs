@@ -45,6 +45,10 @@ pub struct BsdfPlan {
     /// Points per stored chunk: a checkpoint follows each chunk.
     #[serde(default = "default_chunk_points")]
     pub chunk_points: usize,
+    /// The detector setting: `Visible` (a photopic head, CIE 1931 Y) or `Solar` (a
+    /// radiometric head). A WINDOW file needs a scan in each.
+    #[serde(default)]
+    pub band: gonio_core::band::SpectralBand,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -394,6 +398,7 @@ mod tests {
             step_deg: step,
             refinement: None,
             chunk_points: 64,
+            band: Default::default(),
         })
     }
 

@@ -17,8 +17,28 @@ pub struct NewSample {
     pub thickness_mm: f64,
     /// Fraction of the area that is open (0..=1).
     pub openness: f64,
-    /// WINDOW's device type, e.g. "Venetian blind", "Woven shade", "Other".
+    /// WINDOW's device type, one of the LBNL schema's: "Woven shade", "Venetian blind
+    /// horizontal", "Other", ...
     pub device_type: String,
+    /// The fields a WINDOW file needs for WINDOW's thermal and air-flow results: the
+    /// material's thermal conductivity in W/(m K), the hemispherical emissivities of WINDOW's
+    /// front (exterior) and back (interior) sides, the infrared transmittance, and the open
+    /// fraction air passes (the openness when absent).
+    #[serde(default)]
+    pub conductivity_w_per_mk: Option<f64>,
+    #[serde(default)]
+    pub emissivity_front: Option<f64>,
+    #[serde(default)]
+    pub emissivity_back: Option<f64>,
+    #[serde(default)]
+    pub tir: Option<f64>,
+    #[serde(default)]
+    pub permeability_factor: Option<f64>,
+    /// The lab states the sample is the same on both sides (its mirror image through its
+    /// mid-plane): a WINDOW file may then take a side's reflection that was not measured as
+    /// equal to the other's, and says so.
+    #[serde(default)]
+    pub same_both_sides: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,8 +53,9 @@ pub struct Sample {
 impl Record for Sample {
     const WHAT: &'static str = "sample";
     const TABLE: &'static str = "samples";
-    const COLUMNS: &'static str =
-        "id, name, manufacturer, product, thickness_mm, openness, device_type, created_ms";
+    const COLUMNS: &'static str = "id, name, manufacturer, product, thickness_mm, openness, device_type, \
+         conductivity_w_per_mk, emissivity_front, emissivity_back, tir, permeability_factor, \
+         same_both_sides, created_ms";
 
     fn from_row(r: &AnyRow) -> StoreResult<Sample> {
         Ok(Sample {
@@ -46,6 +67,12 @@ impl Record for Sample {
                 thickness_mm: get(r, "thickness_mm")?,
                 openness: get(r, "openness")?,
                 device_type: get(r, "device_type")?,
+                conductivity_w_per_mk: get(r, "conductivity_w_per_mk")?,
+                emissivity_front: get(r, "emissivity_front")?,
+                emissivity_back: get(r, "emissivity_back")?,
+                tir: get(r, "tir")?,
+                permeability_factor: get(r, "permeability_factor")?,
+                same_both_sides: get::<i64>(r, "same_both_sides")? != 0,
             },
             created_ms: get(r, "created_ms")?,
         })
@@ -72,8 +99,10 @@ impl Store {
             Err(found) => return Ok(Err(found)),
         };
         let sql = format!(
-            "INSERT INTO samples (name, manufacturer, product, thickness_mm, openness, device_type, created_ms) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING {}",
+            "INSERT INTO samples (name, manufacturer, product, thickness_mm, openness, device_type, \
+             conductivity_w_per_mk, emissivity_front, emissivity_back, tir, permeability_factor, \
+             same_both_sides, created_ms) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13) RETURNING {}",
             Sample::COLUMNS
         );
         let row = sqlx::query(&sql)
@@ -83,6 +112,12 @@ impl Store {
             .bind(s.thickness_mm)
             .bind(s.openness)
             .bind(&s.device_type)
+            .bind(s.conductivity_w_per_mk)
+            .bind(s.emissivity_front)
+            .bind(s.emissivity_back)
+            .bind(s.tir)
+            .bind(s.permeability_factor)
+            .bind(i64::from(s.same_both_sides))
             .bind(now_ms())
             .fetch_one(&mut *tx)
             .await?;

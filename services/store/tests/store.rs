@@ -11,7 +11,13 @@ fn sample() -> NewSample {
         product: "VB-25 white".into(),
         thickness_mm: 2.5,
         openness: 0.12,
-        device_type: "Venetian blind".into(),
+        device_type: "Venetian blind horizontal".into(),
+        conductivity_w_per_mk: Some(0.15),
+        emissivity_front: Some(0.8),
+        emissivity_back: None,
+        tir: Some(0.1),
+        permeability_factor: None,
+        same_both_sides: true,
     }
 }
 

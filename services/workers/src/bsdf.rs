@@ -2,14 +2,17 @@
 //! document, and its certification gate (`gonio_core::gate`: the QA report, the errors against
 //! the measured points, what must hold before a reviewer may sign the file).
 
+use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
 use gonio_core::fit::Model;
 use gonio_core::gate::{self, Gate, GateSettings, Reading, TotalError};
-use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, generate_klems};
+use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, KlemsStats, generate_klems};
 use gonio_core::qa::QaReport;
 use gonio_core::ttree::{TreeSettings, tree_document};
+use gonio_core::window::{self, Derived, Incomplete, MaterialField, WINDOW_BASIS};
 use gonio_core::xml::{
-    BsdfData, BsdfDocument, DataBlock, Length, LengthUnit, Material, WavelengthData, write_bsdf_xml,
+    BsdfData, BsdfDocument, DataBlock, Length, LengthUnit, Material, Thermal, WavelengthData,
+    write_bsdf_xml,
 };
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +56,41 @@ impl Basis {
     }
 }
 
+/// Who the file is for. Radiance reads the Visible band (and colour); WINDOW needs Visible
+/// and Solar, all four components, on the Klems Full basis, with its Material fields
+/// ([`gonio_core::window`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "kebab-case")]
+pub enum Profile {
+    #[default]
+    Radiance,
+    Window,
+}
+
+impl Profile {
+    pub fn parse(s: &str) -> Option<Profile> {
+        match s {
+            "radiance" => Some(Profile::Radiance),
+            "window" => Some(Profile::Window),
+            _ => None,
+        }
+    }
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Profile::Radiance => "radiance",
+            Profile::Window => "window",
+        }
+    }
+    /// The bands a file of this profile holds.
+    pub fn bands(self) -> &'static [SpectralBand] {
+        match self {
+            Profile::Radiance => &[SpectralBand::Visible],
+            Profile::Window => &window::WINDOW_BANDS,
+        }
+    }
+}
+
 /// What file to make of a model. The canonical key names exactly the parameters the basis
 /// uses, in a fixed order, so equal requests share one job and one file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -68,6 +106,9 @@ pub struct BsdfRequest {
     /// Tensor trees: a scene the tree is refined for.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scene: Option<String>,
+    /// Klems files: `window` for WINDOW (Klems Full only); Radiance's when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub profile: Option<Profile>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -84,6 +125,7 @@ impl BsdfRequest {
         k: Option<u32>,
         cull: Option<f64>,
         scene: Option<String>,
+        profile: Option<&str>,
     ) -> Result<BsdfRequest, RequestError> {
         let err = |parameter, detail: &str| RequestError {
             parameter,
@@ -96,6 +138,17 @@ impl BsdfRequest {
                 "one of klems-full, klems-half, klems-quarter, ttree",
             )
         })?;
+        let profile = profile
+            .map(|p| Profile::parse(p).ok_or_else(|| err("profile", "one of radiance, window")))
+            .transpose()?;
+        if profile == Some(Profile::Window) && basis != Basis::KlemsFull {
+            return Err(err(
+                "profile",
+                "WINDOW reads LBNL/Klems Full only: profile=window needs basis=klems-full",
+            ));
+        }
+        // The default profile is not named, so equal files keep one key.
+        let profile = profile.filter(|p| *p != Profile::Radiance);
         if basis == Basis::Ttree {
             let k = k.unwrap_or(6);
             if !(2..=8).contains(&k) {
@@ -120,6 +173,7 @@ impl BsdfRequest {
                 k: Some(k),
                 cull,
                 scene,
+                profile,
             });
         }
         if k.is_some() || cull.is_some() || scene.is_some() {
@@ -130,6 +184,7 @@ impl BsdfRequest {
             k: None,
             cull: None,
             scene: None,
+            profile,
         })
     }
 
@@ -145,6 +200,9 @@ impl BsdfRequest {
         if let Some(sc) = &self.scene {
             s.push_str(&format!("&scene={sc}"));
         }
+        if let Some(p) = self.profile {
+            s.push_str(&format!("&profile={}", p.as_str()));
+        }
         s
     }
 }
@@ -153,6 +211,12 @@ impl BsdfRequest {
 pub enum GenerateError {
     #[error("the model holds no component")]
     EmptyModel,
+    #[error("a WINDOW file cannot be made: {0}")]
+    Incomplete(#[from] Incomplete),
+    #[error("a WINDOW file needs {WINDOW_BASIS}, not {0}")]
+    WindowBasis(String),
+    #[error("a WINDOW file needs these Material fields: {}", describe_missing(.0))]
+    Material(Vec<(MaterialField, &'static str)>),
     #[error("writing the XML: {0}")]
     Write(#[from] std::io::Error),
 }
@@ -166,67 +230,211 @@ pub struct Generated {
     pub gate: Gate,
     pub totals: Vec<TotalError>,
     pub stats: serde_json::Value,
+    /// Components the file holds that were not measured, with how they were made.
+    pub derived: Vec<Derived>,
 }
 
-/// The document for a set of Klems tables of one model (Visible band).
+fn describe_missing(m: &[(MaterialField, &'static str)]) -> String {
+    m.iter()
+        .map(|(f, why)| format!("{why}: {}", f.how_to_set()))
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// One Klems table of a model: a band and component with how its quadrature went.
+#[derive(Debug, Clone)]
+pub struct KlemsTable {
+    pub band: SpectralBand,
+    pub component: Component,
+    pub matrix: KlemsMatrix,
+    pub stats: KlemsStats,
+    /// Wall-clock time of the quadrature.
+    pub seconds: f64,
+}
+
+/// The Klems tables of every component a model holds in the profile's bands, in the model's
+/// order.
+pub fn klems_tables(
+    model: &Model,
+    basis: &KlemsBasis,
+    settings: &KlemsSettings,
+    profile: Profile,
+) -> Vec<KlemsTable> {
+    model
+        .interpolants
+        .iter()
+        .filter(|it| profile.bands().contains(&it.band))
+        .map(|it| {
+            let t0 = std::time::Instant::now();
+            let (matrix, stats) = generate_klems(it, basis, settings);
+            KlemsTable {
+                band: it.band,
+                component: it.component,
+                matrix,
+                stats,
+                seconds: t0.elapsed().as_secs_f64(),
+            }
+        })
+        .collect()
+}
+
+/// The sample is stated to be the same on both sides (the sample record's
+/// `same_both_sides`, carried in the model's metadata), or the caller says so.
+pub fn same_both_sides(model: &Model, stated: bool) -> bool {
+    stated || model.meta("same_both_sides") == Some("true")
+}
+
+/// The document of a model's Klems tables for a profile, with the components it derived.
+/// Radiance's: the Visible tables in one WavelengthData. WINDOW's: both bands, all four
+/// components (completed as [`window::complete_sides`] allows), one block per WavelengthData,
+/// and every Material field WINDOW reads, or an error naming what is missing.
 pub fn klems_document(
     model: &Model,
-    tables: Vec<(Component, KlemsMatrix)>,
+    tables: Vec<KlemsTable>,
     basis: &KlemsBasis,
     material: Material,
-) -> BsdfDocument {
-    let blocks = tables
-        .into_iter()
-        .map(|(c, m)| DataBlock::klems(c, m))
-        .collect();
-    BsdfDocument {
-        comments: vec![format!(
-            "Produced by gonio {} from a fitted model of {}",
-            env!("CARGO_PKG_VERSION"),
-            model.sample_name.as_deref().unwrap_or("an unnamed sample")
-        )],
-        window_element_type: "System".into(),
-        material,
-        geometry: None,
-        data: BsdfData::Klems {
-            bases: vec![basis.clone()],
-            spectra: vec![WavelengthData::visible(blocks)],
+    profile: Profile,
+    same_both_sides: bool,
+) -> Result<(BsdfDocument, Vec<Derived>), GenerateError> {
+    let mut comments = vec![format!(
+        "Produced by gonio {} from a fitted model of {}",
+        env!("CARGO_PKG_VERSION"),
+        model.sample_name.as_deref().unwrap_or("an unnamed sample")
+    )];
+    let (material, spectra, derived) = match profile {
+        Profile::Radiance => {
+            let blocks = tables
+                .into_iter()
+                .filter(|t| t.band == SpectralBand::Visible)
+                .map(|t| DataBlock::klems(t.component, t.matrix))
+                .collect();
+            (
+                device_type_or_other(material),
+                vec![WavelengthData::visible(blocks)],
+                Vec::new(),
+            )
+        }
+        Profile::Window => {
+            if basis.name() != WINDOW_BASIS {
+                return Err(GenerateError::WindowBasis(basis.name().into()));
+            }
+            // What is not measured first: it costs instrument time, a field costs a flag.
+            let (complete, derived) = window::complete_sides(
+                tables
+                    .into_iter()
+                    .map(|t| (t.band, t.component, t.matrix))
+                    .collect(),
+                same_both_sides,
+            )?;
+            let missing = window::missing_material(&material);
+            if !missing.is_empty() {
+                return Err(GenerateError::Material(missing));
+            }
+            comments.push("WINDOW profile: Visible and Solar, all four components".into());
+            comments.extend(derived.iter().map(Derived::describe));
+            (material, window::window_spectra(complete), derived)
+        }
+    };
+    Ok((
+        BsdfDocument {
+            comments,
+            window_element_type: "System".into(),
+            material,
+            geometry: None,
+            data: BsdfData::Klems {
+                bases: vec![basis.clone()],
+                spectra,
+            },
+            extra: vec![],
         },
-        extra: vec![],
-    }
+        derived,
+    ))
 }
 
 /// The material of a model's files: what the scans' headers carried.
 pub fn material_of(model: &Model) -> Material {
-    model_material(model, None, None, None)
+    model_material(model, &MaterialOverrides::default())
+}
+
+/// The Material a sample record gives a file (what a fit of its scans carries).
+pub fn sample_material(s: &gonio_store::NewSample) -> Material {
+    Material {
+        name: s.name.clone(),
+        manufacturer: Some(s.manufacturer.clone()),
+        product_name: Some(s.product.clone()),
+        device_type: Some(s.device_type.clone()),
+        thickness: Some(Length {
+            value: s.thickness_mm,
+            unit: LengthUnit::Millimeter,
+        }),
+        thermal: Thermal {
+            conductivity_w_per_mk: s.conductivity_w_per_mk,
+            emissivity_front: s.emissivity_front,
+            emissivity_back: s.emissivity_back,
+            tir: s.tir,
+            effective_openness: Some(s.openness),
+            permeability_factor: s.permeability_factor,
+        },
+        ..Material::default()
+    }
+}
+
+/// A Radiance file's Material names a device type: "Other" when none was given.
+pub fn device_type_or_other(mut m: Material) -> Material {
+    m.device_type.get_or_insert_with(|| "Other".into());
+    m
+}
+
+/// Material fields given for a file, before what the scans' headers carried.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MaterialOverrides {
+    pub name: Option<String>,
+    pub manufacturer: Option<String>,
+    pub device_type: Option<String>,
+    pub thickness_mm: Option<f64>,
+    pub thermal: Thermal,
 }
 
 /// The Material of a file made from a model: the given values first, then what the scans'
-/// headers carried.
-pub fn model_material(
-    model: &Model,
-    manufacturer: Option<String>,
-    device_type: Option<String>,
-    thickness_mm: Option<f64>,
-) -> Material {
+/// headers (or the sample record) carried under the keys of [`window::WINDOW_FIELDS`].
+pub fn model_material(model: &Model, given: &MaterialOverrides) -> Material {
+    let number = |key: &str| model.meta(key).and_then(|v| v.trim().parse::<f64>().ok());
+    let t = &given.thermal;
     Material {
-        name: model
-            .sample_name
+        name: given
+            .name
             .clone()
+            .or_else(|| model.sample_name.clone())
             .unwrap_or_else(|| "unnamed sample".into()),
-        manufacturer: manufacturer.or_else(|| model.meta("manufacturer").map(str::to_string)),
+        manufacturer: given
+            .manufacturer
+            .clone()
+            .or_else(|| model.meta("manufacturer").map(str::to_string)),
         product_name: model.meta("product_name").map(str::to_string),
-        device_type: Some(
-            device_type
-                .or_else(|| model.meta("device_type").map(str::to_string))
-                .unwrap_or_else(|| "Other".into()),
-        ),
-        thickness: thickness_mm
-            .or_else(|| model.meta("thickness_mm").and_then(|v| v.parse().ok()))
+        // None when not given: a WINDOW file needs it named; Radiance's take "Other".
+        device_type: given
+            .device_type
+            .clone()
+            .or_else(|| model.meta("device_type").map(str::to_string)),
+        thickness: given
+            .thickness_mm
+            .or_else(|| number("thickness_mm"))
             .map(|v| Length {
                 value: v,
                 unit: LengthUnit::Millimeter,
             }),
+        thermal: Thermal {
+            conductivity_w_per_mk: t
+                .conductivity_w_per_mk
+                .or_else(|| number("conductivity_w_per_mk")),
+            emissivity_front: t.emissivity_front.or_else(|| number("emissivity_front")),
+            emissivity_back: t.emissivity_back.or_else(|| number("emissivity_back")),
+            tir: t.tir.or_else(|| number("tir")),
+            effective_openness: t.effective_openness.or_else(|| number("openness")),
+            permeability_factor: t
+                .permeability_factor
+                .or_else(|| number("permeability_factor")),
+        },
         ..Material::default()
     }
 }
@@ -239,21 +447,32 @@ pub fn generate(model: &Model, request: &BsdfRequest) -> Result<Generated, Gener
     let Some(basis) = request.basis.klems() else {
         return generate_tree(model, request);
     };
-    let settings = KlemsSettings::default();
-    let mut tables = Vec::new();
-    let mut stats = Vec::new();
-    for it in &model.interpolants {
-        let (m, s) = generate_klems(it, &basis, &settings);
-        stats.push(serde_json::json!({"component": it.component, "stats": s}));
-        tables.push((it.component, m));
-    }
-    let doc = klems_document(model, tables, &basis, material_of(model));
-    finish(
-        doc,
+    let profile = request.profile.unwrap_or_default();
+    let tables = klems_tables(model, &basis, &KlemsSettings::default(), profile);
+    let stats = tables
+        .iter()
+        .map(|t| serde_json::json!({"band": t.band, "component": t.component, "stats": t.stats}))
+        .collect();
+    let (doc, derived) = klems_document(
         model,
-        &GateSettings::default(),
-        serde_json::Value::Array(stats),
-    )
+        tables,
+        &basis,
+        material_of(model),
+        profile,
+        same_both_sides(model, false),
+    )?;
+    let gate = GateSettings {
+        profile: match profile {
+            Profile::Radiance => gate::GateProfile::Radiance,
+            Profile::Window => gate::GateProfile::Window {
+                derived: derived.clone(),
+            },
+        },
+        ..GateSettings::default()
+    };
+    let mut generated = finish(doc, model, &gate, serde_json::Value::Array(stats))?;
+    generated.derived = derived;
+    Ok(generated)
 }
 
 /// A tensor tree of every component, at resolution 2^k, culled if asked.
@@ -263,11 +482,15 @@ fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, Gene
         cull_pct: request.cull,
         ..TreeSettings::default()
     };
-    let (doc, tree_stats) = tree_document(model, &[], &settings, material_of(model));
-    // tree_document builds every component, in the model's order.
+    let (doc, tree_stats) = tree_document(
+        model,
+        &[],
+        &settings,
+        device_type_or_other(material_of(model)),
+    );
+    // tree_document builds every Visible component, in the model's order.
     let stats = model
-        .interpolants
-        .iter()
+        .in_band(SpectralBand::Visible)
         .zip(&tree_stats)
         .map(|(it, st)| serde_json::json!({"component": it.component, "stats": st}))
         .collect();
@@ -296,6 +519,7 @@ fn finish(
         gate: report.gate,
         totals: report.totals,
         stats,
+        derived: Vec::new(),
     })
 }
 
@@ -305,18 +529,32 @@ mod tests {
 
     #[test]
     fn equal_requests_have_one_key_and_trees_take_their_parameters_only() {
-        let a = BsdfRequest::from_query(Some("ttree"), Some(6), Some(0.1), None).unwrap();
+        let a = BsdfRequest::from_query(Some("ttree"), Some(6), Some(0.1), None, None).unwrap();
         assert_eq!(a.key(), "basis=ttree&k=6&cull=0.1");
-        let b = BsdfRequest::from_query(Some("ttree"), None, Some(0.1), None).unwrap();
+        let b = BsdfRequest::from_query(Some("ttree"), None, Some(0.1), None, None).unwrap();
         assert_eq!(a.key(), b.key(), "k defaults to 6");
         assert_eq!(
-            BsdfRequest::from_query(None, None, None, None)
+            BsdfRequest::from_query(None, None, None, None, None)
                 .unwrap()
                 .key(),
             "basis=klems-full"
         );
-        assert!(BsdfRequest::from_query(Some("klems-half"), Some(5), None, None).is_err());
-        assert!(BsdfRequest::from_query(Some("klems"), None, None, None).is_err());
-        assert!(BsdfRequest::from_query(Some("ttree"), Some(12), None, None).is_err());
+        assert!(BsdfRequest::from_query(Some("klems-half"), Some(5), None, None, None).is_err());
+        assert!(BsdfRequest::from_query(Some("klems"), None, None, None, None).is_err());
+        assert!(BsdfRequest::from_query(Some("ttree"), Some(12), None, None, None).is_err());
+        let window = BsdfRequest::from_query(None, None, None, None, Some("window")).unwrap();
+        assert_eq!(window.key(), "basis=klems-full&profile=window");
+        assert_eq!(
+            BsdfRequest::from_query(None, None, None, None, Some("radiance"))
+                .unwrap()
+                .key(),
+            "basis=klems-full",
+            "the default profile keeps the key it always had"
+        );
+        let e = BsdfRequest::from_query(Some("klems-half"), None, None, None, Some("window"))
+            .unwrap_err();
+        assert_eq!(e.parameter, "profile");
+        assert!(BsdfRequest::from_query(Some("ttree"), None, None, None, Some("window")).is_err());
+        assert!(BsdfRequest::from_query(None, None, None, None, Some("wincalc")).is_err());
     }
 }

@@ -3,6 +3,7 @@
 //! on any host that reaches the database. Both use [`Worker::run`].
 
 use crate::bsdf::{BsdfRequest, generate};
+use gonio_core::band::SpectralBand;
 use gonio_core::fit::symmetry::Symmetry;
 use gonio_core::fit::{FitSettings, fit, read_model, write_model};
 use gonio_core::measure::{Colorimetry, IncidentScan, MeasurementSet, Repairs, ScanPoint};
@@ -217,7 +218,8 @@ impl Worker {
         .map_err(Work::Failed)?;
         let file = NewBsdfFile {
             qa: serde_json::json!({"gate": generated.gate, "report": generated.qa}),
-            errors: serde_json::json!({"totals": generated.totals, "generation": generated.stats}),
+            errors: serde_json::json!({"totals": generated.totals, "generation": generated.stats,
+                                       "derived": generated.derived}),
             qa_passed: generated.gate.passed,
             run_ms: started.elapsed().as_millis() as i64,
             sha256: generated.sha256,
@@ -303,6 +305,13 @@ async fn measurement_set(store: &Store, scan_ids: &[i64]) -> Result<MeasurementS
         if scan.state != ScanState::Completed {
             return Err(Work::Failed(format!("scan {id} is {}", scan.state)));
         }
+        // The band the plan set the detector to (plans before bands were photopic).
+        let band: SpectralBand = scan
+            .plan
+            .get("bsdf")
+            .and_then(|p| p.get("band"))
+            .and_then(|b| serde_json::from_value(b.clone()).ok())
+            .unwrap_or_default();
         let mut meta = vec![
             ("gonio_scan".to_string(), id.to_string()),
             ("instrument".to_string(), scan.instrument_id.clone()),
@@ -319,7 +328,23 @@ async fn measurement_set(store: &Store, scan_ids: &[i64]) -> Result<MeasurementS
                     s.sample.thickness_mm.to_string(),
                 ),
                 ("device_type".to_string(), s.sample.device_type.clone()),
+                ("openness".to_string(), s.sample.openness.to_string()),
             ]);
+            // The WINDOW fields the lab gave, under the keys the files read.
+            for (key, v) in [
+                ("conductivity_w_per_mk", s.sample.conductivity_w_per_mk),
+                ("emissivity_front", s.sample.emissivity_front),
+                ("emissivity_back", s.sample.emissivity_back),
+                ("tir", s.sample.tir),
+                ("permeability_factor", s.sample.permeability_factor),
+            ] {
+                if let Some(v) = v {
+                    meta.push((key.to_string(), v.to_string()));
+                }
+            }
+            if s.sample.same_both_sides {
+                meta.push(("same_both_sides".to_string(), "true".to_string()));
+            }
         }
         let mut points: Vec<BsdfPoint> = Vec::new();
         for c in store.chunks(id).await? {
@@ -332,6 +357,7 @@ async fn measurement_set(store: &Store, scan_ids: &[i64]) -> Result<MeasurementS
                 component: g.component,
                 theta_in_deg: g.theta_in_deg,
                 phi_in_deg: g.phi_in_deg,
+                band,
                 colorimetry: Colorimetry::CieY,
                 points: merge_repeats(g.points),
                 metadata: meta.clone(),

@@ -1,6 +1,7 @@
 //! A frosted, near-Lambertian diffuser: Lambertian transmission with a broad forward bias.
 
 use super::{AnalyticBsdf, kappa_for_fwhm, vmf};
+use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
 use gonio_core::geom::Direction;
 use std::f64::consts::PI;
@@ -27,6 +28,10 @@ impl Default for FrostedDiffuser {
 }
 
 impl AnalyticBsdf for FrostedDiffuser {
+    /// Grey: every band reads the same.
+    fn in_band(&self, _: SpectralBand) -> std::sync::Arc<dyn AnalyticBsdf> {
+        std::sync::Arc::new(self.clone())
+    }
     fn name(&self) -> String {
         "virtual frosted diffuser".into()
     }

@@ -4,11 +4,20 @@
 //! which the paper's measurements show as arms along the sample's x and y axes. A coated or
 //! satin fabric adds a glossy lobe about the mirror direction ([`RollerShadeFabric::glossy`]);
 //! a fine weave draws its star in narrow arms ([`RollerShadeFabric::narrow_star`]).
+//!
+//! The parameters are the Visible band's. Read by a radiometric (Solar) detector, the light
+//! that passes through the yarn (the diffuse, lobe and star transmission) is stronger by
+//! `solar_transmission_factor` and the reflection weaker by `solar_reflection_factor`; the
+//! openings pass both bands alike, so the direct-direct part does not change. With the
+//! defaults the solar transmittance at normal incidence is about 23 % above the visible, as
+//! for the measured 2011-SA1 screen.
 
 use super::{AnalyticBsdf, kappa_for_fwhm, vmf};
+use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
 use gonio_core::geom::Direction;
 use std::f64::consts::PI;
+use std::sync::Arc;
 
 /// The symmetry of the star term.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -44,6 +53,11 @@ pub struct RollerShadeFabric {
     /// Arm half-width and length, in the orthographic disk's units (sin theta).
     pub star_width: f64,
     pub star_length: f64,
+    /// Solar over visible of the scattered transmission (through the yarn) and of reflection.
+    pub solar_transmission_factor: f64,
+    pub solar_reflection_factor: f64,
+    /// The band this fabric is read in.
+    pub band: SpectralBand,
 }
 
 impl Default for RollerShadeFabric {
@@ -63,6 +77,9 @@ impl Default for RollerShadeFabric {
             star_per_sr: 0.15,
             star_width: 0.05,
             star_length: 0.35,
+            solar_transmission_factor: 1.30,
+            solar_reflection_factor: 0.96,
+            band: SpectralBand::Visible,
         }
     }
 }
@@ -110,6 +127,14 @@ impl RollerShadeFabric {
         }
     }
 
+    /// The factor on scattered transmission and on reflection in the band read.
+    fn band_factors(&self) -> (f64, f64) {
+        match self.band {
+            SpectralBand::Visible => (1.0, 1.0),
+            SpectralBand::Solar => (self.solar_transmission_factor, self.solar_reflection_factor),
+        }
+    }
+
     fn star_term(&self, incident: &Direction, exit: &Direction) -> f64 {
         let t = incident.through();
         let (mut u, mut v) = (exit.x() - t.x(), exit.y() - t.y());
@@ -148,7 +173,16 @@ impl AnalyticBsdf for RollerShadeFabric {
         if self.gloss_reflectance > 0.0 {
             name.push_str(", glossy");
         }
+        if self.band != SpectralBand::Visible {
+            name.push_str(&format!(", {} band", self.band));
+        }
         name + ")"
+    }
+    fn in_band(&self, band: SpectralBand) -> Arc<dyn AnalyticBsdf> {
+        Arc::new(RollerShadeFabric {
+            band,
+            ..self.clone()
+        })
     }
     fn components(&self) -> Vec<Component> {
         Component::ALL.to_vec()
@@ -157,6 +191,7 @@ impl AnalyticBsdf for RollerShadeFabric {
         self.beam_fwhm_deg
     }
     fn smooth_per_sr(&self, c: Component, incident: &Direction, exit: &Direction) -> f64 {
+        let (t_factor, r_factor) = self.band_factors();
         if !c.is_transmission() {
             let gloss = if self.gloss_reflectance > 0.0 {
                 let m = incident.mirror();
@@ -165,14 +200,14 @@ impl AnalyticBsdf for RollerShadeFabric {
             } else {
                 0.0
             };
-            return self.diffuse_reflectance / PI + gloss;
+            return r_factor * (self.diffuse_reflectance / PI + gloss);
         }
         let t = incident.through();
         let cos_in = incident.abs_cos_theta();
         let lobe =
             self.lobe_transmittance * cos_in * vmf(t.dot(exit), kappa_for_fwhm(self.lobe_fwhm_deg))
                 / t.abs_cos_theta().max(1e-3);
-        self.diffuse_transmittance / PI + lobe + self.star_term(incident, exit)
+        t_factor * (self.diffuse_transmittance / PI + lobe + self.star_term(incident, exit))
     }
     fn specular_fraction(&self, c: Component, incident: &Direction) -> f64 {
         if c.is_transmission() {

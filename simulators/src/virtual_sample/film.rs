@@ -3,6 +3,7 @@
 //! than the peak (the stiff case: 1:10^6 in one scan, 1:10^7 with the noise floor).
 
 use super::{AnalyticBsdf, kappa_for_fwhm, vmf};
+use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
 use gonio_core::geom::Direction;
 use std::f64::consts::PI;
@@ -39,6 +40,10 @@ impl ClearFilm {
 }
 
 impl AnalyticBsdf for ClearFilm {
+    /// Grey: every band reads the same.
+    fn in_band(&self, _: SpectralBand) -> std::sync::Arc<dyn AnalyticBsdf> {
+        std::sync::Arc::new(self.clone())
+    }
     fn name(&self) -> String {
         "virtual clear film".into()
     }

@@ -8,6 +8,11 @@
 //! than any beam (10 degrees and up) and are read unconvolved. [`plan`] samples them the way a
 //! goniophotometer scans; [`truth`] integrates them exactly enough to score against. The
 //! simulated lab ([`crate::lab`]) reads them through its axes with [`AnalyticBsdf::reading_per_sr`].
+//!
+//! A detector reads a sample in one band ([`SpectralBand`]): [`AnalyticBsdf::in_band`] is the
+//! sample as that detector sees it. The fabric is spectral (its yarn passes more of the solar
+//! spectrum than of the visible, its openings pass both alike); the film, reflector and
+//! diffuser are grey.
 
 mod diffuser;
 mod fabric;
@@ -21,9 +26,11 @@ pub use fabric::{RollerShadeFabric, StarSymmetry};
 pub use film::ClearFilm;
 pub use reflector::GlossyReflector;
 
+use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
 use gonio_core::geom::Direction;
 use std::f64::consts::TAU;
+use std::sync::Arc;
 
 /// A BSDF known exactly.
 pub trait AnalyticBsdf: Send + Sync {
@@ -38,6 +45,8 @@ pub trait AnalyticBsdf: Send + Sync {
     /// for transmission, mirror for reflection). For transmission this is the direct-direct
     /// transmittance.
     fn specular_fraction(&self, c: Component, incident: &Direction) -> f64;
+    /// The sample as a detector of `band` reads it.
+    fn in_band(&self, band: SpectralBand) -> Arc<dyn AnalyticBsdf>;
 
     /// What a goniophotometer whose beam has a full width at half maximum of `beam_fwhm_deg`
     /// reads (as BSDF): the smooth part, plus the delta spread by the beam (a normalised von

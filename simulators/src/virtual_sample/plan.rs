@@ -7,6 +7,7 @@
 
 use super::{AnalyticBsdf, component_between};
 use crate::noise::SplitMix64;
+use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
 use gonio_core::geom::{Direction, Side};
 use gonio_core::measure::{Colorimetry, IncidentScan, MeasurementSet, Repairs, ScanPoint};
@@ -32,6 +33,8 @@ pub struct VirtualScan {
     pub noise_relative: f64,
     pub noise_floor_per_sr: f64,
     pub seed: u64,
+    /// The detector's band: the sample is read as [`AnalyticBsdf::in_band`] gives it.
+    pub band: SpectralBand,
 }
 
 impl VirtualScan {
@@ -71,6 +74,7 @@ impl VirtualScan {
             noise_relative: 0.02,
             noise_floor_per_sr: 2e-4,
             seed: 2021,
+            band: SpectralBand::Visible,
         }
     }
 
@@ -102,6 +106,16 @@ impl VirtualScan {
         Self::new(&v, components, beam_fwhm_deg)
     }
 
+    /// The same scan read by a detector of another band (its noise from another seed, as a
+    /// second scan's would be).
+    pub fn in_band(mut self, band: SpectralBand) -> VirtualScan {
+        if band != self.band {
+            self.seed ^= 0x5013_A2B4 * (band as u64 + 1);
+        }
+        self.band = band;
+        self
+    }
+
     /// The same scan with another first-pass step.
     pub fn with_step_deg(mut self, step_deg: f64) -> VirtualScan {
         self.plan.step_deg = step_deg;
@@ -112,6 +126,10 @@ impl VirtualScan {
 /// Scans `sample` along `scan`: one incident scan per kept component and incident direction lit
 /// from that component's side, component by component.
 pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> MeasurementSet {
+    // One sample, whatever the band: its name is the sample's, the readings the band's.
+    let name = sample.name();
+    let in_band = sample.in_band(scan.band);
+    let sample: &dyn AnalyticBsdf = in_band.as_ref();
     let mut rng = SplitMix64::new(scan.seed);
     let mut per_component: Vec<Vec<IncidentScan>> = vec![Vec::new(); scan.components.len()];
     for &(theta_in, phi_in) in &scan.plan.incident {
@@ -167,18 +185,19 @@ pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> Measurement
                 } else {
                     phi_in
                 },
+                band: scan.band,
                 colorimetry: Colorimetry::CieY,
                 points: points.iter().filter(|p| p.1 == c).map(|p| p.2).collect(),
                 metadata: vec![
                     ("beam_fwhm_deg".into(), sample.beam_fwhm_deg().to_string()),
-                    ("sample_label".into(), sample.name()),
+                    ("sample_label".into(), name.clone()),
                 ],
                 repairs: Repairs::default(),
             });
         }
     }
     MeasurementSet {
-        sample_name: Some(sample.name()),
+        sample_name: Some(name),
         scans: per_component.into_iter().flatten().collect(),
     }
 }
@@ -192,8 +211,12 @@ pub fn write_pabopto_set(
     std::fs::create_dir_all(dir)?;
     let mut paths = Vec::new();
     for (k, s) in set.scans.iter().enumerate() {
+        let band = match s.band {
+            SpectralBand::Visible => String::new(),
+            b => format!("_{}", b.name().to_ascii_lowercase()),
+        };
         let p = dir.join(format!(
-            "{}_{k:03}_t{}_p{}.txt",
+            "{}{band}_{k:03}_t{}_p{}.txt",
             s.component.radiance_name(),
             s.theta_in_deg,
             s.phi_in_deg

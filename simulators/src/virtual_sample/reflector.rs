@@ -1,6 +1,7 @@
 //! A reflector: a glossy lobe about the mirror direction on a Lambertian base. Opaque.
 
 use super::{AnalyticBsdf, kappa_for_fwhm, vmf};
+use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
 use gonio_core::geom::Direction;
 use std::f64::consts::PI;
@@ -25,6 +26,10 @@ impl Default for GlossyReflector {
 }
 
 impl AnalyticBsdf for GlossyReflector {
+    /// Grey: every band reads the same.
+    fn in_band(&self, _: SpectralBand) -> std::sync::Arc<dyn AnalyticBsdf> {
+        std::sync::Arc::new(self.clone())
+    }
     fn name(&self) -> String {
         "virtual glossy reflector".into()
     }

@@ -16,18 +16,18 @@ pub fn tree_document(
     let mut blocks = Vec::new();
     let mut stats = Vec::new();
     let mut rank = Rank::Three;
+    // Trees are Radiance's, and Radiance reads the Visible band only.
     for it in model
-        .interpolants
-        .iter()
+        .in_band(crate::band::SpectralBand::Visible)
         .filter(|i| components.is_empty() || components.contains(&i.component))
     {
         if rank_for(it) == Rank::Four {
             rank = Rank::Four;
         }
     }
+    // Trees are Radiance's, and Radiance reads the Visible band only.
     for it in model
-        .interpolants
-        .iter()
+        .in_band(crate::band::SpectralBand::Visible)
         .filter(|i| components.is_empty() || components.contains(&i.component))
     {
         // One file has one rank: an isotropic component of an anisotropic set is built as

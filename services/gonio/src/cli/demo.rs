@@ -1,16 +1,19 @@
 //! `gonio demo`: the whole chain on the embedded defaults, in this process, on loopback and a
-//! temporary SQLite database: the service with its simulated lab, a scan of the virtual fabric,
-//! the fit, the files, their certificates, and an offline check of what was downloaded.
+//! temporary SQLite database: the service with its simulated lab, scans of the virtual fabric
+//! as a lab publishes it (the photopic and the radiometric detector, both sides lit), the fit,
+//! the files (Radiance's Klems file and tree, and the WINDOW file), their certificates, and an
+//! offline check of what was downloaded.
 
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_client::Client;
+use gonio_core::band::SpectralBand;
 use gonio_core::geom::Direction;
 use gonio_service::auth::{Scope, create_token};
 use gonio_service::config::Settings;
 use gonio_service::serve::Service;
-use gonio_sim::virtual_sample::RollerShadeFabric;
 use gonio_sim::virtual_sample::truth::true_totals;
+use gonio_sim::virtual_sample::{AnalyticBsdf, RollerShadeFabric};
 use gonio_workers::certify::{CertificateFile, LabKey, read_public_key, verify};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -22,9 +25,15 @@ pub struct DemoArgs {
     /// Where the database, keys and downloaded files go (default: a new temporary folder).
     #[arg(long)]
     dir: Option<PathBuf>,
-    /// Incident polar angles of the scan (degrees, phi = 0).
+    /// Incident polar angles of the scan (degrees, phi = 0), on each side of the sample.
     #[arg(long, value_delimiter = ',', default_value = "0,15,30,45,60,75")]
     theta_in_deg: Vec<f64>,
+    /// Scan the lit front side only (no back-side incidences, no WINDOW file).
+    #[arg(long)]
+    front_only: bool,
+    /// Photopic scans only (no radiometric scan, no WINDOW file).
+    #[arg(long)]
+    visible_only: bool,
     /// First-pass step over the exit sphere (degrees).
     #[arg(long, default_value_t = 5.0)]
     step_deg: f64,
@@ -124,45 +133,79 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
     );
     stage("start service", t);
 
-    // The scan.
+    // The scans: one per detector band, each lighting both sides (theta and 180 - theta).
     let t = Instant::now();
     let sample = op
         .post(
             "/v1/samples",
             &json!({"name": "Virtual roller-shade fabric 5 %", "manufacturer": "gonio simulated lab",
                     "product": "RS-5 virtual", "thickness_mm": 0.6, "openness": 0.05,
-                    "device_type": "Woven shade"}),
+                    "device_type": "Woven shade", "conductivity_w_per_mk": 0.15,
+                    "emissivity_front": 0.85, "emissivity_back": 0.85, "tir": 0.05,
+                    "permeability_factor": 0.05}),
         )
         .await?;
-    let incident: Vec<Value> = a
+    let mut incident: Vec<Value> = a
         .theta_in_deg
         .iter()
         .map(|t| json!({"theta_deg": t, "phi_deg": 0.0}))
         .collect();
-    let created = op
-        .post(
-            "/v1/scans",
-            &json!({"instrument": "gonio-1", "sample_id": sample["id"],
-                    "plan": {"bsdf": {"incident": incident, "coverage": "sphere", "step_deg": a.step_deg,
-                             "refinement": {"pattern": "square", "step_deg": a.refine_step_deg,
-                                            "radius_deg": a.refine_radius_deg},
-                             "chunk_points": 256}}}),
-        )
+    if !a.front_only {
+        incident.extend(
+            a.theta_in_deg
+                .iter()
+                .map(|t| json!({"theta_deg": 180.0 - t, "phi_deg": 0.0})),
+        );
+    }
+    let bands: &[SpectralBand] = if a.visible_only {
+        &[SpectralBand::Visible]
+    } else {
+        &SpectralBand::ALL
+    };
+    let mut scan_ids = Vec::new();
+    let mut instrument_hours = 0.0;
+    for band in bands {
+        let plan = json!({"bsdf": {"incident": incident, "coverage": "sphere", "step_deg": a.step_deg,
+                                   "refinement": {"pattern": "square", "step_deg": a.refine_step_deg,
+                                                  "radius_deg": a.refine_radius_deg},
+                                   "chunk_points": 256, "band": band}});
+        // What the plan costs on the instrument, as a lab plans it (the dry run's estimate).
+        let dry = op
+            .post(
+                "/v1/plans/dry-run",
+                &json!({"name": format!("demo {band}"), "plan": plan, "instrument": "gonio-1"}),
+            )
+            .await?;
+        instrument_hours += dry["estimate_s"].as_f64().unwrap_or(0.0) / 3600.0;
+        let created = op
+            .post(
+                "/v1/scans",
+                &json!({"instrument": "gonio-1", "sample_id": sample["id"], "plan": plan}),
+            )
+            .await?;
+        scan_ids.push((*band, created["scan"]["id"].as_i64().context("scan id")?));
+    }
+    for &(band, scan_id) in &scan_ids {
+        let scan = until("the scan", Duration::from_secs(1200), || async {
+            let s = op.get(&format!("/v1/scans/{scan_id}")).await?;
+            match s["state"].as_str() {
+                Some("completed") => Ok(Some(s)),
+                Some("queued" | "running") => Ok(None),
+                other => bail!("scan {scan_id} ended {other:?}: {}", s["reason"]),
+            }
+        })
         .await?;
-    let scan_id = created["scan"]["id"].as_i64().context("scan id")?;
-    let scan = until("the scan", Duration::from_secs(600), || async {
-        let s = op.get(&format!("/v1/scans/{scan_id}")).await?;
-        match s["state"].as_str() {
-            Some("completed") => Ok(Some(s)),
-            Some("queued" | "running") => Ok(None),
-            other => bail!("scan {scan_id} ended {other:?}: {}", s["reason"]),
-        }
-    })
-    .await?;
-    let points = scan["points_done"].as_i64().unwrap_or(0);
+        let points = scan["points_done"].as_i64().unwrap_or(0);
+        println!(
+            "scan {scan_id} ({band}): {points} points at {} incidences on the simulated goniophotometer",
+            incident.len()
+        );
+    }
     println!(
-        "scan {scan_id}: {points} points at {} incidences on the simulated goniophotometer",
-        a.theta_in_deg.len()
+        "instrument time for {} scan(s), as the dry run estimates it: {instrument_hours:.1} h \
+         (the simulated lab ran them in {:.0} s)",
+        scan_ids.len(),
+        t.elapsed().as_secs_f64()
     );
     stage("scan", t);
 
@@ -171,7 +214,7 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
     let m = op
         .post(
             "/v1/models",
-            &json!({"scan_ids": [scan_id], "symmetry": "isotropic"}),
+            &json!({"scan_ids": scan_ids.iter().map(|s| s.1).collect::<Vec<_>>(), "symmetry": "isotropic"}),
         )
         .await?;
     let model_id = m["model"]["id"].as_i64().context("model id")?;
@@ -192,6 +235,10 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
 
     // The files: asked for, generated by the worker, then served from the stored artifact.
     let mut requests: Vec<String> = a.klems.iter().map(|b| format!("basis={b}")).collect();
+    if !a.front_only && !a.visible_only {
+        // What WINDOW and the shading databases read.
+        requests.push("basis=klems-full&profile=window".into());
+    }
     if a.ttree_k > 0 {
         let k = a.ttree_k;
         requests.push(format!("basis=ttree&k={k}"));
@@ -281,8 +328,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         }
         // Errors against the truth of the virtual fabric, at each measured incidence.
         println!(
-            "  {:>4} {:>6} {:>10} {:>10} {:>10} {:>10}",
-            "", "theta", "truth", "readings", "file", "file-truth"
+            "  {:>7} {:>4} {:>6} {:>10} {:>10} {:>10} {:>10}",
+            "", "", "theta", "truth", "readings", "file", "file-truth"
         );
         let mut worst = 0.0f64;
         for e in report["file"]["errors"]["totals"]
@@ -293,7 +340,11 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             let th = e["theta_in_deg"].as_f64().unwrap_or(0.0);
             let ph = e["phi_in_deg"].as_f64().unwrap_or(0.0);
             let comp = e["component"].as_str().unwrap_or("");
-            let tot = true_totals(&truth, &Direction::from_angles_deg(th, ph)?);
+            let band: SpectralBand = serde_json::from_value(e["band"].clone()).unwrap_or_default();
+            let tot = true_totals(
+                truth.in_band(band).as_ref(),
+                &Direction::from_angles_deg(th, ph)?,
+            );
             let true_total = if comp.starts_with('t') {
                 tot.transmission
             } else {
@@ -302,7 +353,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             let file_total = e["file_total"].as_f64().unwrap_or(f64::NAN);
             worst = worst.max((file_total - true_total).abs());
             println!(
-                "  {:>4} {:6.1} {:10.4} {:10.4} {:10.4} {:+10.4}",
+                "  {:>7} {:>4} {:6.1} {:10.4} {:10.4} {:10.4} {:+10.4}",
+                band.name(),
                 comp,
                 th,
                 true_total,

@@ -37,6 +37,10 @@ enum FilesCommand {
         /// Percentile culling as rttree_reduce -t (ttree only).
         #[arg(long)]
         cull: Option<f64>,
+        /// radiance (the default) or window: Visible and Solar, all four components, the
+        /// Material fields WINDOW reads (klems-full only).
+        #[arg(long)]
+        profile: Option<String>,
         #[arg(short, long)]
         output: PathBuf,
         /// Give up waiting after this many seconds.
@@ -141,6 +145,7 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                 basis,
                 k,
                 cull,
+                profile,
                 output,
                 timeout_s,
             } => {
@@ -150,6 +155,9 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                 }
                 if let Some(c) = cull {
                     path.push_str(&format!("&cull={c}"));
+                }
+                if let Some(p) = &profile {
+                    path.push_str(&format!("&profile={p}"));
                 }
                 let (headers, bytes) =
                     match get_file(&client, &path, Duration::from_secs(timeout_s)).await? {

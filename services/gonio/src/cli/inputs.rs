@@ -6,8 +6,8 @@ use anyhow::{Context, anyhow};
 use clap::Args;
 use gonio_core::component::Component;
 use gonio_core::fit::{Interpolant, Model, read_model};
-use gonio_core::xml::Material;
-use gonio_workers::bsdf::model_material;
+use gonio_core::xml::{Material, Thermal};
+use gonio_workers::bsdf::{MaterialOverrides, model_material};
 use std::path::Path;
 
 /// Reads a `.gmod` file, naming it in every error.
@@ -60,24 +60,58 @@ impl ServiceArgs {
     }
 }
 
-/// Material fields for the file's header; what is not given comes from the scans' headers.
+/// Material fields for the file's header; what is not given comes from the scans' headers (the
+/// same names as header keys: `#thickness_mm 1`, `#tir 0.1`, ...). A WINDOW file needs them all.
 #[derive(Debug, Clone, Args)]
 pub struct MaterialArgs {
+    /// The product's name (the scans' `#sample_name` otherwise).
+    #[arg(long)]
+    pub name: Option<String>,
     #[arg(long)]
     pub manufacturer: Option<String>,
+    /// One of the LBNL schema's device types; a fabric is "Woven shade".
     #[arg(long)]
     pub device_type: Option<String>,
     #[arg(long)]
     pub thickness_mm: Option<f64>,
+    /// Thermal conductivity of the material, W/(m K).
+    #[arg(long)]
+    pub conductivity: Option<f64>,
+    /// Hemispherical emissivity of WINDOW's front (exterior) side.
+    #[arg(long)]
+    pub emissivity_front: Option<f64>,
+    /// Hemispherical emissivity of WINDOW's back (interior) side.
+    #[arg(long)]
+    pub emissivity_back: Option<f64>,
+    /// Infrared transmittance (one value serves both sides).
+    #[arg(long)]
+    pub tir: Option<f64>,
+    /// The open fraction air passes through.
+    #[arg(long)]
+    pub permeability: Option<f64>,
+    /// The open fraction of the area (WINDOW's fallback for the permeability).
+    #[arg(long)]
+    pub openness: Option<f64>,
 }
 
 impl MaterialArgs {
     pub fn material(&self, model: &Model) -> Material {
         model_material(
             model,
-            self.manufacturer.clone(),
-            self.device_type.clone(),
-            self.thickness_mm,
+            &MaterialOverrides {
+                name: self.name.clone(),
+                manufacturer: self.manufacturer.clone(),
+                device_type: self.device_type.clone(),
+                thickness_mm: self.thickness_mm,
+                thermal: Thermal {
+                    conductivity_w_per_mk: self.conductivity,
+                    emissivity_front: self.emissivity_front,
+                    emissivity_back: self.emissivity_back,
+                    tir: self.tir,
+                    effective_openness: self.openness,
+                    permeability_factor: self.permeability,
+                },
+            },
         )
     }
 }

@@ -4,10 +4,10 @@ use super::inputs::{MaterialArgs, load_model};
 use super::{EXIT_CHECKS_FAILED, EXIT_OK, print_qa};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
+use gonio_core::klems::{KlemsBasis, KlemsSettings};
 use gonio_core::qa::{QaSettings, check_document};
 use gonio_core::xml::write_bsdf_xml;
-use gonio_workers::bsdf::klems_document;
+use gonio_workers::bsdf::{GenerateError, Profile, klems_document, klems_tables, same_both_sides};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -29,6 +29,16 @@ impl BasisChoice {
     }
 }
 
+/// Who the file is for.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ProfileChoice {
+    /// Radiance: the Visible band, the components measured.
+    Radiance,
+    /// WINDOW (and the IGSDB/CGDB): Visible and Solar, all four components, Klems Full, the
+    /// Material fields its thermal calculation reads.
+    Window,
+}
+
 /// Tabulate a fitted model on a Klems basis and write WINDOW BSDF XML, with its QA report.
 #[derive(Debug, Args)]
 pub struct KlemsArgs {
@@ -41,6 +51,12 @@ pub struct KlemsArgs {
     /// Largest flux change per exit patch between quadrature levels that counts as converged.
     #[arg(long, default_value_t = KlemsSettings::default().flux_tolerance)]
     tolerance: f64,
+    #[arg(long, value_enum, default_value = "radiance")]
+    profile: ProfileChoice,
+    /// The sample is the same on both sides (its mirror image through its mid-plane): a side's
+    /// reflection that was not measured is taken equal to the other's. Said in the file.
+    #[arg(long)]
+    same_both_sides: bool,
     #[command(flatten)]
     material: MaterialArgs,
     /// Write the Klems statistics and QA report as JSON here.
@@ -59,22 +75,40 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
         flux_tolerance: args.tolerance,
         ..KlemsSettings::default()
     };
-    let mut tables = Vec::new();
-    let mut stats = Vec::new();
-    for it in &model.interpolants {
-        let t = Instant::now();
-        let (m, s) = generate_klems(it, &basis, &settings);
+    let profile = match args.profile {
+        ProfileChoice::Radiance => Profile::Radiance,
+        ProfileChoice::Window => Profile::Window,
+    };
+    let tables = klems_tables(&model, &basis, &settings, profile);
+    if tables.is_empty() {
+        bail!(
+            "{}: the model holds no {} component",
+            args.model.display(),
+            profile
+                .bands()
+                .iter()
+                .map(|b| b.name())
+                .collect::<Vec<_>>()
+                .join(" or ")
+        );
+    }
+    for t in &tables {
+        let s = &t.stats;
         println!(
-            "{}: {} in {:.3} s; largest flux change at the last level {:.1e}; {} unconverged, {} extrapolated incident patches",
-            it.component,
+            "{} {}: {} in {:.3} s; largest flux change at the last level {:.1e}; {} unconverged, {} extrapolated incident patches",
+            t.band,
+            t.component,
             basis.name(),
-            t.elapsed().as_secs_f64(),
+            t.seconds,
             s.max_flux_change,
             s.unconverged_patches.len(),
             s.extrapolated_patches.len()
         );
         // The table against the readings: each measured incidence's directly integrated total
         // beside the total of the incident patch that holds it.
+        let it = model
+            .interpolant_in(t.band, t.component)
+            .expect("tabulated from it");
         for sc in &it.scans {
             let p = basis.incident_patch(&sc.incident);
             println!(
@@ -82,15 +116,40 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
                 sc.incident.theta_deg(),
                 sc.incident.phi_deg(),
                 sc.measured_total,
-                m.hemispherical_total(p),
+                t.matrix.hemispherical_total(p),
                 p.0
             );
         }
-        stats.push((it.component, s));
-        tables.push((it.component, m));
     }
+    let stats: Vec<_> = tables
+        .iter()
+        .map(|t| (t.band, t.component, t.stats.clone()))
+        .collect();
     let material = args.material.material(&model);
-    let doc = klems_document(&model, tables, &basis, material);
+    let (doc, derived) = match klems_document(
+        &model,
+        tables,
+        &basis,
+        material,
+        profile,
+        same_both_sides(&model, args.same_both_sides),
+    ) {
+        Ok(d) => d,
+        Err(GenerateError::Material(missing)) => {
+            let lines: Vec<String> = missing
+                .iter()
+                .map(|(f, why)| format!("  {} {why}: {}", f.element, f.how_to_set()))
+                .collect();
+            bail!(
+                "a WINDOW file needs every Material field WINDOW reads:\n{}",
+                lines.join("\n")
+            );
+        }
+        Err(e) => return Err(e.into()),
+    };
+    for d in &derived {
+        println!("{}", d.describe());
+    }
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(&args.output)
             .with_context(|| format!("{}: cannot create", args.output.display()))?,
@@ -106,7 +165,12 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
         if qa.passed { "passed" } else { "FAILED" }
     );
     if let Some(p) = &args.report {
-        let json = serde_json::json!({ "klems": stats.iter().map(|(c, s)| serde_json::json!({"component": c, "stats": s})).collect::<Vec<_>>(), "qa": qa });
+        let json = serde_json::json!({
+            "profile": profile,
+            "klems": stats.iter().map(|(b, c, s)| serde_json::json!({"band": b, "component": c, "stats": s})).collect::<Vec<_>>(),
+            "derived": derived,
+            "qa": qa,
+        });
         std::fs::write(p, serde_json::to_string_pretty(&json)?)
             .with_context(|| format!("{}: cannot write", p.display()))?;
     }

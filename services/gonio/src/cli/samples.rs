@@ -16,6 +16,8 @@ pub struct SamplesArgs {
 }
 
 #[derive(Debug, Subcommand)]
+// Parsed once per run: the size of a variant does not matter.
+#[allow(clippy::large_enum_variant)]
 enum SamplesCommand {
     /// Lists the samples: id, name, maker, product, thickness, openness, device type.
     List {
@@ -38,6 +40,25 @@ enum SamplesCommand {
         /// WINDOW's device type, e.g. "Woven shade".
         #[arg(long)]
         device_type: String,
+        /// For WINDOW files: thermal conductivity in W/(m K).
+        #[arg(long)]
+        conductivity: Option<f64>,
+        /// For WINDOW files: emissivity of WINDOW's front (exterior) side.
+        #[arg(long)]
+        emissivity_front: Option<f64>,
+        /// For WINDOW files: emissivity of WINDOW's back (interior) side.
+        #[arg(long)]
+        emissivity_back: Option<f64>,
+        /// For WINDOW files: infrared transmittance.
+        #[arg(long)]
+        tir: Option<f64>,
+        /// For WINDOW files: the open fraction air passes (the openness otherwise).
+        #[arg(long)]
+        permeability: Option<f64>,
+        /// The sample is the same on both sides: a WINDOW file may take the back reflection
+        /// as the front's when only one side is measured (and says so).
+        #[arg(long)]
+        same_both_sides: bool,
         /// Sent as Idempotency-Key: a retried create never records twice.
         #[arg(long)]
         idempotency_key: Option<String>,
@@ -82,11 +103,20 @@ pub fn run(a: SamplesArgs) -> anyhow::Result<ExitCode> {
                 thickness_mm,
                 openness,
                 device_type,
+                conductivity,
+                emissivity_front,
+                emissivity_back,
+                tir,
+                permeability,
+                same_both_sides,
                 idempotency_key,
                 json,
             } => {
                 let body = json!({"name": name, "manufacturer": manufacturer, "product": product,
-                    "thickness_mm": thickness_mm, "openness": openness, "device_type": device_type});
+                    "thickness_mm": thickness_mm, "openness": openness, "device_type": device_type,
+                    "conductivity_w_per_mk": conductivity, "emissivity_front": emissivity_front,
+                    "emissivity_back": emissivity_back, "tir": tir,
+                    "permeability_factor": permeability, "same_both_sides": same_both_sides});
                 let headers: Vec<(&str, &str)> = idempotency_key
                     .as_deref()
                     .map(|k| vec![("Idempotency-Key", k)])

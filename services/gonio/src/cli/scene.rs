@@ -85,6 +85,7 @@ fn bsdf_plan(incident: &[(f64, f64)], exit_step_deg: f64) -> BsdfPlan {
             ..Refinement::default()
         }),
         chunk_points: 64,
+        band: Default::default(),
     }
 }
 

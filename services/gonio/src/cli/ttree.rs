@@ -153,7 +153,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             .collect(),
         ..TreeSettings::default()
     };
-    let material = args.material.material(&model);
+    let material = gonio_workers::bsdf::device_type_or_other(args.material.material(&model));
     let (doc, stats) = tree_document(&model, &components, &settings, material.clone());
     let built_s = t0.elapsed().as_secs_f64();
     let mut scene_report = None;

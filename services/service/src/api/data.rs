@@ -217,6 +217,7 @@ pub async fn pabopto_file(
         component: group.component,
         theta_in_deg: group.theta_in_deg,
         phi_in_deg: group.phi_in_deg,
+        band: Default::default(),
         colorimetry: Colorimetry::CieY,
         points: group.points,
         metadata: vec![

@@ -78,6 +78,9 @@ pub struct BsdfQuery {
     pub cull: Option<f64>,
     /// ttree: a scene to refine for.
     pub scene: Option<String>,
+    /// Klems: `radiance` (default) or `window` (WINDOW's engine and the shading databases:
+    /// Visible and Solar, all four components, Klems Full, the Material fields it reads).
+    pub profile: Option<String>,
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
@@ -327,8 +330,14 @@ pub async fn bsdf(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     caller.require(Scope::Read)?;
-    let request = BsdfRequest::from_query(q.basis.as_deref(), q.k, q.cull, q.scene)
-        .map_err(|e| ApiError::BadParameter(crate::plan::FieldError::new(e.parameter, e.detail)))?;
+    let request = BsdfRequest::from_query(
+        q.basis.as_deref(),
+        q.k,
+        q.cull,
+        q.scene,
+        q.profile.as_deref(),
+    )
+    .map_err(|e| ApiError::BadParameter(crate::plan::FieldError::new(e.parameter, e.detail)))?;
     let model = app
         .store
         .get_model(id)
@@ -337,6 +346,33 @@ pub async fn bsdf(
     let key = request.key();
     if let Some(f) = app.store.bsdf_file(id, &key).await? {
         return serve_file(&app, &f, &headers).await;
+    }
+    if request.profile == Some(gonio_workers::bsdf::Profile::Window)
+        && let Some(sid) = model.sample_id
+        && let Some(sample) = app.store.get_sample(sid).await?
+    {
+        // WINDOW's Material fields come from the sample record: say now which are missing.
+        let missing = gonio_core::window::missing_material(&gonio_workers::bsdf::sample_material(
+            &sample.sample,
+        ));
+        if !missing.is_empty() {
+            return Err(ApiError::Invalid(
+                missing
+                    .iter()
+                    .map(|(f, why)| {
+                        crate::plan::FieldError::new(
+                            "/profile",
+                            format!(
+                                "sample {sid}: {} {why} ({}): a WINDOW file needs it; record the sample \
+                                 with {} (POST /v1/samples) and fit its scans, or write the file with \
+                                 gonio klems --profile window {}",
+                                f.field, f.what, f.field, f.flag
+                            ),
+                        )
+                    })
+                    .collect(),
+            ));
+        }
     }
     match model.state.as_str() {
         "ready" => {}
@@ -521,6 +557,9 @@ async fn provenance(app: &App, f: &BsdfFileRecord) -> Result<serde_json::Value, 
         },
         "settings": {"fit": {"symmetry": model.symmetry, "defaults": "gonio_core::fit::FitSettings::default"},
                      "generate": f.request},
+        // Components the file holds that were not measured (a WINDOW file from one measured
+        // side), each with how it was derived.
+        "derived": f.errors.get("derived").cloned().unwrap_or_else(|| serde_json::json!([])),
         "software": {"name": "gonio", "version": env!("CARGO_PKG_VERSION")},
     }))
 }

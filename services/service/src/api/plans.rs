@@ -46,6 +46,26 @@ pub(crate) async fn check(app: &App, req: &PlanRequest) -> Result<DryRun, ApiErr
                         ),
                     ));
                 }
+                if let crate::plan::PlanSpec::Bsdf(p) = &req.plan
+                    && cfg.kind.as_str() == "goniophotometer"
+                    && !cfg.reads_band(p.band)
+                {
+                    errors.push(crate::plan::FieldError::new(
+                        "/plan/bsdf/band",
+                        format!(
+                            "{id}'s detector reads {} (detector_band in gonio.toml): fit the {} head \
+                             and set detector_band = \"{}\", or plan a {} scan",
+                            cfg.settings.detector_band,
+                            if p.band == gonio_core::band::SpectralBand::Solar {
+                                "radiometric"
+                            } else {
+                                "photopic"
+                            },
+                            p.band,
+                            cfg.settings.detector_band
+                        ),
+                    ));
+                }
                 (cfg.kinematics(), cfg.seconds_per_point())
             }
         },

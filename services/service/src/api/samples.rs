@@ -41,6 +41,39 @@ fn validate(s: &NewSample) -> Result<(), ApiError> {
             format!("{} is outside 0..=1", s.openness),
         ));
     }
+    if !gonio_core::window::DEVICE_TYPES.contains(&s.device_type.as_str()) {
+        errors.push(crate::plan::FieldError::new(
+            "/device_type",
+            format!(
+                "{:?} is not one of the LBNL schema's device types: {}",
+                s.device_type,
+                gonio_core::window::DEVICE_TYPES.join(", ")
+            ),
+        ));
+    }
+    if let Some(k) = s.conductivity_w_per_mk
+        && !(k.is_finite() && k > 0.0 && k < 1000.0)
+    {
+        errors.push(crate::plan::FieldError::new(
+            "/conductivity_w_per_mk",
+            format!("{k} is outside (0, 1000) W/(m K)"),
+        ));
+    }
+    for (field, v) in [
+        ("emissivity_front", s.emissivity_front),
+        ("emissivity_back", s.emissivity_back),
+        ("tir", s.tir),
+        ("permeability_factor", s.permeability_factor),
+    ] {
+        if let Some(v) = v
+            && !(v.is_finite() && (0.0..=1.0).contains(&v))
+        {
+            errors.push(crate::plan::FieldError::new(
+                format!("/{field}"),
+                format!("{v} is outside 0..=1"),
+            ));
+        }
+    }
     if errors.is_empty() {
         Ok(())
     } else {

@@ -10,6 +10,7 @@ pub mod sim;
 pub mod source;
 
 use crate::events::EventHub;
+use gonio_core::band::SpectralBand;
 use gonio_drivers::gonio::kinematics::Kinematics;
 use gonio_store::Store;
 use serde::{Deserialize, Serialize};
@@ -82,6 +83,10 @@ pub struct InstrumentSettings {
     pub slide_out_mm: Option<f64>,
     /// The detector's effective solid angle seen from the sample, for the BSDF normalisation.
     pub detector_solid_angle_sr: Option<f64>,
+    /// A goniophotometer on serial ports: the band its detector head reads (`Visible` for a
+    /// photopic head, `Solar` for a radiometric one). A plan of another band is refused until
+    /// the head is changed and this set. A sim:// goniophotometer changes heads by itself.
+    pub detector_band: SpectralBand,
 }
 
 impl Default for InstrumentSettings {
@@ -99,6 +104,7 @@ impl Default for InstrumentSettings {
             steps_per_mm: 2000.0,
             slide_out_mm: Some(100.0),
             detector_solid_angle_sr: None,
+            detector_band: SpectralBand::Visible,
         }
     }
 }
@@ -116,6 +122,11 @@ impl InstrumentConfig {
 
     pub fn is_simulated(&self) -> bool {
         self.port.starts_with("sim://")
+    }
+
+    /// Can the instrument's detector read `band` as it is set up?
+    pub fn reads_band(&self, band: SpectralBand) -> bool {
+        self.is_simulated() || self.settings.detector_band == band
     }
 }
 

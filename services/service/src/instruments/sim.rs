@@ -1,7 +1,8 @@
 //! `sim://` instruments (the `sim` feature): gonio-sim's byte-exact simulators on
 //! pseudo-terminals, driven through the same drivers as the real ports. The simulated
-//! goniophotometer reads the virtual roller-shade fabric; a test may ask it for a detector
-//! fault after so many points (`sim_fault_after_points`).
+//! goniophotometer reads the virtual roller-shade fabric in the band each plan names (its
+//! detector head is swapped by itself); a test may ask it for a detector fault after so many
+//! points (`sim_fault_after_points`).
 
 use super::source::{
     Device, EngineSource, PointHook, Simulators, SourceFault, illuminance_meter, luminance_meter,
@@ -33,6 +34,10 @@ pub struct InjectedFault {
 }
 
 impl PointHook for SimHarness {
+    fn detector_band(&mut self, band: gonio_core::band::SpectralBand) {
+        self.lab.scene.set_band(band);
+    }
+
     /// Counts a point the scan took, and fires the injected fault when its time has come.
     fn point_taken(&mut self) {
         let Some(f) = self.fault.as_mut() else {

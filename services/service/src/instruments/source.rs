@@ -57,6 +57,10 @@ pub trait MeterSource: Send {
 /// (dropping it closes the ports) and injects a detector fault on cue.
 pub trait PointHook: Send + std::fmt::Debug {
     fn point_taken(&mut self);
+    /// An incident direction of a plan in `band` is about to be scanned: a simulated lab puts
+    /// that band's detector head on. (Real heads are changed by the operator; the plan was
+    /// checked against the head gonio.toml names.)
+    fn detector_band(&mut self, band: gonio_core::band::SpectralBand);
 }
 
 /// The drivers' goniophotometer, whatever its axes and detector.
@@ -85,6 +89,9 @@ where
         points: UnboundedSender<BsdfPoint>,
     ) -> Result<(), SourceFault> {
         let one = plan.scan_plan_of(index);
+        if let Some(h) = self.hook.as_mut() {
+            h.detector_band(plan.band);
+        }
         let mut hook = self.hook.as_mut();
         self.gonio
             .scan(&one, |e| {
@@ -247,21 +254,26 @@ async fn connect_serial_gonio(
     Ok(g)
 }
 
-/// The detector's solid angle the BSDF is normalised with: the instrument's setting, or, with
-/// the simulated lab built in, the simulated beam's (what the demo's defaults assume).
-fn detector_solid_angle_sr(cfg: &InstrumentConfig) -> Result<f64, SourceFault> {
-    if let Some(sr) = cfg.settings.detector_solid_angle_sr {
-        return Ok(sr);
+/// The detector's solid angle the BSDF is normalised with, as gonio.toml states it. A real
+/// goniophotometer has no default: a wrong solid angle scales every BSDF it measures, so
+/// without one the instrument refuses to scan and says what to do. (A `sim://` lab knows its
+/// own and never comes here.)
+pub(super) fn detector_solid_angle_sr(cfg: &InstrumentConfig) -> Result<f64, SourceFault> {
+    match cfg.settings.detector_solid_angle_sr {
+        Some(sr) if sr.is_finite() && sr > 0.0 => Ok(sr),
+        other => Err(SourceFault::Open(format!(
+            "{}: {} settings.detector_solid_angle_sr: a goniophotometer on serial ports normalises \
+             every reading by its detector's solid angle seen from the sample; state it in gonio.toml \
+             (the detector aperture's area over the squared distance to the sample, in sr, or what a \
+             calibration against a known diffuse standard gives), or export the raw currents and turn \
+             them into BSDF with `gonio calibrate`",
+            cfg.id,
+            match other {
+                None => "no".to_string(),
+                Some(v) => format!("an unusable ({v})"),
+            }
+        ))),
     }
-    #[cfg(feature = "sim")]
-    {
-        Ok(gonio_sim::lab::LabConfig::default().detector_solid_angle_sr())
-    }
-    #[cfg(not(feature = "sim"))]
-    Err(SourceFault::Open(format!(
-        "{}: settings.detector_solid_angle_sr is required for a goniophotometer on serial ports",
-        cfg.id
-    )))
 }
 
 /// Opens an instrument on its serial ports and brings it to remote mode.
@@ -318,4 +330,41 @@ pub(super) async fn illuminance_meter(
     );
     m.enter_pc_mode().await?;
     Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::instruments::{InstrumentKind, InstrumentSettings};
+
+    fn serial(sr: Option<f64>) -> InstrumentConfig {
+        InstrumentConfig {
+            id: "gonio-lab".into(),
+            kind: InstrumentKind::Goniophotometer,
+            port: "/dev/serial/by-id/zaber".into(),
+            settings: InstrumentSettings {
+                detector_solid_angle_sr: sr,
+                ..InstrumentSettings::default()
+            },
+        }
+    }
+
+    #[test]
+    fn a_serial_goniophotometer_without_its_solid_angle_refuses_and_says_what_to_do() {
+        // With or without the simulators built in: no silent default for real hardware.
+        let e = detector_solid_angle_sr(&serial(None))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("gonio-lab")
+                && e.contains("detector_solid_angle_sr")
+                && e.contains("gonio calibrate"),
+            "{e}"
+        );
+        assert!(detector_solid_angle_sr(&serial(Some(-1.0))).is_err());
+        assert_eq!(
+            detector_solid_angle_sr(&serial(Some(2.4e-4))).unwrap(),
+            2.4e-4
+        );
+    }
 }

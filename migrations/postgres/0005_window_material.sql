@@ -1,0 +1,10 @@
+-- What a WINDOW file needs of a sample beyond its optics: the thermal fields WINDOW's engine reads
+-- (conductivity in W/(m K); emissivities, TIR and permeability 0..1; unknown until a lab gives
+-- them), and whether the lab states the sample is the same on both sides (0 or 1), which lets a
+-- back reflection that was not measured be taken equal to the front's.
+ALTER TABLE samples ADD COLUMN conductivity_w_per_mk DOUBLE PRECISION;
+ALTER TABLE samples ADD COLUMN emissivity_front DOUBLE PRECISION;
+ALTER TABLE samples ADD COLUMN emissivity_back DOUBLE PRECISION;
+ALTER TABLE samples ADD COLUMN tir DOUBLE PRECISION;
+ALTER TABLE samples ADD COLUMN permeability_factor DOUBLE PRECISION;
+ALTER TABLE samples ADD COLUMN same_both_sides BIGINT NOT NULL DEFAULT 0;
