@@ -1,4 +1,5 @@
-//! The `gonio` binary: exit codes, the JSON report against checkBSDF, and `convert` round trips.
+//! The `gonio` binary: exit codes, the JSON report against checkBSDF, `convert` round trips and
+//! `calibrate` of raw detector currents.
 
 use gonio_tests::{Radiance, close, fixtures_dir, xml_fixtures};
 use std::path::{Path, PathBuf};
@@ -219,4 +220,101 @@ fn convert_refuses_detector_current_and_says_what_to_do() {
         msg.contains("raw-current.txt:1") && msg.contains("calibrate"),
         "{msg}"
     );
+}
+
+#[test]
+fn calibrate_turns_raw_currents_into_the_bsdf_they_measured_and_names_the_calibration() {
+    use gonio_core::component::Component;
+    use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample};
+    use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
+    let dir = scratch().join("calibrate");
+    std::fs::create_dir_all(&dir).unwrap();
+    // What a serial goniophotometer exports: currents in microamperes, I = I_dark +
+    // (I_beam - I_dark) x Omega x BSDF x |cos theta_out|.
+    let (beam, dark, omega) = (12.5e-6, 3e-9, 2.4e-4);
+    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
+    let set = scan_sample(
+        &fabric,
+        &VirtualScan::isotropic6(vec![Component::InteriorToExterior], fabric.beam_fwhm_deg),
+    );
+    let scan = &set.scans[2];
+    let mut raw = format!(
+        "#sample_name \"raw export\"\n#format: theta phi [uA]\n#intheta {}\n#inphi {}\n#upphi 90\n",
+        scan.theta_in_deg, scan.phi_in_deg
+    );
+    for p in &scan.points {
+        let i =
+            dark + (beam - dark) * omega * p.bsdf_per_sr * p.theta_out_deg.to_radians().cos().abs();
+        raw.push_str(&format!(
+            "{} {} {:.12e}\n",
+            p.theta_out_deg,
+            p.phi_out_deg,
+            i * 1e6
+        ));
+    }
+    let raw_path = dir.join("tf_030.txt");
+    std::fs::write(&raw_path, raw).unwrap();
+    let out_dir = dir.join("bsdf");
+    let out = gonio(&[
+        "calibrate",
+        raw_path.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--beam-current-a",
+        &beam.to_string(),
+        "--dark-current-a",
+        &dark.to_string(),
+        "--detector-solid-angle-sr",
+        &omega.to_string(),
+        "--name",
+        "beam scan 2026-12-20",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(out_dir.join("tf_030.txt")).unwrap();
+    assert!(text.contains("#calibration beam scan 2026-12-20"), "{text}");
+    let back = gonio_core::pabopto::read_pabopto(&text, Path::new("tf_030.txt"))
+        .unwrap()
+        .scan;
+    // Readings the scan took twice at one exit direction are averaged into one, as for any
+    // pab-opto file; every calibrated value is the mean BSDF of its direction's readings.
+    assert_eq!(
+        back.points.len() + back.repairs.duplicates_merged + back.repairs.grazing_dsf_dropped,
+        scan.points.len()
+    );
+    for a in &back.points {
+        let same: Vec<f64> = scan
+            .points
+            .iter()
+            .filter(|b| b.theta_out_deg == a.theta_out_deg && b.phi_out_deg == a.phi_out_deg)
+            .map(|b| b.bsdf_per_sr)
+            .collect();
+        let mean = same.iter().sum::<f64>() / same.len() as f64;
+        assert!(
+            close(a.bsdf_per_sr, mean, 1e-9, 1e-12),
+            "{} vs {mean}",
+            a.bsdf_per_sr
+        );
+    }
+    // A calibration that cannot be (the beam below the dark current) is refused.
+    let bad = gonio(&[
+        "calibrate",
+        raw_path.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--beam-current-a",
+        "1e-12",
+        "--dark-current-a",
+        "1e-9",
+        "--detector-solid-angle-sr",
+        "2.4e-4",
+        "--name",
+        "x",
+    ]);
+    assert_ne!(bad.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("not above the dark current"));
 }

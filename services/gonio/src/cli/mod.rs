@@ -1,5 +1,6 @@
 //! The subcommands, one module each.
 
+mod calibrate;
 mod check;
 mod convert;
 #[cfg(feature = "sim")]
@@ -81,6 +82,7 @@ pub struct Cli {
 enum Command {
     Check(check::CheckArgs),
     Convert(convert::ConvertArgs),
+    Calibrate(calibrate::CalibrateArgs),
     Fit(fit::FitArgs),
     Klems(klems::KlemsArgs),
     Ttree(ttree::TtreeArgs),
@@ -134,6 +136,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Check(a) => check::run(a),
         Command::Convert(a) => convert::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
         Command::Fit(a) => fit::run(a),
         Command::Klems(a) => klems::run(a),
         Command::Ttree(a) => ttree::run(a),

@@ -1,0 +1,88 @@
+//! `gonio calibrate`: raw detector-current pab-opto files (`#format: theta phi [uA]`, what a
+//! serial goniophotometer's export holds) turned into BSDF files with a calibration's numbers.
+
+use super::EXIT_OK;
+use anyhow::{Context, bail};
+use clap::Args;
+use gonio_core::pabopto::{Calibration, ValueFormat, read_pabopto_calibrated, write_pabopto};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Turn detector currents into BSDF: BSDF = (I - I_dark) / ((I_beam - I_dark) x Omega x
+/// |cos theta_out|), with the unobstructed beam's current I_beam on the detector's axis (the
+/// sample slid out), the dark current I_dark (the lamp shuttered) and the detector's solid
+/// angle Omega seen from the sample. Each file written is DSF and names its calibration
+/// (`#calibration`, `#beam_current_a`, `#dark_current_a`, `#detector_solid_angle_sr`), which a
+/// fit carries into the model and its files' provenance.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Raw pab-opto files of detector currents ([A], [mA], [uA], [nA] or [pA]).
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// The folder for the calibrated files (same names).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// The unobstructed beam's current on the detector's axis, in amperes.
+    #[arg(long)]
+    beam_current_a: f64,
+    /// The dark current (lamp shuttered), in amperes.
+    #[arg(long, default_value_t = 0.0)]
+    dark_current_a: f64,
+    /// The detector's solid angle seen from the sample, in steradians.
+    #[arg(long)]
+    detector_solid_angle_sr: f64,
+    /// A name for this calibration (a date, a beam-scan id), kept in every file.
+    #[arg(long)]
+    name: String,
+}
+
+pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
+    let cal = Calibration {
+        name: args.name.clone(),
+        beam_current_a: args.beam_current_a,
+        dark_current_a: args.dark_current_a,
+        detector_solid_angle_sr: args.detector_solid_angle_sr,
+    };
+    if let Err(why) = cal.check() {
+        bail!("the calibration cannot be used: {why}");
+    }
+    std::fs::create_dir_all(&args.output)
+        .with_context(|| format!("{}: cannot create", args.output.display()))?;
+    for input in &args.inputs {
+        let text = std::fs::read_to_string(input)
+            .with_context(|| format!("{}: cannot read", input.display()))?;
+        let file = read_pabopto_calibrated(&text, input, &cal)?;
+        if !file.scan.metadata.iter().any(|(k, _)| k == "calibration") {
+            bail!(
+                "{}: not detector currents (its #format is already a BSDF or DSF); nothing to calibrate",
+                input.display()
+            );
+        }
+        let name = input
+            .file_name()
+            .with_context(|| format!("{}: not a file", input.display()))?;
+        let out = args.output.join(name);
+        let mut w = std::io::BufWriter::new(
+            std::fs::File::create(&out)
+                .with_context(|| format!("{}: cannot create", out.display()))?,
+        );
+        write_pabopto(
+            file.sample_name.as_deref(),
+            &file.scan,
+            ValueFormat::Dsf,
+            &mut w,
+        )
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+        println!(
+            "{} -> {}: {} readings, {} ({:.1}, {:.1}), calibration {:?}",
+            input.display(),
+            out.display(),
+            file.scan.points.len(),
+            file.scan.component.radiance_name(),
+            file.scan.theta_in_deg,
+            file.scan.phi_in_deg,
+            cal.name
+        );
+    }
+    Ok(ExitCode::from(EXIT_OK))
+}
