@@ -24,17 +24,35 @@ pub enum SpectralBand {
     Visible,
     /// A radiometric detector, flat over the solar spectrum (300 to 2500 nm).
     Solar,
+    /// The X and Z channels of a colorimetric photopic head (`#colorimetry: CIE-XYZ`, read in
+    /// the same scan as Y): fitted over Y's geometry, written as Radiance writes colour.
+    CieX,
+    CieZ,
 }
 
 impl SpectralBand {
-    pub const ALL: [SpectralBand; 2] = [SpectralBand::Visible, SpectralBand::Solar];
+    pub const ALL: [SpectralBand; 4] = [
+        SpectralBand::Visible,
+        SpectralBand::Solar,
+        SpectralBand::CieX,
+        SpectralBand::CieZ,
+    ];
+    /// The bands a detector head reads as a scan (colour comes with Visible).
+    pub const DETECTOR: [SpectralBand; 2] = [SpectralBand::Visible, SpectralBand::Solar];
 
     /// The `Wavelength` text of a WINDOW file, and the value of the pab-opto `#band:` line.
     pub fn name(self) -> &'static str {
         match self {
             SpectralBand::Visible => "Visible",
             SpectralBand::Solar => "Solar",
+            SpectralBand::CieX => "CIE-X",
+            SpectralBand::CieZ => "CIE-Z",
         }
+    }
+
+    /// A colour channel beside Visible (not a detector setting).
+    pub fn is_colour_channel(self) -> bool {
+        matches!(self, SpectralBand::CieX | SpectralBand::CieZ)
     }
 
     /// Case-insensitive; `photopic` and `radiometric` name the detectors.
@@ -42,6 +60,8 @@ impl SpectralBand {
         match s.trim().to_ascii_lowercase().as_str() {
             "visible" | "photopic" | "cie-y" => Some(SpectralBand::Visible),
             "solar" | "radiometric" => Some(SpectralBand::Solar),
+            "cie-x" => Some(SpectralBand::CieX),
+            "cie-z" => Some(SpectralBand::CieZ),
             _ => None,
         }
     }
@@ -53,13 +73,15 @@ impl SpectralBand {
         match self {
             SpectralBand::Visible => ("CIE Illuminant D65 1nm.ssp", "ASTM E308 1931 Y.dsp"),
             SpectralBand::Solar => ("ASTM E891 Table 1 Direct AM1_5.ssp", "None"),
+            SpectralBand::CieX => ("CIE Illuminant D65 1nm.ssp", "ASTM E308 1931 X.dsp"),
+            SpectralBand::CieZ => ("CIE Illuminant D65 1nm.ssp", "ASTM E308 1931 Z.dsp"),
         }
     }
 
     /// Does Radiance's BSDF library read this band? (`bsdf_m.c` skips everything but Visible and
     /// the CIE-X/CIE-Z colour blocks.)
     pub fn read_by_radiance(self) -> bool {
-        self == SpectralBand::Visible
+        self != SpectralBand::Solar
     }
 }
 
@@ -77,6 +99,7 @@ mod tests {
     fn names_round_trip_and_detectors_name_their_band() {
         for b in SpectralBand::ALL {
             assert_eq!(SpectralBand::parse(b.name()), Some(b));
+            assert_eq!(b.is_colour_channel(), !SpectralBand::DETECTOR.contains(&b));
         }
         assert_eq!(
             SpectralBand::parse(" RADIOMETRIC"),

@@ -75,6 +75,17 @@ impl IncidentScan {
             .collect()
     }
 
+    /// The readings of colour channel `ch` (0: CIE-X, 1: CIE-Z) at the same points, in the same
+    /// order, as [`Self::exit_readings`]; `None` when a point has no X and Z.
+    pub fn channel_readings(&self, ch: usize) -> Option<Vec<(Direction, f64)>> {
+        self.points
+            .iter()
+            .filter(|p| p.bsdf_per_sr.is_finite())
+            .filter_map(|p| p.exit().ok().map(|d| (d, p.xz_per_sr.map(|xz| xz[ch]))))
+            .map(|(d, v)| v.map(|v| (d, v)))
+            .collect()
+    }
+
     /// Readings below zero (kept: they are the noise around zero, and clamping them would bias
     /// the totals upwards).
     pub fn negative_count(&self) -> usize {

@@ -247,7 +247,9 @@ impl Header<'_> {
                 }
             }
             "band:" => {
+                // Colour comes as `#colorimetry: CIE-XYZ` with the Visible band, not as a band.
                 self.band = SpectralBand::parse(rest)
+                    .filter(|b| !b.is_colour_channel())
                     .ok_or_else(|| PaboptoErrorKind::UnknownBand(rest.to_string()))?
             }
             "intheta" => self.theta_in = Some(theta("intheta", rest)?),

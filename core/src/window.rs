@@ -171,21 +171,7 @@ pub fn complete_sides(
 pub fn window_spectra(tables: Vec<BandTable>) -> Vec<WavelengthData> {
     tables
         .into_iter()
-        .map(|(band, c, m)| {
-            let (source, detector) = band.window_spectra();
-            WavelengthData {
-                layer_number: Some("System".into()),
-                band: crate::xml::Band {
-                    name: band.name().into(),
-                    unit: "Integral".into(),
-                    kind: None,
-                },
-                source_spectrum: Some(source.into()),
-                detector_spectrum: Some(detector.into()),
-                blocks: vec![DataBlock::klems(c, m)],
-                other_blocks: vec![],
-            }
-        })
+        .map(|(band, c, m)| WavelengthData::of_band(band, vec![DataBlock::klems(c, m)]))
         .collect()
 }
 

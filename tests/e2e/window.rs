@@ -262,3 +262,159 @@ fn the_measured_window_file_validates_and_rewrites_byte_stable_with_the_same_num
     // gonio's own totals of the file are WINDOW's.
     assert_totals_agree("2011-SA1", &window_totals_of(&doc), &before, 0.005);
 }
+
+/// The colorimetric fabric's scans (tf and rf, a warm beige yarn, neutral openings), and the
+/// same scans with X and Z dropped.
+fn colour_and_y_only() -> (MeasurementSet, MeasurementSet, RollerShadeFabric) {
+    let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
+    let plan = VirtualScan::isotropic6(
+        vec![Component::InteriorToExterior, Component::InteriorReflection],
+        fabric.beam_fwhm_deg,
+    )
+    .colorimetric();
+    let colour = scan_sample(&fabric, &plan);
+    let mut y_only = colour.clone();
+    for s in &mut y_only.scans {
+        s.colorimetry = gonio_core::measure::Colorimetry::CieY;
+        for p in &mut s.points {
+            p.xz_per_sr = None;
+        }
+    }
+    (colour, y_only, fabric)
+}
+
+#[test]
+fn colour_is_fitted_over_y_s_geometry_and_radiance_reads_it_with_the_y_only_totals() {
+    let Some(radiance) = Radiance::find() else {
+        return;
+    };
+    let (colour, y_only, fabric) = colour_and_y_only();
+    let (cm, _) = fit(&colour, &FitSettings::default()).unwrap();
+    let (ym, _) = fit(&y_only, &FitSettings::default()).unwrap();
+    assert_eq!(
+        cm.bands(),
+        [
+            SpectralBand::Visible,
+            SpectralBand::CieX,
+            SpectralBand::CieZ
+        ]
+    );
+    assert_eq!(ym.bands(), [SpectralBand::Visible]);
+    for c in [Component::InteriorToExterior, Component::InteriorReflection] {
+        let (y, x, z) = (
+            cm.interpolant(c).unwrap(),
+            cm.interpolant_in(SpectralBand::CieX, c).unwrap(),
+            cm.interpolant_in(SpectralBand::CieZ, c).unwrap(),
+        );
+        assert_eq!(
+            y.scans,
+            ym.interpolant(c).unwrap().scans,
+            "Y is fitted as without colour"
+        );
+        assert_eq!((x.symmetry, z.symmetry), (y.symmetry, y.symmetry));
+        for (sy, sx) in y.scans.iter().zip(&x.scans) {
+            // The same peak, in width; its flux in X / Y of the openings' neutral white.
+            if let (Some(py), Some(px)) = (sy.peak, sx.peak) {
+                assert_eq!(py.sigma_rad, px.sigma_rad);
+                let r = px.fraction / py.fraction;
+                assert!(
+                    (r / gonio_sim::virtual_sample::D65_X_OVER_Y - 1.0).abs() < 0.03,
+                    "{r}"
+                );
+            }
+        }
+    }
+    let basis = KlemsBasis::full();
+    let write_klems = |m: &gonio_core::fit::Model, name: &str| {
+        let tables = klems_tables(m, &basis, &KlemsSettings::default(), Profile::Radiance);
+        let (doc, _) = klems_document(
+            m,
+            tables,
+            &basis,
+            window_material(name),
+            Profile::Radiance,
+            false,
+        )
+        .unwrap();
+        let path = scratch(&format!("{name}.xml"));
+        write(&doc, &path);
+        (doc, path)
+    };
+    let (cdoc, cpath) = write_klems(&cm, "colour-klems");
+    let (_, ypath) = write_klems(&ym, "y-only-klems");
+    let names: Vec<&str> = cdoc
+        .data
+        .spectra()
+        .iter()
+        .map(|w| w.band.name.as_str())
+        .collect();
+    assert_eq!(names, ["Visible", "CIE-X", "CIE-Z"]);
+    let tree = |m: &gonio_core::fit::Model, name: &str| {
+        let settings = gonio_core::ttree::TreeSettings {
+            log2_res: 5,
+            ..Default::default()
+        };
+        let (doc, _) = gonio_core::ttree::tree_document(m, &[], &settings, window_material(name));
+        let path = scratch(&format!("{name}.xml"));
+        write(&doc, &path);
+        path
+    };
+    let (ctree, ytree) = (tree(&cm, "colour-tree"), tree(&ym, "y-only-tree"));
+    let queries: Vec<(f64, f64, bool)> = [0.0, 20.0, 40.0, 60.0, 75.0]
+        .iter()
+        .flat_map(|t| [(*t, 0.0, false), (*t, 0.0, true)])
+        .collect();
+    for (with, without) in [(&cpath, &ypath), (&ctree, &ytree)] {
+        let cb = radiance.checkbsdf(with);
+        assert_eq!(cb["status"], 0, "{cb}");
+        let a = radiance.totals(with, &queries);
+        let b = radiance.totals(without, &queries);
+        for ((q, x), y) in queries.iter().zip(&a).zip(&b) {
+            assert!(
+                close(*x, *y, 0.001, 1e-7),
+                "{}: Y total at {q:?}: {x} with colour, {y} without",
+                with.display()
+            );
+        }
+    }
+    // Radiance reads the colour: the diffuse reflection's X / Y and Z / Y are the yarn's.
+    let cb = radiance.checkbsdf(&cpath);
+    let xyz = &cb["components"]["Interior Refl"]["lambertian_xyz_pct"];
+    let (x, y, z) = (
+        xyz[0].as_f64().unwrap(),
+        xyz[1].as_f64().unwrap(),
+        xyz[2].as_f64().unwrap(),
+    );
+    assert!(
+        (x / y / fabric.yarn_x_over_y - 1.0).abs() < 0.02
+            && (z / y / fabric.yarn_z_over_y - 1.0).abs() < 0.02,
+        "Radiance's Lambertian XYZ {x} {y} {z} %"
+    );
+    // And colour never goes into a WINDOW file: its engine refuses other bands.
+    let mut with_solar = colour.clone();
+    let solar_plan = VirtualScan::isotropic6(
+        vec![Component::InteriorToExterior, Component::InteriorReflection],
+        fabric.beam_fwhm_deg,
+    )
+    .in_band(SpectralBand::Solar);
+    with_solar
+        .scans
+        .extend(scan_sample(&fabric, &solar_plan).scans);
+    let (sm, _) = fit(&with_solar, &FitSettings::default()).unwrap();
+    let tables = klems_tables(&sm, &basis, &KlemsSettings::default(), Profile::Window);
+    assert!(tables.iter().all(|t| !t.band.is_colour_channel()));
+    let (wdoc, _) = klems_document(
+        &sm,
+        tables,
+        &basis,
+        window_material("colour for WINDOW"),
+        Profile::Window,
+        true,
+    )
+    .unwrap();
+    assert!(
+        window_problems(&wdoc).is_empty(),
+        "{:?}",
+        window_problems(&wdoc)
+    );
+}

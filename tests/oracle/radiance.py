@@ -52,7 +52,7 @@ def checkbsdf(path):
         nums = re.findall(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", rest)
         if section == "totals":
             # Lambertian X Y Z (%), Max. Tot. Dir (%), Min. Angle (deg)
-            out["components"][label] = {"lambertian_y_pct": float(nums[1]), "max_total_pct": float(nums[3]), "min_angle_deg": float(nums[4])}
+            out["components"][label] = {"lambertian_y_pct": float(nums[1]), "lambertian_xyz_pct": [float(x) for x in nums[:3]], "max_total_pct": float(nums[3]), "min_angle_deg": float(nums[4])}
         elif section == "reciprocity":
             out["reciprocity"][label] = [float(x) for x in nums[:3]]
     return out

@@ -678,6 +678,12 @@ pub fn fit(
             .flat_map(|(_, p)| p)
             .filter(|p| p.1 < 0.0)
             .count();
+        // Colour: X and Z over Y's geometry, when every scan of the group read them.
+        let colour: Vec<(SpectralBand, Vec<ScanModel>)> = if band == SpectralBand::Visible {
+            colour_channels(set, component, &readings, &built, &off_peak, scale)
+        } else {
+            Vec::new()
+        };
         let canonical = symmetry::fold(built, used, scale, component.exit_side());
         interpolants.push(Interpolant::new(
             component,
@@ -687,7 +693,7 @@ pub fn fit(
             beam_sigma_rad,
             canonical,
         ));
-        reports.push(FitReport {
+        let report = FitReport {
             component,
             band,
             symmetry: sym,
@@ -695,7 +701,27 @@ pub fn fit(
             holdout,
             scans: scan_reports,
             negative_readings,
-        });
+        };
+        reports.push(report.clone());
+        for (channel, models) in colour {
+            let mut r = report.clone();
+            r.band = channel;
+            for (sr, m) in r.scans.iter_mut().zip(&models) {
+                sr.peak_fraction = m.peak.map(|p| p.fraction);
+                sr.model_total = m.total();
+                sr.measured_total = m.measured_total;
+            }
+            let canonical = symmetry::fold(models, used, scale, component.exit_side());
+            interpolants.push(Interpolant::new(
+                component,
+                channel,
+                used,
+                scale,
+                beam_sigma_rad,
+                canonical,
+            ));
+            reports.push(r);
+        }
     }
     Ok((
         Model {
@@ -713,6 +739,82 @@ pub fn fit(
         },
         reports,
     ))
+}
+
+/// The X and Z channels of a colorimetric group of scans, as scan models on Y's geometry: each
+/// scan's Y model with its peak scaled by the X / Y (or Z / Y) of the readings in the peak's core
+/// and its residual by that of the readings outside it. So the channels share the peak's
+/// position and width and the symmetry with Y, and each scan keeps its own chromaticity (a
+/// neutral opening beside a coloured yarn). Empty unless every scan read X and Z.
+fn colour_channels(
+    set: &MeasurementSet,
+    component: Component,
+    readings: &[(Direction, Vec<(Direction, f64)>)],
+    built: &[ScanModel],
+    off_peak: &[Vec<(Direction, f64)>],
+    scale: Scale,
+) -> Vec<(SpectralBand, Vec<ScanModel>)> {
+    let scans: Vec<&crate::measure::IncidentScan> = set
+        .scans
+        .iter()
+        .filter(|s| s.band == SpectralBand::Visible && s.component == component)
+        .collect();
+    if scans.len() != readings.len()
+        || scans
+            .iter()
+            .any(|s| s.colorimetry != crate::measure::Colorimetry::CieXyz)
+    {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    for (channel, ch) in [(SpectralBand::CieX, 0), (SpectralBand::CieZ, 1)] {
+        let mut models = Vec::with_capacity(built.len());
+        for (k, s) in scans.iter().enumerate() {
+            let Some(values) = s.channel_readings(ch) else {
+                return Vec::new();
+            };
+            let y = &readings[k].1;
+            if values.len() != y.len() {
+                return Vec::new();
+            }
+            let off: std::collections::HashSet<(u64, u64)> = off_peak[k]
+                .iter()
+                .map(|(d, _)| (d.theta_deg().to_bits(), d.phi_deg().to_bits()))
+                .collect();
+            let is_off =
+                |d: &Direction| off.contains(&(d.theta_deg().to_bits(), d.phi_deg().to_bits()));
+            let (mut core_y, mut core_c) = (0.0, 0.0);
+            let (mut off_y, mut off_c) = (Vec::new(), Vec::new());
+            for ((d, vy), (_, vc)) in y.iter().zip(&values) {
+                if is_off(d) {
+                    off_y.push((*d, *vy));
+                    off_c.push((*d, *vc));
+                } else {
+                    core_y += vy;
+                    core_c += vc;
+                }
+            }
+            let ratio = |c: f64, y: f64| (y > 0.0 && c.is_finite()).then(|| c / y);
+            let whole =
+                ratio(scan::trapezoid_total(&values), scan::trapezoid_total(y)).unwrap_or(1.0);
+            let residual = ratio(scan::trapezoid_total(&off_c), scan::trapezoid_total(&off_y))
+                .unwrap_or(whole);
+            let peak = ratio(core_c, core_y).unwrap_or(residual);
+            let mut m = built[k].clone();
+            if let Some(p) = m.peak.as_mut() {
+                p.fraction *= peak;
+                p.background_per_sr *= residual;
+            }
+            for v in m.residual.values.iter_mut() {
+                *v = scale.forward(scale.back(f64::from(*v)) * residual) as f32;
+            }
+            m.residual_total *= residual;
+            m.measured_total = scan::trapezoid_total(&values);
+            models.push(m);
+        }
+        out.push((channel, models));
+    }
+    out
 }
 
 /// Fits each scan without every n-th reading and predicts those.

@@ -248,7 +248,7 @@ fn each_band_gets_its_own_interpolant_and_keeps_it_in_the_model_file() {
     let mut both = visible.clone();
     both.scans.extend(solar.scans);
     let (model, reports) = fit(&both, &FitSettings::default()).unwrap();
-    assert_eq!(model.bands(), SpectralBand::ALL.to_vec());
+    assert_eq!(model.bands(), SpectralBand::DETECTOR.to_vec());
     assert_eq!(reports.len(), 2);
     let d = Direction::from_angles_deg(30.0, 0.0).unwrap();
     let tf = Component::InteriorToExterior;

@@ -234,11 +234,21 @@ impl WavelengthData {
     /// Photopic blocks with WINDOW's default spectra (CIE D65 source, 1931 Y detector), the
     /// band every reader takes.
     pub fn visible(blocks: Vec<DataBlock>) -> WavelengthData {
+        WavelengthData::of_band(crate::band::SpectralBand::Visible, blocks)
+    }
+
+    /// Blocks of a band, with the band's spectra as WINDOW names them.
+    pub fn of_band(band: crate::band::SpectralBand, blocks: Vec<DataBlock>) -> WavelengthData {
+        let (source, detector) = band.window_spectra();
         WavelengthData {
             layer_number: Some("System".into()),
-            band: Band::visible(),
-            source_spectrum: Some("CIE Illuminant D65 1nm.ssp".into()),
-            detector_spectrum: Some("ASTM E308 1931 Y.dsp".into()),
+            band: Band {
+                name: band.name().into(),
+                unit: "Integral".into(),
+                kind: None,
+            },
+            source_spectrum: Some(source.into()),
+            detector_spectrum: Some(detector.into()),
             blocks,
             other_blocks: vec![],
         }

@@ -163,7 +163,7 @@ fn klems_for_window_names_every_missing_field_and_derives_only_what_it_is_told()
         fabric.beam_fwhm_deg,
     );
     let mut files = Vec::new();
-    for band in SpectralBand::ALL {
+    for band in SpectralBand::DETECTOR {
         let set = scan_sample(&fabric, &plan.clone().in_band(band));
         let written = write_pabopto_set(
             &set,

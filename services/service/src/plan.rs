@@ -184,6 +184,12 @@ impl BsdfPlan {
     }
 
     fn validate(&self, at: &str, errors: &mut Vec<FieldError>) {
+        if self.band.is_colour_channel() {
+            errors.push(FieldError::new(
+                format!("{at}/band"),
+                "a detector band: Visible (photopic) or Solar (radiometric); colour comes with Visible",
+            ));
+        }
         if self.incident.is_empty() {
             errors.push(FieldError::new(
                 format!("{at}/incident"),

@@ -85,7 +85,12 @@ impl Profile {
     /// The bands a file of this profile holds.
     pub fn bands(self) -> &'static [SpectralBand] {
         match self {
-            Profile::Radiance => &[SpectralBand::Visible],
+            // Colour (CIE-X and CIE-Z beside Visible's Y) when the model has it.
+            Profile::Radiance => &[
+                SpectralBand::Visible,
+                SpectralBand::CieX,
+                SpectralBand::CieZ,
+            ],
             Profile::Window => &window::WINDOW_BANDS,
         }
     }
@@ -303,16 +308,19 @@ pub fn klems_document(
     )];
     let (material, spectra, derived) = match profile {
         Profile::Radiance => {
-            let blocks = tables
-                .into_iter()
-                .filter(|t| t.band == SpectralBand::Visible)
-                .map(|t| DataBlock::klems(t.component, t.matrix))
-                .collect();
-            (
-                device_type_or_other(material),
-                vec![WavelengthData::visible(blocks)],
-                Vec::new(),
-            )
+            // One WavelengthData per band, Visible first, as Radiance writes colour.
+            let mut spectra = Vec::new();
+            for band in Profile::Radiance.bands() {
+                let blocks: Vec<DataBlock> = tables
+                    .iter()
+                    .filter(|t| t.band == *band)
+                    .map(|t| DataBlock::klems(t.component, t.matrix.clone()))
+                    .collect();
+                if !blocks.is_empty() || *band == SpectralBand::Visible {
+                    spectra.push(WavelengthData::of_band(*band, blocks));
+                }
+            }
+            (device_type_or_other(material), spectra, Vec::new())
         }
         Profile::Window => {
             if basis.name() != WINDOW_BASIS {
@@ -488,11 +496,15 @@ fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, Gene
         &settings,
         device_type_or_other(material_of(model)),
     );
-    // tree_document builds every Visible component, in the model's order.
-    let stats = model
-        .in_band(SpectralBand::Visible)
+    // tree_document builds every Radiance band's components, band by band in the model's order.
+    let stats = Profile::Radiance
+        .bands()
+        .iter()
+        .flat_map(|b| model.in_band(*b))
         .zip(&tree_stats)
-        .map(|(it, st)| serde_json::json!({"component": it.component, "stats": st}))
+        .map(
+            |(it, st)| serde_json::json!({"band": it.band, "component": it.component, "stats": st}),
+        )
         .collect();
     let gate = GateSettings {
         tree_log2_res: settings.log2_res,

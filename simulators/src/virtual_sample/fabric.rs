@@ -56,9 +56,17 @@ pub struct RollerShadeFabric {
     /// Solar over visible of the scattered transmission (through the yarn) and of reflection.
     pub solar_transmission_factor: f64,
     pub solar_reflection_factor: f64,
+    /// Tristimulus X / Y and Z / Y of the yarn's colour (scattered transmission and
+    /// reflection) under D65; the openings pass D65's own white, X / Y = 0.9505, Z / Y = 1.0888.
+    pub yarn_x_over_y: f64,
+    pub yarn_z_over_y: f64,
     /// The band this fabric is read in.
     pub band: SpectralBand,
 }
+
+/// D65's white point: X / Y and Z / Y of a neutral (grey) surface under it.
+pub const D65_X_OVER_Y: f64 = 0.950_47;
+pub const D65_Z_OVER_Y: f64 = 1.088_83;
 
 impl Default for RollerShadeFabric {
     /// A light grey 5 % openness screen.
@@ -79,6 +87,9 @@ impl Default for RollerShadeFabric {
             star_length: 0.35,
             solar_transmission_factor: 1.30,
             solar_reflection_factor: 0.96,
+            // A warm beige yarn: a little more red, clearly less blue than white.
+            yarn_x_over_y: D65_X_OVER_Y * 1.04,
+            yarn_z_over_y: D65_Z_OVER_Y * 0.82,
             band: SpectralBand::Visible,
         }
     }
@@ -127,11 +138,18 @@ impl RollerShadeFabric {
         }
     }
 
-    /// The factor on scattered transmission and on reflection in the band read.
-    fn band_factors(&self) -> (f64, f64) {
+    /// The factors on the openings' direct transmission, on scattered transmission and on
+    /// reflection in the band read, against Visible.
+    fn band_factors(&self) -> (f64, f64, f64) {
         match self.band {
-            SpectralBand::Visible => (1.0, 1.0),
-            SpectralBand::Solar => (self.solar_transmission_factor, self.solar_reflection_factor),
+            SpectralBand::Visible => (1.0, 1.0, 1.0),
+            SpectralBand::Solar => (
+                1.0,
+                self.solar_transmission_factor,
+                self.solar_reflection_factor,
+            ),
+            SpectralBand::CieX => (D65_X_OVER_Y, self.yarn_x_over_y, self.yarn_x_over_y),
+            SpectralBand::CieZ => (D65_Z_OVER_Y, self.yarn_z_over_y, self.yarn_z_over_y),
         }
     }
 
@@ -174,7 +192,7 @@ impl AnalyticBsdf for RollerShadeFabric {
             name.push_str(", glossy");
         }
         if self.band != SpectralBand::Visible {
-            name.push_str(&format!(", {} band", self.band));
+            name.push_str(&format!(", {}", self.band));
         }
         name + ")"
     }
@@ -191,7 +209,7 @@ impl AnalyticBsdf for RollerShadeFabric {
         self.beam_fwhm_deg
     }
     fn smooth_per_sr(&self, c: Component, incident: &Direction, exit: &Direction) -> f64 {
-        let (t_factor, r_factor) = self.band_factors();
+        let (_, t_factor, r_factor) = self.band_factors();
         if !c.is_transmission() {
             let gloss = if self.gloss_reflectance > 0.0 {
                 let m = incident.mirror();
@@ -211,7 +229,9 @@ impl AnalyticBsdf for RollerShadeFabric {
     }
     fn specular_fraction(&self, c: Component, incident: &Direction) -> f64 {
         if c.is_transmission() {
-            self.openness * incident.abs_cos_theta().powf(self.openness_exponent)
+            self.band_factors().0
+                * self.openness
+                * incident.abs_cos_theta().powf(self.openness_exponent)
         } else {
             0.0
         }

@@ -22,7 +22,7 @@ mod reflector;
 pub mod truth;
 
 pub use diffuser::FrostedDiffuser;
-pub use fabric::{RollerShadeFabric, StarSymmetry};
+pub use fabric::{D65_X_OVER_Y, D65_Z_OVER_Y, RollerShadeFabric, StarSymmetry};
 pub use film::ClearFilm;
 pub use reflector::GlossyReflector;
 

@@ -35,6 +35,8 @@ pub struct VirtualScan {
     pub seed: u64,
     /// The detector's band: the sample is read as [`AnalyticBsdf::in_band`] gives it.
     pub band: SpectralBand,
+    /// CIE-XYZ: a colorimetric head reads X and Z beside Y (Visible only).
+    pub colorimetry: Colorimetry,
 }
 
 impl VirtualScan {
@@ -75,6 +77,7 @@ impl VirtualScan {
             noise_floor_per_sr: 2e-4,
             seed: 2021,
             band: SpectralBand::Visible,
+            colorimetry: Colorimetry::CieY,
         }
     }
 
@@ -116,6 +119,12 @@ impl VirtualScan {
         self
     }
 
+    /// The same scan read by a colorimetric head: X and Z beside Y.
+    pub fn colorimetric(mut self) -> VirtualScan {
+        self.colorimetry = Colorimetry::CieXyz;
+        self
+    }
+
     /// The same scan with another first-pass step.
     pub fn with_step_deg(mut self, step_deg: f64) -> VirtualScan {
         self.plan.step_deg = step_deg;
@@ -129,6 +138,8 @@ pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> Measurement
     // One sample, whatever the band: its name is the sample's, the readings the band's.
     let name = sample.name();
     let in_band = sample.in_band(scan.band);
+    let colour = (scan.colorimetry == Colorimetry::CieXyz)
+        .then(|| [SpectralBand::CieX, SpectralBand::CieZ].map(|b| sample.in_band(b)));
     let sample: &dyn AnalyticBsdf = in_band.as_ref();
     let mut rng = SplitMix64::new(scan.seed);
     let mut per_component: Vec<Vec<IncidentScan>> = vec![Vec::new(); scan.components.len()];
@@ -151,14 +162,21 @@ pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> Measurement
                 return;
             };
             let f = sample.measured_per_sr(c, &inc, &exit);
-            let v = f * (1.0 + scan.noise_relative * rng.normal())
-                + scan.noise_floor_per_sr * rng.normal();
+            let gain = 1.0 + scan.noise_relative * rng.normal();
+            let v = f * gain + scan.noise_floor_per_sr * rng.normal();
+            // The three channels of one head share its gain noise; each has its own floor.
+            let xz_per_sr = colour.as_ref().map(|[x, z]| {
+                [x, z].map(|s| {
+                    s.measured_per_sr(c, &inc, &exit) * gain
+                        + scan.noise_floor_per_sr * rng.normal()
+                })
+            });
             let (theta_out_deg, phi_out_deg) = exit.to_angles_deg();
             let point = ScanPoint {
                 theta_out_deg,
                 phi_out_deg,
                 bsdf_per_sr: v,
-                xz_per_sr: None,
+                xz_per_sr,
             };
             points.push((s.exit, c, point));
         };
@@ -186,7 +204,7 @@ pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> Measurement
                     phi_in
                 },
                 band: scan.band,
-                colorimetry: Colorimetry::CieY,
+                colorimetry: scan.colorimetry,
                 points: points.iter().filter(|p| p.1 == c).map(|p| p.2).collect(),
                 metadata: vec![
                     ("beam_fwhm_deg".into(), sample.beam_fwhm_deg().to_string()),

@@ -352,6 +352,7 @@ pub fn generate_tree_of_rank(
     };
     let (leaves, values) = tree.leaf_and_value_counts();
     let stats = TreeStats {
+        band: interp.band,
         component: interp.component,
         rank: rank.dims(),
         log2_res: k,

@@ -2,10 +2,12 @@
 
 use super::build::generate_tree_of_rank;
 use super::settings::{TreeSettings, TreeStats, rank_for};
+use crate::band::SpectralBand;
 use crate::component::Component;
 use crate::ttree::Rank;
 
-/// A tree document of every component of a model that `settings` keeps (Visible band).
+/// A tree document of every component of a model that `settings` keeps (Visible band, and
+/// CIE-X / CIE-Z when the model has colour).
 pub fn tree_document(
     model: &crate::fit::Model,
     components: &[Component],
@@ -13,10 +15,9 @@ pub fn tree_document(
     material: crate::xml::Material,
 ) -> (crate::xml::BsdfDocument, Vec<TreeStats>) {
     use crate::xml::{BsdfData, BsdfDocument, DataBlock, WavelengthData};
-    let mut blocks = Vec::new();
     let mut stats = Vec::new();
     let mut rank = Rank::Three;
-    // Trees are Radiance's, and Radiance reads the Visible band only.
+    // The rank follows Visible's components (the colour channels share their symmetry).
     for it in model
         .in_band(crate::band::SpectralBand::Visible)
         .filter(|i| components.is_empty() || components.contains(&i.component))
@@ -25,16 +26,28 @@ pub fn tree_document(
             rank = Rank::Four;
         }
     }
-    // Trees are Radiance's, and Radiance reads the Visible band only.
-    for it in model
-        .in_band(crate::band::SpectralBand::Visible)
-        .filter(|i| components.is_empty() || components.contains(&i.component))
-    {
-        // One file has one rank: an isotropic component of an anisotropic set is built as
-        // rank 4.
-        let (t, s) = generate_tree_of_rank(it, rank, settings);
-        blocks.push(DataBlock::tree(it.component, t));
-        stats.push(s);
+    // Trees are Radiance's: the Visible band, and colour (CIE-X, CIE-Z) when the model has it,
+    // one WavelengthData per band as Radiance writes them.
+    let mut spectra = Vec::new();
+    for band in [
+        SpectralBand::Visible,
+        SpectralBand::CieX,
+        SpectralBand::CieZ,
+    ] {
+        let mut blocks = Vec::new();
+        for it in model
+            .in_band(band)
+            .filter(|i| components.is_empty() || components.contains(&i.component))
+        {
+            // One file has one rank: an isotropic component of an anisotropic set is built as
+            // rank 4.
+            let (t, s) = generate_tree_of_rank(it, rank, settings);
+            blocks.push(DataBlock::tree(it.component, t));
+            stats.push(s);
+        }
+        if !blocks.is_empty() || band == SpectralBand::Visible {
+            spectra.push(WavelengthData::of_band(band, blocks));
+        }
     }
     let doc = BsdfDocument {
         comments: vec![format!(
@@ -46,10 +59,7 @@ pub fn tree_document(
         window_element_type: "System".into(),
         material,
         geometry: None,
-        data: BsdfData::TensorTree {
-            rank,
-            spectra: vec![WavelengthData::visible(blocks)],
-        },
+        data: BsdfData::TensorTree { rank, spectra },
         extra: vec![],
     };
     (doc, stats)

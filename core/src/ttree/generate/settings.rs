@@ -85,6 +85,7 @@ impl Default for TreeSettings {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TreeStats {
     pub component: Component,
+    pub band: crate::band::SpectralBand,
     pub rank: usize,
     pub log2_res: u8,
     pub leaves: usize,

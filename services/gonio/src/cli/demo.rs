@@ -160,7 +160,7 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
     let bands: &[SpectralBand] = if a.visible_only {
         &[SpectralBand::Visible]
     } else {
-        &SpectralBand::ALL
+        &SpectralBand::DETECTOR
     };
     let mut scan_ids = Vec::new();
     let mut instrument_hours = 0.0;

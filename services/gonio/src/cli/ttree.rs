@@ -206,7 +206,11 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let mut errors: Vec<(Component, Vec<IncidenceError>)> = Vec::new();
-    for s in &stats {
+    // Judged on the Visible band (colour channels share its tree structure's inputs).
+    for s in stats
+        .iter()
+        .filter(|s| s.band == gonio_core::band::SpectralBand::Visible)
+    {
         let interp = model.interpolant(s.component).expect("built from it");
         let tree = tree_of(&doc, s.component).expect("built");
         let e = compare_with_interpolant(tree, interp, &judging_incidences(interp, tree.rank()));
