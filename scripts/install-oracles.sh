@@ -18,6 +18,7 @@ if ! "$PYTHON" -c "import pywincalc" 2>/dev/null; then
 fi
 if ! command -v xmllint >/dev/null; then
     if command -v apt-get >/dev/null; then
+        export DEBIAN_FRONTEND=noninteractive
         apt-get install -y -q libxml2-utils >/dev/null 2>&1 \
             || { apt-get update -q >/dev/null && apt-get install -y -q libxml2-utils >/dev/null; }
     fi
