@@ -94,20 +94,26 @@ pub struct WindowTotals {
     pub solar: [WindowSide; 2],
 }
 
+/// The Python and the path of an oracle script in `tests/oracle/` when its `available` command
+/// succeeds.
+fn python_oracle(script: &str) -> Option<(String, PathBuf)> {
+    let python = std::env::var("GONIO_PYTHON").unwrap_or_else(|_| "python3".into());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("oracle")
+        .join(script);
+    Command::new(&python)
+        .arg(&script)
+        .arg("available")
+        .status()
+        .is_ok_and(|s| s.success())
+        .then_some((python, script))
+}
+
 impl Wincalc {
     pub fn find() -> Option<Wincalc> {
-        let python = std::env::var("GONIO_PYTHON").unwrap_or_else(|_| "python3".into());
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("oracle/wincalc.py");
-        let ok = Command::new(&python)
-            .arg(&script)
-            .arg("available")
-            .status()
-            .map(|s| s.success())
-            .unwrap_or(false);
-        if ok {
-            Some(Wincalc { python, script })
-        } else {
-            missing_oracle("WINDOW's engine (pywincalc)")
+        match python_oracle("wincalc.py") {
+            Some((python, script)) => Some(Wincalc { python, script }),
+            None => missing_oracle("WINDOW's engine (pywincalc)"),
         }
     }
 
@@ -220,18 +226,10 @@ impl Radiance {
     /// The oracle, or `None` (with a note on stderr) when the wheel is missing. With
     /// `GONIO_REQUIRE_ORACLE=1` (set by `.ci/run`) a missing oracle fails the test instead.
     pub fn find() -> Option<Radiance> {
-        let python = std::env::var("GONIO_PYTHON").unwrap_or_else(|_| "python3".into());
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("oracle/radiance.py");
-        let ok = Command::new(&python)
-            .arg(&script)
-            .arg("available")
-            .status()
-            .map(|s| s.success())
-            .unwrap_or(false);
-        if ok {
-            return Some(Radiance { python, script });
+        match python_oracle("radiance.py") {
+            Some((python, script)) => Some(Radiance { python, script }),
+            None => missing_oracle("the Radiance oracle (pyradiance)"),
         }
-        missing_oracle("the Radiance oracle (pyradiance)")
     }
 
     /// checkBSDF's table as JSON: `components.<label>.max_total_pct`, `reciprocity`, `status`.

@@ -59,24 +59,26 @@ pub struct Derived {
 impl Derived {
     /// One line for the file's comments, the reports and the certificate's provenance.
     pub fn describe(&self) -> String {
-        match self.how {
-            Derivation::Reciprocity => format!(
-                "{} {} ({}) not measured: derived from {} ({}) by reciprocity",
-                self.band,
-                self.component.window_name(),
-                self.component.radiance_name(),
-                self.from.window_name(),
-                self.from.radiance_name()
-            ),
-            Derivation::SameBothSides => format!(
-                "{} {} ({}) not measured: taken equal to {} ({}), the sample stated to be the same on both sides",
-                self.band,
-                self.component.window_name(),
-                self.component.radiance_name(),
-                self.from.window_name(),
-                self.from.radiance_name()
-            ),
+        let how = match self.how {
+            Derivation::Reciprocity => "derived from {} by reciprocity",
+            Derivation::SameBothSides => {
+                "taken equal to {}, the sample stated to be the same on both sides"
+            }
         }
+        .replace(
+            "{}",
+            &format!(
+                "{} ({})",
+                self.from.window_name(),
+                self.from.radiance_name()
+            ),
+        );
+        format!(
+            "{} {} ({}) not measured: {how}",
+            self.band,
+            self.component.window_name(),
+            self.component.radiance_name()
+        )
     }
 }
 

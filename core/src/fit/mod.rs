@@ -639,15 +639,8 @@ pub fn fit(
             .iter()
             .zip(&built)
             .map(|((inc, pts), m)| {
-                let s = specular(component, inc);
-                let core = m
-                    .peak
-                    .map_or(0.0, |p| 5.0 * p.sigma_rad.to_degrees())
-                    .max(if m.peak.is_some() { 2.0 } else { 0.0 });
-                pts.iter()
-                    .filter(|(d, _)| d.angle_to_deg(&s) > core)
-                    .copied()
-                    .collect()
+                let in_core = peak_core(component, inc, m);
+                pts.iter().filter(|(d, _)| !in_core(d)).copied().collect()
             })
             .collect();
         let mut sym = symmetry::detect(
@@ -680,7 +673,7 @@ pub fn fit(
             .count();
         // Colour: X and Z over Y's geometry, when every scan of the group read them.
         let colour: Vec<(SpectralBand, Vec<ScanModel>)> = if band == SpectralBand::Visible {
-            colour_channels(set, component, &readings, &built, &off_peak, scale)
+            colour_channels(set, component, &readings, &built, scale)
         } else {
             Vec::new()
         };
@@ -741,6 +734,21 @@ pub fn fit(
     ))
 }
 
+/// Is an exit direction inside a scan's peak core (5 sigma of its fitted peak, at least 2
+/// degrees; only the specular direction itself without a peak)? The symmetry tests and the
+/// colour channels leave it out.
+fn peak_core(
+    component: Component,
+    incident: &Direction,
+    m: &ScanModel,
+) -> impl Fn(&Direction) -> bool {
+    let s = specular(component, incident);
+    let core = m
+        .peak
+        .map_or(0.0, |p| (5.0 * p.sigma_rad.to_degrees()).max(2.0));
+    move |d| d.angle_to_deg(&s) <= core
+}
+
 /// The X and Z channels of a colorimetric group of scans, as scan models on Y's geometry: each
 /// scan's Y model with its peak scaled by the X / Y (or Z / Y) of the readings in the peak's core
 /// and its residual by that of the readings outside it. So the channels share the peak's
@@ -751,7 +759,6 @@ fn colour_channels(
     component: Component,
     readings: &[(Direction, Vec<(Direction, f64)>)],
     built: &[ScanModel],
-    off_peak: &[Vec<(Direction, f64)>],
     scale: Scale,
 ) -> Vec<(SpectralBand, Vec<ScanModel>)> {
     let scans: Vec<&crate::measure::IncidentScan> = set
@@ -766,34 +773,25 @@ fn colour_channels(
     {
         return Vec::new();
     }
-    let mut out = Vec::new();
-    for (channel, ch) in [(SpectralBand::CieX, 0), (SpectralBand::CieZ, 1)] {
-        let mut models = Vec::with_capacity(built.len());
-        for (k, s) in scans.iter().enumerate() {
-            let Some(values) = s.channel_readings(ch) else {
+    let channels = [(SpectralBand::CieX, 0), (SpectralBand::CieZ, 1)];
+    let mut out: Vec<(SpectralBand, Vec<ScanModel>)> =
+        channels.iter().map(|(b, _)| (*b, Vec::new())).collect();
+    for (k, s) in scans.iter().enumerate() {
+        let (incident, y) = (&readings[k].0, &readings[k].1);
+        let in_core = peak_core(component, incident, &built[k]);
+        let core_of = |v: &[(Direction, f64)]| -> (f64, Vec<(Direction, f64)>) {
+            let core = v.iter().filter(|(d, _)| in_core(d)).map(|(_, x)| x).sum();
+            (
+                core,
+                v.iter().filter(|(d, _)| !in_core(d)).copied().collect(),
+            )
+        };
+        let (core_y, off_y) = core_of(y);
+        for (&(_, ch), (_, models)) in channels.iter().zip(out.iter_mut()) {
+            let Some(values) = s.channel_readings(ch).filter(|v| v.len() == y.len()) else {
                 return Vec::new();
             };
-            let y = &readings[k].1;
-            if values.len() != y.len() {
-                return Vec::new();
-            }
-            let off: std::collections::HashSet<(u64, u64)> = off_peak[k]
-                .iter()
-                .map(|(d, _)| (d.theta_deg().to_bits(), d.phi_deg().to_bits()))
-                .collect();
-            let is_off =
-                |d: &Direction| off.contains(&(d.theta_deg().to_bits(), d.phi_deg().to_bits()));
-            let (mut core_y, mut core_c) = (0.0, 0.0);
-            let (mut off_y, mut off_c) = (Vec::new(), Vec::new());
-            for ((d, vy), (_, vc)) in y.iter().zip(&values) {
-                if is_off(d) {
-                    off_y.push((*d, *vy));
-                    off_c.push((*d, *vc));
-                } else {
-                    core_y += vy;
-                    core_c += vc;
-                }
-            }
+            let (core_c, off_c) = core_of(&values);
             let ratio = |c: f64, y: f64| (y > 0.0 && c.is_finite()).then(|| c / y);
             let whole =
                 ratio(scan::trapezoid_total(&values), scan::trapezoid_total(y)).unwrap_or(1.0);
@@ -812,7 +810,6 @@ fn colour_channels(
             m.measured_total = scan::trapezoid_total(&values);
             models.push(m);
         }
-        out.push((channel, models));
     }
     out
 }

@@ -309,17 +309,19 @@ pub fn klems_document(
     let (material, spectra, derived) = match profile {
         Profile::Radiance => {
             // One WavelengthData per band, Visible first, as Radiance writes colour.
-            let mut spectra = Vec::new();
-            for band in Profile::Radiance.bands() {
-                let blocks: Vec<DataBlock> = tables
-                    .iter()
-                    .filter(|t| t.band == *band)
-                    .map(|t| DataBlock::klems(t.component, t.matrix.clone()))
-                    .collect();
-                if !blocks.is_empty() || *band == SpectralBand::Visible {
-                    spectra.push(WavelengthData::of_band(*band, blocks));
+            let bands = Profile::Radiance.bands();
+            let mut spectra: Vec<WavelengthData> = bands
+                .iter()
+                .map(|b| WavelengthData::of_band(*b, Vec::new()))
+                .collect();
+            for t in tables {
+                if let Some(k) = bands.iter().position(|b| *b == t.band) {
+                    spectra[k]
+                        .blocks
+                        .push(DataBlock::klems(t.component, t.matrix));
                 }
             }
+            spectra.retain(|w| !w.blocks.is_empty() || w.band.name == SpectralBand::Visible.name());
             (device_type_or_other(material), spectra, Vec::new())
         }
         Profile::Window => {
@@ -364,27 +366,43 @@ pub fn material_of(model: &Model) -> Material {
     model_material(model, &MaterialOverrides::default())
 }
 
-/// The Material a sample record gives a file (what a fit of its scans carries).
-pub fn sample_material(s: &gonio_store::NewSample) -> Material {
-    Material {
-        name: s.name.clone(),
-        manufacturer: Some(s.manufacturer.clone()),
-        product_name: Some(s.product.clone()),
-        device_type: Some(s.device_type.clone()),
-        thickness: Some(Length {
-            value: s.thickness_mm,
-            unit: LengthUnit::Millimeter,
-        }),
-        thermal: Thermal {
-            conductivity_w_per_mk: s.conductivity_w_per_mk,
-            emissivity_front: s.emissivity_front,
-            emissivity_back: s.emissivity_back,
-            tir: s.tir,
-            effective_openness: Some(s.openness),
-            permeability_factor: s.permeability_factor,
-        },
-        ..Material::default()
+/// The sample record as the header keys a fit carries into its model: what
+/// [`model_material`] reads back (the WINDOW fields only where the lab gave them).
+pub fn sample_metadata(s: &gonio_store::NewSample) -> Vec<(String, String)> {
+    let mut meta: Vec<(String, String)> = [
+        ("manufacturer", s.manufacturer.clone()),
+        ("product_name", s.product.clone()),
+        ("thickness_mm", s.thickness_mm.to_string()),
+        ("device_type", s.device_type.clone()),
+        ("openness", s.openness.to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    for (key, v) in [
+        ("conductivity_w_per_mk", s.conductivity_w_per_mk),
+        ("emissivity_front", s.emissivity_front),
+        ("emissivity_back", s.emissivity_back),
+        ("tir", s.tir),
+        ("permeability_factor", s.permeability_factor),
+    ] {
+        if let Some(v) = v {
+            meta.push((key.to_string(), v.to_string()));
+        }
     }
+    if s.same_both_sides {
+        meta.push(("same_both_sides".to_string(), "true".to_string()));
+    }
+    meta
+}
+
+/// The Material a sample record gives a file: what a fit of its scans carries.
+pub fn sample_material(s: &gonio_store::NewSample) -> Material {
+    material_from(
+        Some(&s.name),
+        &sample_metadata(s),
+        &MaterialOverrides::default(),
+    )
 }
 
 /// A Radiance file's Material names a device type: "Other" when none was given.
@@ -406,24 +424,39 @@ pub struct MaterialOverrides {
 /// The Material of a file made from a model: the given values first, then what the scans'
 /// headers (or the sample record) carried under the keys of [`window::WINDOW_FIELDS`].
 pub fn model_material(model: &Model, given: &MaterialOverrides) -> Material {
-    let number = |key: &str| model.meta(key).and_then(|v| v.trim().parse::<f64>().ok());
+    material_from(model.sample_name.as_deref(), &model.metadata, given)
+}
+
+/// The Material of a sample's name and header keys, the given values first.
+fn material_from(
+    sample_name: Option<&str>,
+    metadata: &[(String, String)],
+    given: &MaterialOverrides,
+) -> Material {
+    let meta = |key: &str| {
+        metadata
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    };
+    let number = |key: &str| meta(key).and_then(|v| v.trim().parse::<f64>().ok());
     let t = &given.thermal;
     Material {
         name: given
             .name
             .clone()
-            .or_else(|| model.sample_name.clone())
+            .or_else(|| sample_name.map(str::to_string))
             .unwrap_or_else(|| "unnamed sample".into()),
         manufacturer: given
             .manufacturer
             .clone()
-            .or_else(|| model.meta("manufacturer").map(str::to_string)),
-        product_name: model.meta("product_name").map(str::to_string),
+            .or_else(|| meta("manufacturer").map(str::to_string)),
+        product_name: meta("product_name").map(str::to_string),
         // None when not given: a WINDOW file needs it named; Radiance's take "Other".
         device_type: given
             .device_type
             .clone()
-            .or_else(|| model.meta("device_type").map(str::to_string)),
+            .or_else(|| meta("device_type").map(str::to_string)),
         thickness: given
             .thickness_mm
             .or_else(|| number("thickness_mm"))

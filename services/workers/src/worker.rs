@@ -320,31 +320,7 @@ async fn measurement_set(store: &Store, scan_ids: &[i64]) -> Result<MeasurementS
             && let Some(s) = store.get_sample(sid).await?
         {
             set.sample_name.get_or_insert(s.sample.name.clone());
-            meta.extend([
-                ("manufacturer".to_string(), s.sample.manufacturer.clone()),
-                ("product_name".to_string(), s.sample.product.clone()),
-                (
-                    "thickness_mm".to_string(),
-                    s.sample.thickness_mm.to_string(),
-                ),
-                ("device_type".to_string(), s.sample.device_type.clone()),
-                ("openness".to_string(), s.sample.openness.to_string()),
-            ]);
-            // The WINDOW fields the lab gave, under the keys the files read.
-            for (key, v) in [
-                ("conductivity_w_per_mk", s.sample.conductivity_w_per_mk),
-                ("emissivity_front", s.sample.emissivity_front),
-                ("emissivity_back", s.sample.emissivity_back),
-                ("tir", s.sample.tir),
-                ("permeability_factor", s.sample.permeability_factor),
-            ] {
-                if let Some(v) = v {
-                    meta.push((key.to_string(), v.to_string()));
-                }
-            }
-            if s.sample.same_both_sides {
-                meta.push(("same_both_sides".to_string(), "true".to_string()));
-            }
+            meta.extend(crate::bsdf::sample_metadata(&s.sample));
         }
         let mut points: Vec<BsdfPoint> = Vec::new();
         for c in store.chunks(id).await? {
