@@ -679,7 +679,9 @@ fn a_million_readings_in_one_file() {
 mod trees {
     use super::*;
     use crate::peak::{ComponentView, analyse_through};
-    use crate::ttree::generate::{compare_with_interpolant, judging_incidences};
+    use crate::ttree::generate::{
+        compare_cell_totals, compare_with_interpolant, judging_incidences,
+    };
     use crate::ttree::{Rank, TensorTree, TreeSettings, generate_tree};
 
     /// Totals held to 0.5 % per merged node (the default merges on the spread alone).
@@ -747,20 +749,10 @@ mod trees {
                     "k = {k}, theta {theta}: {got} against {want}: {r:?}"
                 );
             }
-            // Totals at the cells' own incidences are the model's: the peak's (one level finer
-            // than k) exactly, the scattered light's (sampled at level k) within what it
-            // changes over half a cell.
-            let cells: Vec<Direction> = judging_incidences(interp, Rank::Three)
-                .iter()
-                .map(|d| view.sampled_incidence(d))
-                .collect();
-            for e in compare_with_interpolant(&t, interp, &cells) {
-                // Near grazing a cell spans several degrees of theta.
-                let rel = if e.theta_deg <= 75.0 { 0.025 } else { 0.06 };
-                assert!(
-                    (e.tree_total - e.model_total).abs() < rel * e.model_total + 2e-4,
-                    "k = {k}: {e:?}"
-                );
+            // Every incident cell's total is the model's mean total over the cell, peak
+            // included (the model changes over a cell: near grazing one spans several degrees).
+            for e in compare_cell_totals(&t, interp, k) {
+                assert!(e.relative() < 1e-3, "k = {k}: {e:?}");
             }
         }
     }
@@ -846,16 +838,8 @@ mod trees {
         assert_eq!(t.rank(), Rank::Four);
         assert!(sane(&t));
         let interp = &model.interpolants[0];
-        let view = ComponentView::Tree(&t);
-        let cells: Vec<Direction> = judging_incidences(interp, Rank::Four)
-            .iter()
-            .map(|d| view.sampled_incidence(d))
-            .collect();
-        for e in compare_with_interpolant(&t, interp, &cells) {
-            assert!(
-                (e.tree_total - e.model_total).abs() < 0.005 * e.model_total + 2e-4,
-                "{e:?}"
-            );
+        for e in compare_cell_totals(&t, interp, 4) {
+            assert!(e.relative() < 1e-3, "{e:?}");
         }
     }
 }

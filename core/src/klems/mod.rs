@@ -6,5 +6,6 @@ mod generate;
 mod matrix;
 
 pub use basis::{BasisError, KlemsBasis, KlemsKind, PatchIndex, Ring};
+pub(crate) use generate::gauss_legendre;
 pub use generate::{KlemsSettings, KlemsStats, generate_klems, patch_quadrature};
 pub use matrix::KlemsMatrix;

@@ -108,6 +108,10 @@ impl TensorTree {
     pub fn root(&self) -> &Node {
         &self.root
     }
+    /// For changing values in place (the structure must stay what [`TensorTree::new`] checks).
+    pub(crate) fn root_mut(&mut self) -> &mut Node {
+        &mut self.root
+    }
 
     /// The value at a position in [0,1)^rank (nearest leaf cell, as Radiance looks it up).
     pub fn lookup(&self, pos: &[f64]) -> f64 {

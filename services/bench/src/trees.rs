@@ -37,8 +37,9 @@ pub struct TreeRow {
     /// incidences the two disagree on whether there is one.
     pub emulation_gap: Option<(f64, usize)>,
     /// gonio's trees against the model they were built from (`gonio ttree --report`), per
-    /// component: the largest |tree total - model total| / model total over the judging
-    /// incidences, and the exit distribution's L1 flux error, mean and max.
+    /// component: the largest |tree total - model total| / model total over the incident cells
+    /// (the model's mean over each), and the exit distribution's L1 flux error at the judging
+    /// incidences, mean and max.
     pub against_model: Vec<(Component, f64, f64, f64)>,
 }
 
@@ -51,10 +52,12 @@ pub fn against_model(report: &Path) -> anyhow::Result<Vec<(Component, f64, f64, 
         let component: Component = serde_json::from_value(c["component"].clone())?;
         let e = c["incidences"].as_array().context("incidences")?;
         let num = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap_or(f64::NAN);
-        let rel = e
-            .iter()
-            .map(|x| (num(x, "tree_total") - num(x, "model_total")).abs() / num(x, "model_total"))
-            .fold(0.0, f64::max);
+        // The largest over the incident cells (the model's mean over each cell).
+        let rel = json["cell_totals"]
+            .as_array()
+            .and_then(|cells| cells.iter().find(|x| x["component"] == c["component"]))
+            .and_then(|x| x["max_relative_error"].as_f64())
+            .context("cell_totals in the report")?;
         let l1: Vec<f64> = e.iter().map(|x| num(x, "l1_flux")).collect();
         let mean = l1.iter().sum::<f64>() / l1.len().max(1) as f64;
         out.push((component, rel, mean, l1.iter().copied().fold(0.0, f64::max)));
@@ -309,14 +312,14 @@ pub fn model_table(rows: &[TreeRow]) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "| set | k | seconds | file MB | values | component | max total error against the model (relative) | L1 flux error, mean / max |"
+        "| set | k | seconds | file MB | values | component | largest incident-cell total error against the model (relative) | L1 flux error, mean / max |"
     );
     let _ = writeln!(md, "|---|---:|---:|---:|---:|---|---:|---|");
     for r in rows.iter().filter(|r| !r.against_model.is_empty()) {
         for (c, rel, mean, max) in &r.against_model {
             let _ = writeln!(
                 md,
-                "| {} | {} | {:.2} | {:.2} | {} | {} | {:.2} % | {:.4} / {:.4} |",
+                "| {} | {} | {:.2} | {:.2} | {} | {} | {:.3} % | {:.4} / {:.4} |",
                 r.set,
                 r.log2_res,
                 r.seconds,

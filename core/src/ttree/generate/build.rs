@@ -1,10 +1,11 @@
 //! The adaptive top-down construction: a node is split where the interpolant varies inside it
 //! (see the module doc of [`super`]).
 
+use super::exact::{model_cell_means, pyramid};
 use super::settings::{
     MAX_LOG2_RES, MIN_LOG2_RES, PeakPlacement, TreeSettings, TreeStats, rank_for,
 };
-use super::{NORMALISE_POINTS, residual_factor};
+use super::{NORMALISE_POINTS, residual_factor_to};
 use crate::fit::{Blend, Interpolant};
 use crate::geom::Direction;
 use crate::ttree::{Node, Rank, TensorTree, exit_from_square, incident_from_position};
@@ -15,8 +16,14 @@ use std::sync::atomic::{AtomicU64, Ordering};
 const LAMBERTIAN_LOW_PER_SR: f64 = 0.01 / std::f64::consts::PI;
 const LAMBERTIAN_HIGH_PER_SR: f64 = 1.5 / std::f64::consts::PI;
 
-/// Exit points per dimension at which a node's child is sampled.
+/// Exit points per dimension at which a node's child is sampled (Gauss-Legendre: exact for
+/// cubics in each dimension).
 const EXIT_SAMPLES: usize = 2;
+/// A finest cell whose samples still vary is integrated again on up to this many points per
+/// dimension, doubling from `EXIT_SAMPLES` until its mean settles.
+const MAX_EXIT_SAMPLES: usize = 8;
+/// Incident Gauss points per dimension for the model's mean total over a cell.
+const CELL_POINTS: usize = 6;
 
 /// Peak flux of one finest incident cell: (exit cell index a * n + b, value in 1/sr). The
 /// `peak` module fills these in.
@@ -49,11 +56,54 @@ pub(super) struct Builder<'a> {
     /// The BSDF level (1/sr) Radiance will take out as Lambertian (estimated from the blends).
     pub(super) lambertian_per_sr: f64,
     pub(super) relocate_residual: bool,
+    /// Per depth 0..=k, per incident box: the model's mean total over it (peak included) and
+    /// the residual part of it (the means of the depth-k cells it holds).
+    target_total: Vec<Vec<f64>>,
+    target_residual: Vec<Vec<f64>>,
+    /// Gauss-Legendre nodes and weights for the exit samples, per point count.
+    exit_rules: Vec<(usize, Vec<(f64, f64)>)>,
+    /// The settings' total tolerance for this rank.
+    total_tolerance: Option<f64>,
 }
 
 /// Number of incident boxes per side at `depth` (rank 3 counts the dead half too).
 pub(super) fn boxes_per_side(depth: u8) -> usize {
     1usize << depth
+}
+
+/// Whether incident coordinate `a` (dimension 0's box index) at `depth` is in rank 3's dead
+/// upper half.
+pub(super) fn is_dead(rank: Rank, depth: u8, a: usize) -> bool {
+    rank == Rank::Three && depth > 0 && a >= boxes_per_side(depth) / 2
+}
+
+/// The incident boxes at `depth + 1` inside box `i` at `depth` (a * n + b, or a).
+pub(super) fn incident_children(rank: Rank, depth: u8, i: usize) -> Vec<usize> {
+    match rank {
+        Rank::Four => {
+            let (a, b) = (i / boxes_per_side(depth), i % boxes_per_side(depth));
+            let fm = boxes_per_side(depth + 1);
+            vec![
+                2 * a * fm + 2 * b,
+                2 * a * fm + 2 * b + 1,
+                (2 * a + 1) * fm + 2 * b,
+                (2 * a + 1) * fm + 2 * b + 1,
+            ]
+        }
+        Rank::Three => vec![2 * i, 2 * i + 1],
+    }
+}
+
+/// The index at depth `to` (<= `from`) of the incident box holding box `inc` at `from`.
+pub(super) fn incident_ancestor(rank: Rank, inc: usize, from: u8, to: u8) -> usize {
+    let shift = from - to;
+    match rank {
+        Rank::Four => {
+            let n = boxes_per_side(from);
+            ((inc / n) >> shift) * boxes_per_side(to) + ((inc % n) >> shift)
+        }
+        Rank::Three => inc >> shift,
+    }
 }
 
 impl<'a> Builder<'a> {
@@ -83,10 +133,83 @@ impl<'a> Builder<'a> {
         incident_from_position(self.rank, self.interp.component.incident_side(), &p)
     }
 
-    /// The blend at `d`, the factor that brings its residual's exit integral to the blend's
-    /// residual total, and the smallest residual value seen (after the factor).
-    fn blend_with_factor(&self, d: &Direction) -> (Blend, f64, f64) {
-        residual_factor(self.interp, self.interp.blend(d))
+    /// The blend at `d`, the factor that brings its residual's exit integral to `total` (the
+    /// model's mean residual total over the cell `d` is the centre of), and the smallest
+    /// residual value seen (after the factor).
+    fn blend_with_factor(&self, d: &Direction, total: f64) -> (Blend, f64, f64) {
+        residual_factor_to(self.interp, self.interp.blend(d), total)
+    }
+
+    /// The model's mean total over incident box `inc` at `depth` (its depth-k ancestor's when
+    /// finer).
+    fn target_total_at(&self, depth: u8, inc: usize) -> f64 {
+        if depth <= self.k {
+            self.target_total[depth as usize][inc]
+        } else {
+            self.target_total[self.k as usize][incident_ancestor(self.rank, inc, depth, self.k)]
+        }
+    }
+
+    /// The mean of the residual over exit box (cea, ceb) of width `wc` on `n` x `n`
+    /// Gauss-Legendre points; the points' values are pushed onto `points` when given.
+    fn exit_mean(
+        &self,
+        blend: &(Blend, f64),
+        (cea, ceb): (usize, usize),
+        wc: f64,
+        n: usize,
+        mut points: Option<&mut Vec<f64>>,
+    ) -> f64 {
+        let rule = &self
+            .exit_rules
+            .iter()
+            .find(|r| r.0 == n)
+            .expect("a rule per point count")
+            .1;
+        let mut sum = 0.0;
+        for &(x, wx) in rule {
+            for &(y, wy) in rule {
+                let v = self.residual(blend, (cea as f64 + x) * wc, (ceb as f64 + y) * wc);
+                if let Some(p) = points.as_deref_mut() {
+                    p.push(v);
+                }
+                sum += wx * wy * v;
+            }
+        }
+        self.evaluations
+            .fetch_add((n * n) as u64, Ordering::Relaxed);
+        sum
+    }
+
+    /// A finest cell's mean: its first samples' mean where they agree as a mergeable node's
+    /// must, else integrated again on twice the points per dimension until the mean moves by
+    /// less than a part in 10^4 (of itself, plus a hundredth of the absolute tolerance) or
+    /// `MAX_EXIT_SAMPLES` is reached.
+    fn settled_mean(
+        &self,
+        blend: &(Blend, f64),
+        exit: (usize, usize),
+        wc: f64,
+        first: (f64, &[f64]),
+    ) -> f64 {
+        let (mut mean, samples) = first;
+        let mad = samples.iter().map(|v| (v - mean).abs()).sum::<f64>() / samples.len() as f64;
+        let abs = self.settings.absolute_tolerance_per_sr;
+        // As flat as a node that may merge: the samples' mean is the cell's.
+        if mad <= self.settings.relative_tolerance * mean.abs() + abs {
+            return mean;
+        }
+        let mut n = EXIT_SAMPLES;
+        while n < MAX_EXIT_SAMPLES {
+            n *= 2;
+            let next = self.exit_mean(blend, exit, wc, n, None);
+            let settled = (next - mean).abs() <= 1e-4 * next.abs() + 0.01 * abs;
+            mean = next;
+            if settled {
+                break;
+            }
+        }
+        mean
     }
 
     fn residual(&self, blend: &(Blend, f64), a: f64, b: f64) -> f64 {
@@ -98,7 +221,7 @@ impl<'a> Builder<'a> {
     }
 
     pub(super) fn is_dead(&self, depth: u8, inc_a: usize) -> bool {
-        self.rank == Rank::Three && depth > 0 && inc_a >= boxes_per_side(depth) / 2
+        is_dead(self.rank, depth, inc_a)
     }
 
     /// Incident index at `depth` for rank-specific coordinates.
@@ -138,23 +261,14 @@ impl<'a> Builder<'a> {
             let (cea, ceb) = (2 * ea + bit(inc_dims), 2 * eb + bit(inc_dims + 1));
             child_coords.push((cia, cib, cea, ceb));
             if self.is_dead(child_depth, cia) {
+                // Kept in place so that child c's samples are points[c * per_child..].
+                points.extend([0.0; EXIT_SAMPLES * EXIT_SAMPLES]);
                 continue;
             }
             let blend = &self.blends[child_depth as usize][self.inc_index(child_depth, cia, cib)];
-            let mut sum = 0.0;
-            for i in 0..EXIT_SAMPLES {
-                for j in 0..EXIT_SAMPLES {
-                    let a = (cea as f64 + (i as f64 + 0.5) / EXIT_SAMPLES as f64) * wc;
-                    let b = (ceb as f64 + (j as f64 + 0.5) / EXIT_SAMPLES as f64) * wc;
-                    let v = self.residual(blend, a, b);
-                    points.push(v);
-                    sum += v;
-                }
-            }
-            *mean = sum / (EXIT_SAMPLES * EXIT_SAMPLES) as f64;
+            *mean = self.exit_mean(blend, (cea, ceb), wc, EXIT_SAMPLES, Some(&mut points));
         }
-        self.evaluations
-            .fetch_add(points.len() as u64, Ordering::Relaxed);
+        let per_child = EXIT_SAMPLES * EXIT_SAMPLES;
         let live = child_coords
             .iter()
             .filter(|c| !self.is_dead(child_depth, c.0))
@@ -163,27 +277,46 @@ impl<'a> Builder<'a> {
         let mean = means.iter().sum::<f64>() / live as f64;
         if !peak_here {
             let stop_for_scene = coarse_limit.is_some_and(|k| depth >= k);
+            // Merging gives every incidence in the node one value over its exit box. Per
+            // incident child, that moves its exit distribution by the mean |sample - mean| over
+            // the box (its L1 error there, per unit of projected solid angle) and its total by
+            // |its mean - mean|: the first is held to the relative and absolute tolerances, the
+            // second to `total_tolerance` of the child's whole total (the exit boxes of a
+            // column sum to the hemisphere, so a column's merges move its total by at most
+            // that fraction).
             let flat = {
-                let mad = points.iter().map(|v| (v - mean).abs()).sum::<f64>()
-                    / points.len().max(1) as f64;
-                // Each incident child's mean over the exit box: a merged node gives all
-                // incidences in it one value, which moves their totals by the difference.
                 let inc_children = 1usize << inc_dims;
-                let mut inc_dev: f64 = 0.0;
+                let mut ok = true;
                 for ic in 0..inc_children {
-                    let (sum, count) = (0..children)
+                    let members: Vec<usize> = (0..children)
                         .filter(|c| c & (inc_children - 1) == ic)
                         .filter(|&c| !self.is_dead(child_depth, child_coords[c].0))
-                        .fold((0.0, 0usize), |(s, n), c| (s + means[c], n + 1));
-                    if count > 0 {
-                        inc_dev = inc_dev.max((sum / count as f64 - mean).abs());
+                        .collect();
+                    if members.is_empty() {
+                        continue;
+                    }
+                    let (cia, cib, _, _) = child_coords[members[0]];
+                    let t =
+                        self.target_total_at(child_depth, self.inc_index(child_depth, cia, cib));
+                    let child_mean =
+                        members.iter().map(|&c| means[c]).sum::<f64>() / members.len() as f64;
+                    let l1 = members
+                        .iter()
+                        .flat_map(|&c| &points[c * per_child..(c + 1) * per_child])
+                        .map(|v| (v - mean).abs())
+                        .sum::<f64>()
+                        / (members.len() * per_child) as f64;
+                    ok &= l1
+                        <= self.settings.relative_tolerance * mean
+                            + self.settings.absolute_tolerance_per_sr
+                        && self.total_tolerance.is_none_or(|tol| {
+                            (child_mean - mean).abs() <= tol * t / std::f64::consts::PI
+                        });
+                    if !ok {
+                        break;
                     }
                 }
-                mad <= self.settings.relative_tolerance * mean
-                    + self.settings.absolute_tolerance_per_sr
-                    && self.settings.total_tolerance.is_none_or(|t| {
-                        inc_dev <= t * mean + 0.1 * self.settings.absolute_tolerance_per_sr
-                    })
+                ok
             };
             if stop_for_scene || (depth >= self.settings.min_depth && flat) {
                 return leaf(mean);
@@ -204,6 +337,15 @@ impl<'a> Builder<'a> {
             .collect();
         let terminal =
             |c: usize| child_depth >= self.peak_depth || (child_depth >= self.k && !child_peak[c]);
+        // Cells of the finest size hold their mean over the cell, not over a few samples.
+        for (c, &(cia, cib, cea, ceb)) in child_coords.iter().enumerate() {
+            if terminal(c) && !self.is_dead(child_depth, cia) {
+                let blend =
+                    &self.blends[child_depth as usize][self.inc_index(child_depth, cia, cib)];
+                let first = (means[c], &points[c * per_child..(c + 1) * per_child]);
+                means[c] = self.settled_mean(blend, (cea, ceb), wc, first);
+            }
+        }
         if (0..children).all(terminal) {
             if child_depth == self.peak_depth && peak_here {
                 self.add_peak(&child_coords, &mut means);
@@ -286,7 +428,19 @@ pub fn generate_tree_of_rank(
         },
         lambertian_per_sr: 0.0,
         relocate_residual: settings.peak == PeakPlacement::Extractable,
+        target_total: Vec::new(),
+        target_residual: Vec::new(),
+        exit_rules: std::iter::successors(Some(EXIT_SAMPLES), |n| {
+            (*n < MAX_EXIT_SAMPLES).then_some(n * 2)
+        })
+        .map(|n| (n, crate::klems::gauss_legendre(n)))
+        .collect(),
+        total_tolerance: settings.total_tolerance_for(rank),
     };
+    // The model's mean totals over the depth-k cells, and over every coarser box.
+    let cell_means = model_cell_means(interp, rank, k, CELL_POINTS);
+    b.target_total = pyramid(rank, k, cell_means.iter().map(|m| m.total()).collect());
+    b.target_residual = pyramid(rank, k, cell_means.iter().map(|m| m.residual).collect());
     // Blends at every incident box centre of every level. Below k the residual factor of
     // the level-k ancestor is kept: the exit integral does not change within a cell.
     let mut blends: Vec<Vec<(Blend, f64)>> = Vec::with_capacity(b.peak_depth as usize + 1);
@@ -295,29 +449,25 @@ pub fn generate_tree_of_rank(
         let level: Vec<(Blend, f64)> = if depth <= k {
             let level: Vec<(Blend, f64, f64)> = (0..b.incident_count(depth))
                 .into_par_iter()
-                .map(|i| b.blend_with_factor(&b.incident_direction(depth, i)))
+                .map(|i| {
+                    b.blend_with_factor(
+                        &b.incident_direction(depth, i),
+                        b.target_residual[depth as usize][i],
+                    )
+                })
                 .collect();
             if depth == k {
                 min_residual = level.iter().map(|x| x.2).fold(f64::INFINITY, f64::min);
             }
             level.into_iter().map(|(bl, f, _)| (bl, f)).collect()
         } else {
-            let shift = depth - k;
             let coarse = &blends[k as usize];
             (0..b.incident_count(depth))
                 .into_par_iter()
                 .map(|i| {
-                    let parent = match rank {
-                        Rank::Four => {
-                            let m = boxes_per_side(depth);
-                            let pm = boxes_per_side(k);
-                            ((i / m) >> shift) * pm + ((i % m) >> shift)
-                        }
-                        Rank::Three => i >> shift,
-                    };
                     (
                         interp.blend(&b.incident_direction(depth, i)),
-                        coarse[parent].1,
+                        coarse[incident_ancestor(rank, i, depth, k)].1,
                     )
                 })
                 .collect()
@@ -344,12 +494,12 @@ pub fn generate_tree_of_rank(
     );
     b.place_peaks();
     let reached_cells = b.mark_reached();
-    let root = b.build(0, 0, 0, 0, 0);
-    let mut tree = TensorTree::new(rank, root).expect("built to the format");
+    let mut tree = TensorTree::new(rank, b.build(0, 0, 0, 0, 0)).expect("built to the format");
     let culled_nodes = match settings.cull_pct {
         Some(pct) => crate::ttree::cull::cull_percentile(&mut tree, k, pct),
         None => 0,
     };
+    let correction = b.correct_totals(tree.root_mut(), &cell_means);
     let (leaves, values) = tree.leaf_and_value_counts();
     let stats = TreeStats {
         band: interp.band,
@@ -366,6 +516,9 @@ pub fn generate_tree_of_rank(
         incident_cells_with_peak: b.peaks.iter().filter(|p| !p.is_empty()).count(),
         incident_cells_reached: reached_cells,
         culled_nodes,
+        cell_total_error_before: correction.before,
+        cell_total_error: correction.after,
+        cell_private_scale: correction.largest_private_scale,
         build_s: t0.elapsed().as_secs_f64(),
     };
     (tree, stats)

@@ -1,9 +1,11 @@
 //! Trees against the interpolant they were built from, and against each other.
 
+use super::exact::{live_cells, model_cell_mean};
 use super::peak::gaussian_points;
 use super::residual_factor;
 use crate::fit::Interpolant;
 use crate::geom::{Direction, disk_to_square};
+use crate::klems::gauss_legendre;
 use crate::ttree::{Rank, TensorTree, exit_from_square, incident_from_position, tree_position};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -19,6 +21,71 @@ pub struct IncidenceError {
     /// Sum over a 16 x 16 grid of exit boxes of |tree - model| flux: how far the tree moves
     /// light at that scale (0 to 2 x total).
     pub l1_flux: f64,
+}
+
+/// A tree's total over one incident cell against the model's mean total over the cell.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CellTotalError {
+    /// The cell's centre.
+    pub theta_deg: f64,
+    pub phi_deg: f64,
+    /// The model's directional-hemispherical total (peak included), averaged over the cell.
+    pub model_total: f64,
+    /// The tree's total, averaged over the cell.
+    pub tree_total: f64,
+}
+
+impl CellTotalError {
+    /// |tree - model| / model (0 where both are 0).
+    pub fn relative(&self) -> f64 {
+        let d = (self.tree_total - self.model_total).abs();
+        if d == 0.0 {
+            0.0
+        } else {
+            d / self.model_total.abs().max(1e-300)
+        }
+    }
+}
+
+/// Gauss points per incident dimension for the model's cell means in [`compare_cell_totals`]:
+/// finer than the builder's, so that the check does not share its quadrature.
+const CELL_CHECK_POINTS: usize = 8;
+/// Cells checked at most (evenly through the list beyond).
+const CELL_CHECK_MAX: usize = 16_384;
+
+/// Every incident cell of width 2^-k (at most `CELL_CHECK_MAX` of them, evenly spread): the
+/// tree's total over it against the model's mean total over it.
+pub fn compare_cell_totals(tree: &TensorTree, interp: &Interpolant, k: u8) -> Vec<CellTotalError> {
+    let rank = tree.rank();
+    let cells: Vec<usize> = live_cells(rank, k).collect();
+    let step = cells.len().div_ceil(CELL_CHECK_MAX).max(1);
+    let gl = gauss_legendre(CELL_CHECK_POINTS);
+    let n = 1usize << k;
+    let w = 1.0 / n as f64;
+    let side = interp.component.incident_side();
+    cells
+        .par_iter()
+        .step_by(step)
+        .map(|&c| {
+            let m = model_cell_mean(interp, rank, k, c, &gl);
+            let (lo, centre) = match rank {
+                Rank::Four => {
+                    let lo = [(c / n) as f64 * w, (c % n) as f64 * w];
+                    (lo, [lo[0] + 0.5 * w, lo[1] + 0.5 * w])
+                }
+                Rank::Three => ([c as f64 * w, 0.0], [(c as f64 + 0.5) * w, 0.0]),
+            };
+            let dims = rank.incident_dims();
+            let hi = [lo[0] + w, lo[1] + w];
+            let d = incident_from_position(rank, side, &centre);
+            CellTotalError {
+                theta_deg: d.theta_deg(),
+                phi_deg: d.phi_deg(),
+                model_total: m.total(),
+                tree_total: tree.hemispherical_total_over(&lo[..dims], &hi[..dims]),
+            }
+        })
+        .collect()
 }
 
 /// Exit boxes per side for the distribution error.

@@ -1,12 +1,15 @@
 //! Tensor trees from an interpolant, built top-down.
 //!
 //! Radiance's bsdf2ttree tabulates all 2^(rank k) values and then `rttree_reduce` merges what
-//! is flat. Here a node is split only where the interpolant varies inside it: its 2^rank
-//! children are each sampled (the incident child's centre, 2 x 2 exit points), and the node
-//! stays one value when the samples' mean absolute deviation is within
-//! `relative_tolerance * mean + absolute_tolerance_per_sr`. Summed over the exit hemisphere,
-//! that bounds the L1 error of every incidence's scattering by `relative * T + absolute * pi`.
-//! The dense table is never allocated: memory follows the leaves.
+//! is flat. Here a node is split only where the interpolant varies inside it: each of its
+//! 2^rank children is integrated over its exit box (2 x 2 Gauss-Legendre points, at the
+//! incident child's centre), and the node stays one value when, for every incident child, its
+//! samples' mean absolute deviation from the node's mean is within
+//! `relative_tolerance * mean + absolute_tolerance_per_sr`: that deviation is what merging adds
+//! to the exit distribution's L1 error of that incidence there, so summed over the hemisphere
+//! the L1 error of every incidence's scattering is bounded by `relative * T + absolute * pi`,
+//! whatever k. A finest cell whose samples vary more than a mergeable node's is integrated
+//! again on up to 8 x 8 points. The dense table is never allocated: memory follows the leaves.
 //!
 //! The peak (the through or mirror component) is not sampled. Its flux goes exactly into the
 //! finest exit cells its Gaussian covers, at the blend of the incident cell's centre, and the
@@ -17,26 +20,34 @@
 //! beyond its search reach) is moved into the cells it keeps, so the extracted through value
 //! is the measured direct-direct fraction at any resolution.
 //!
-//! The residual is scaled per incident cell so that its exit integral is the blend's residual
-//! total: the tree's directional-hemispherical totals are the interpolant's.
+//! Totals are exact per incident cell: each cell's residual is first normalised to the model's
+//! mean residual total over the cell, and after the build (and any cull) `exact` scales the
+//! residual until every cell at level k holds the model's mean total over it (peak included),
+//! the part no shared node can give going into the values that belong to that cell alone.
 //!
 //! The modules: `settings` (what a build is asked for and what it did), `build` (the
-//! top-down construction), `peak` (where the peak's flux goes), `region` (which incident cells
-//! a scene reaches), `document` (the XML document of a model's trees) and `compare` (trees
-//! against the model and against each other).
+//! top-down construction), `exact` (the model's cell means and the totals' correction),
+//! `peak` (where the peak's flux goes), `region` (which incident cells a scene reaches),
+//! `document` (the XML document of a model's trees) and `compare` (trees against the model
+//! and against each other).
 
 mod build;
 mod compare;
 mod document;
+mod exact;
 mod peak;
 mod region;
 mod settings;
 
 pub use build::{generate_tree, generate_tree_of_rank};
-pub use compare::{IncidenceError, compare_trees, compare_with_interpolant, judging_incidences};
+pub use compare::{
+    CellTotalError, IncidenceError, compare_cell_totals, compare_trees, compare_with_interpolant,
+    judging_incidences,
+};
 pub use document::tree_document;
 pub use settings::{
-    IncidentRegion, MAX_LOG2_RES, MIN_LOG2_RES, PeakPlacement, TreeSettings, TreeStats, rank_for,
+    IncidentRegion, MAX_LOG2_RES, MIN_LOG2_RES, PeakPlacement, RANK3_TOTAL_TOLERANCE, TreeSettings,
+    TreeStats, rank_for,
 };
 
 use super::exit_from_square;
@@ -50,6 +61,12 @@ const NORMALISE_POINTS: usize = 32;
 /// square) to the blend's residual total, and the smallest residual value seen (after the
 /// factor).
 fn residual_factor(interp: &Interpolant, b: Blend) -> (Blend, f64, f64) {
+    let total = b.residual_total;
+    residual_factor_to(interp, b, total)
+}
+
+/// As [`residual_factor`], to `total` instead of the blend's own residual total.
+fn residual_factor_to(interp: &Interpolant, b: Blend, total: f64) -> (Blend, f64, f64) {
     let side = interp.component.exit_side();
     let n = NORMALISE_POINTS;
     let mut raw = 0.0;
@@ -69,7 +86,7 @@ fn residual_factor(interp: &Interpolant, b: Blend) -> (Blend, f64, f64) {
     // Mean over the square times pi: the directional-hemispherical total.
     let raw_total = raw / (n * n) as f64 * std::f64::consts::PI;
     let factor = if raw_total > 0.0 {
-        b.residual_total / raw_total
+        total / raw_total
     } else {
         0.0
     };

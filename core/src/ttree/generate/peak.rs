@@ -2,11 +2,10 @@
 //! its direction for a narrow through peak), made extractable for `aBSDF` on request, with the
 //! bounding boxes of those cells up the levels so the builder knows which nodes to split.
 
-use super::build::{Builder, NO_PEAK, PeakBox, PeakCells, boxes_per_side};
+use super::build::{Builder, NO_PEAK, PeakBox, PeakCells, boxes_per_side, incident_children};
 use super::settings::PeakPlacement;
 use crate::fit::Blend;
 use crate::geom::{Direction, disk_to_square};
-use crate::ttree::Rank;
 use rayon::prelude::*;
 
 const FWHM_PER_SIGMA: f64 = 2.354_820_045;
@@ -45,21 +44,7 @@ impl Builder<'_> {
             let level: Vec<PeakBox> = (0..self.incident_count(depth))
                 .map(|i| {
                     let mut bx = NO_PEAK;
-                    let children: Vec<usize> = match self.rank {
-                        Rank::Four => {
-                            let m = boxes_per_side(depth);
-                            let (a, c) = (i / m, i % m);
-                            let fm = boxes_per_side(depth + 1);
-                            vec![
-                                2 * a * fm + 2 * c,
-                                2 * a * fm + 2 * c + 1,
-                                (2 * a + 1) * fm + 2 * c,
-                                (2 * a + 1) * fm + 2 * c + 1,
-                            ]
-                        }
-                        Rank::Three => vec![2 * i, 2 * i + 1],
-                    };
-                    for ch in children {
+                    for ch in incident_children(self.rank, depth, i) {
                         if let Some(p) = finer.get(ch) {
                             bx = [
                                 bx[0].min(p[0]),

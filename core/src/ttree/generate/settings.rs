@@ -53,8 +53,11 @@ pub struct TreeSettings {
     /// ...plus this (1/sr), so that near-zero regions stay coarse.
     pub absolute_tolerance_per_sr: f64,
     /// And split it when the mean over its exit box of one incident child differs from the
-    /// node's mean by more than this fraction: that difference is what merging adds to the
-    /// totals of those incidences.
+    /// node's mean by more than this fraction of the child's total per steradian of projected
+    /// solid angle (total / pi): a column's merges then move its total by at most this
+    /// fraction; the final correction (see `exact`) then has little to take out. None: 2 % for
+    /// rank 3 ([`RANK3_TOTAL_TOLERANCE`]), off for rank 4, where it would multiply the values
+    /// several times and the correction alone holds the cells' totals to k = 6.
     pub total_tolerance: Option<f64>,
     /// Nodes above this depth are always split: coarse samples could miss a feature.
     pub min_depth: u8,
@@ -64,6 +67,22 @@ pub struct TreeSettings {
     pub peak: PeakPlacement,
     /// Per component, where the scene's incidences fall; components absent are built in full.
     pub regions: Vec<(Component, IncidentRegion)>,
+}
+
+/// The total tolerance rank-3 trees are built with unless told otherwise: without it, nodes
+/// merged across incidences where a lobe moves give a cell totals that only its own values
+/// could make up, and from k = 7 it has too few of them.
+pub const RANK3_TOTAL_TOLERANCE: f64 = 0.02;
+
+impl TreeSettings {
+    /// The total tolerance a tree of `rank` is built with.
+    pub fn total_tolerance_for(&self, rank: Rank) -> Option<f64> {
+        match (self.total_tolerance, rank) {
+            (Some(t), _) => Some(t),
+            (None, Rank::Three) => Some(RANK3_TOTAL_TOLERANCE),
+            (None, Rank::Four) => None,
+        }
+    }
 }
 
 impl Default for TreeSettings {
@@ -100,5 +119,12 @@ pub struct TreeStats {
     pub incident_cells_reached: Option<usize>,
     /// Nodes merged by the percentile cull.
     pub culled_nodes: usize,
+    /// Largest relative difference between an incident cell's total (depth k) and the model's
+    /// mean total over the cell, before the final correction and after it.
+    pub cell_total_error_before: f64,
+    pub cell_total_error: f64,
+    /// Largest relative change the correction's last step made to the values private to one
+    /// incident cell (how far it had to bend the distribution to make that cell exact).
+    pub cell_private_scale: f64,
     pub build_s: f64,
 }

@@ -8,7 +8,8 @@ use gonio_core::component::Component;
 use gonio_core::qa::{QaSettings, check_document};
 use gonio_core::scene::Scene;
 use gonio_core::ttree::generate::{
-    IncidenceError, MAX_LOG2_RES, MIN_LOG2_RES, compare_with_interpolant, judging_incidences,
+    IncidenceError, MAX_LOG2_RES, MIN_LOG2_RES, compare_cell_totals, compare_with_interpolant,
+    judging_incidences,
 };
 use gonio_core::ttree::generate::{IncidentRegion, compare_trees};
 use gonio_core::ttree::{PeakPlacement, TensorTree, TreeSettings, tree_document};
@@ -43,7 +44,9 @@ pub struct TtreeArgs {
     /// ...plus this much BSDF (1/sr).
     #[arg(long, default_value_t = TreeSettings::default().absolute_tolerance_per_sr)]
     absolute_tolerance: f64,
-    /// ...and where merging would move an incidence's total by more than this fraction.
+    /// ...and where merging would move an incident cell's total by more than this fraction.
+    /// (default 0.02 for rank 3, off for rank 4; every cell's total is made the model's after
+    /// the build either way).
     #[arg(long)]
     total_tolerance: Option<f64>,
     /// Then merge like Radiance's `rttree_reduce -t PCT` (e.g. 90).
@@ -206,6 +209,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let mut errors: Vec<(Component, Vec<IncidenceError>)> = Vec::new();
+    let mut cell_errors: Vec<serde_json::Value> = Vec::new();
     // Judged on the Visible band (colour channels share its tree structure's inputs).
     for s in stats
         .iter()
@@ -214,6 +218,11 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
         let interp = model.interpolant(s.component).expect("built from it");
         let tree = tree_of(&doc, s.component).expect("built");
         let e = compare_with_interpolant(tree, interp, &judging_incidences(interp, tree.rank()));
+        let cells = compare_cell_totals(tree, interp, s.log2_res);
+        let worst_cell = cells
+            .iter()
+            .max_by(|a, b| a.relative().total_cmp(&b.relative()))
+            .copied();
         let max_total = e
             .iter()
             .map(|x| (x.tree_total - x.model_total).abs())
@@ -240,6 +249,26 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             max_l1,
             s.incident_cells_with_peak
         );
+        if let Some(w) = worst_cell {
+            println!(
+                "  incident cells (width 2^-{}): largest total error {:.3} % of the model's mean over the cell ({:.5} against {:.5} at theta {:.1}, phi {:.1}; {:.3} % before the final correction, which changed the values private to one cell by {:.1} % at most), over {} cells",
+                s.log2_res,
+                100.0 * w.relative(),
+                w.tree_total,
+                w.model_total,
+                w.theta_deg,
+                w.phi_deg,
+                100.0 * s.cell_total_error_before,
+                100.0 * s.cell_private_scale,
+                cells.len()
+            );
+            cell_errors.push(serde_json::json!({
+                "component": s.component,
+                "cells": cells.len(),
+                "max_relative_error": w.relative(),
+                "worst": w,
+            }));
+        }
         errors.push((s.component, e));
     }
     let mut f = std::io::BufWriter::new(
@@ -265,6 +294,7 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             "file_bytes": bytes,
             "trees": stats,
             "errors": errors.iter().map(|(c, e)| serde_json::json!({"component": c, "incidences": e})).collect::<Vec<_>>(),
+            "cell_totals": cell_errors,
             "qa": qa,
             "scene": scene_report,
         });

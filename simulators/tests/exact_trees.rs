@@ -1,0 +1,132 @@
+//! Tensor trees from fits of the virtual samples, judged against the model they were built
+//! from: every incident cell's total (the model's mean over the cell) and the exit
+//! distribution's L1 error as k grows.
+
+use gonio_core::component::Component;
+use gonio_core::fit::symmetry::Symmetry;
+use gonio_core::fit::{FitSettings, Model, fit};
+use gonio_core::ttree::generate::{
+    compare_cell_totals, compare_with_interpolant, judging_incidences,
+};
+use gonio_core::ttree::{TreeSettings, generate_tree};
+use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample};
+use gonio_sim::virtual_sample::*;
+
+const TF: Component = Component::InteriorToExterior;
+const RF: Component = Component::InteriorReflection;
+
+/// Per-cell totals within this of the model's (relative), every component, to k = 5...
+const CELL_TOTAL_TOLERANCE: f64 = 1e-3;
+/// ...and from k = 6. Known limit, measured when this was written: a reflection that is all
+/// Lambertian (the fabric and the narrow star on the 5 degree grid) is one value per coarse
+/// node, shared by cells whose model totals differ by up to 0.24 % (k = 9), and no value is
+/// private to a cell for the correction to put the difference in (0.13 % at k = 6).
+const CELL_TOTAL_TOLERANCE_FINE: f64 = 2.5e-3;
+/// L1 at k + 1 may exceed L1 at k by this much (flux): what the judging incidences' own
+/// rounding moves (a through peak drawn in one cell sits on one side of a comparison box's
+/// edge at every k).
+const L1_SLACK: f64 = 2e-4;
+
+fn model_of(sample: &RollerShadeFabric, plan: &VirtualScan, symmetry: Option<Symmetry>) -> Model {
+    let set = scan_sample(sample, plan);
+    fit(
+        &set,
+        &FitSettings {
+            symmetry,
+            ..FitSettings::default()
+        },
+    )
+    .unwrap()
+    .0
+}
+
+/// Builds every component's tree at each k and checks totals and L1 against the model;
+/// returns the table (component, k, largest cell error, mean L1, values) for the message.
+fn check(name: &str, model: &Model, ks: std::ops::RangeInclusive<u8>, fine_from: u8) {
+    let mut table = Vec::new();
+    for interp in &model.interpolants {
+        let judged = |t| judging_incidences(interp, t);
+        let mut last_l1: Option<(u8, f64)> = None;
+        for k in ks.clone() {
+            let settings = TreeSettings {
+                log2_res: k,
+                ..TreeSettings::default()
+            };
+            let (tree, stats) = generate_tree(interp, &settings);
+            let cells = compare_cell_totals(&tree, interp, k);
+            let worst = cells
+                .iter()
+                .max_by(|a, b| a.relative().total_cmp(&b.relative()))
+                .expect("cells");
+            let errors = compare_with_interpolant(&tree, interp, &judged(tree.rank()));
+            let l1 = errors.iter().map(|e| e.l1_flux).sum::<f64>() / errors.len() as f64;
+            table.push(format!(
+                "{} k={k}: cell total {:.2e} (before correction {:.2e}), L1 {l1:.4}, {} values",
+                interp.component,
+                worst.relative(),
+                stats.cell_total_error_before,
+                stats.values
+            ));
+            let tolerance = if k < fine_from {
+                CELL_TOTAL_TOLERANCE
+            } else {
+                CELL_TOTAL_TOLERANCE_FINE
+            };
+            assert!(
+                worst.relative() <= tolerance,
+                "{name} {} k = {k}: cell total {worst:?}\n{}",
+                interp.component,
+                table.join("\n")
+            );
+            if let Some((pk, pl1)) = last_l1 {
+                assert!(
+                    l1 <= pl1 + L1_SLACK,
+                    "{name} {}: L1 {l1} at k = {k} above {pl1} at k = {pk}\n{}",
+                    interp.component,
+                    table.join("\n")
+                );
+            }
+            last_l1 = Some((k, l1));
+        }
+    }
+    eprintln!("{name}\n{}", table.join("\n"));
+}
+
+#[test]
+fn isotropic_trees_hold_every_cell_total_and_refine_with_k() {
+    // The fabric with its isotropic star, the glossy fabric (lobes on reflection and
+    // transmission) and the narrow star, each on the scan engine's pattern with a dense and a
+    // sparse first pass.
+    let samples = [
+        (
+            "fabric",
+            RollerShadeFabric::with_star(StarSymmetry::Isotropic),
+        ),
+        ("glossy", RollerShadeFabric::glossy()),
+        (
+            "narrow",
+            RollerShadeFabric::narrow_star(StarSymmetry::Isotropic),
+        ),
+    ];
+    for (name, sample) in &samples {
+        for step in [1.5, 5.0] {
+            let plan =
+                VirtualScan::isotropic6(vec![TF, RF], sample.beam_fwhm_deg).with_step_deg(step);
+            let model = model_of(sample, &plan, None);
+            check(&format!("{name} on {step} degrees"), &model, 3..=9, 6);
+        }
+    }
+}
+
+#[test]
+fn anisotropic_trees_hold_every_cell_total_and_refine_with_k() {
+    // Rank 4: 41 incidences of the anisotropic star. Known limit: to k = 6 only. Rank 4 is
+    // built without the total tolerance (it would multiply the values several times), and
+    // from k = 7 the correction has too few values private to a cell to make up what nodes
+    // merged across incidences take from it (0.6 % at k = 7, measured when this was written);
+    // at k = 4 transmission reaches 0.106 %, so the finer tolerance holds from k = 4 here.
+    let sample = RollerShadeFabric::with_star(StarSymmetry::Anisotropic);
+    let plan = VirtualScan::anisotropic41(vec![TF, RF], sample.beam_fwhm_deg);
+    let model = model_of(&sample, &plan, Some(Symmetry::Anisotropic));
+    check("anisotropic star", &model, 3..=6, 4);
+}
