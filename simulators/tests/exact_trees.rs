@@ -5,6 +5,7 @@
 use gonio_core::component::Component;
 use gonio_core::fit::symmetry::Symmetry;
 use gonio_core::fit::{FitSettings, Model, fit};
+use gonio_core::peak::{ComponentView, analyse_through};
 use gonio_core::ttree::generate::{
     compare_cell_totals, compare_with_interpolant, judging_incidences,
 };
@@ -129,4 +130,29 @@ fn anisotropic_trees_hold_every_cell_total_and_refine_with_k() {
     let plan = VirtualScan::anisotropic41(vec![TF, RF], sample.beam_fwhm_deg);
     let model = model_of(&sample, &plan, Some(Symmetry::Anisotropic));
     check("anisotropic star", &model, 3..=6, 4);
+    // The correction leaves the peak alone: at k = 6 and 7 (where a cell's own values are
+    // fewest), what aBSDF extracts at each measured incidence is the model's direct-direct
+    // fraction at the incidence of the cell it reads, within 5 %.
+    let interp = model.interpolant(TF).expect("tf");
+    for k in [6, 7] {
+        let settings = TreeSettings {
+            log2_res: k,
+            ..TreeSettings::default()
+        };
+        let (tree, _) = generate_tree(interp, &settings);
+        let view = ComponentView::Tree(&tree);
+        // The measured incidences come first among the judging ones.
+        let measured = judging_incidences(interp, tree.rank());
+        for inc in measured.into_iter().take(interp.scans.len()) {
+            let cell = view.sampled_incidence(&inc);
+            let want = interp.blend(&cell).peak_fraction;
+            let got = analyse_through(&view, &inc).through.unwrap_or(0.0);
+            assert!(
+                (got - want).abs() <= 0.05 * want,
+                "k = {k}, incidence {:.1}/{:.1}: through {got} against {want}",
+                inc.theta_deg(),
+                inc.phi_deg()
+            );
+        }
+    }
 }

@@ -207,6 +207,15 @@ pub(super) struct Correction {
     pub largest_private_scale: f64,
 }
 
+/// The last step changes a cell's own values by at most this fraction.
+const MAX_BEND: f64 = 0.5;
+
+/// Whether the last step may change a value: one of depth k (private to its cell) that holds
+/// none of the peak.
+fn is_bendable(p: &Placed, k: u8, peak: f64) -> bool {
+    p.depth == k && peak == 0.0
+}
+
 /// Rounds of proportional fitting at most.
 const ROUNDS: usize = 8;
 /// Stop when every cell's total is this close to its target (relative).
@@ -257,9 +266,13 @@ impl Builder<'_> {
         // in values private to the cell), and the worst relative total error.
         let measure = |root: &mut Node| -> (Vec<(f64, f64, f64)>, f64) {
             let mut sums: Vec<Vec<f64>> = (0..=k).map(|d| vec![0.0; cells_at(rank, d)]).collect();
+            let mut own = vec![0.0; cells_at(rank, k)];
             for_each_value(root, rank, 0, [0; 4], &mut |p| {
-                let (residual, _) = residual_of(&p);
+                let (residual, peak) = residual_of(&p);
                 let flux = residual * PI / 4f64.powi(p.depth as i32);
+                if is_bendable(&p, k, peak) {
+                    own[p.inc] += flux;
+                }
                 if p.depth <= k {
                     sums[p.depth as usize][p.inc] += flux;
                 } else {
@@ -280,11 +293,7 @@ impl Builder<'_> {
                     if target > 0.0 {
                         worst = worst.max((residual + peak_sum[c] - target).abs() / target);
                     }
-                    (
-                        (target - peak_sum[c]).max(0.0),
-                        residual,
-                        sums[k as usize][c],
-                    )
+                    ((target - peak_sum[c]).max(0.0), residual, own[c])
                 })
                 .collect();
             (cells, worst)
@@ -314,20 +323,27 @@ impl Builder<'_> {
                 .collect();
             scale(root, &pyramid(rank, k, ratios));
         }
-        // What is left goes into the values private to each cell (its own column below depth
-        // k), where there are any: the shared ones cannot serve every cell at once.
+        // What is left goes into the values private to each cell (its own column at depth k),
+        // where there are any: the shared ones cannot serve every cell at once. The peak's
+        // cells and their neighbourhood (the values finer than k) are left alone, so that what
+        // aBSDF extracts stays the peak; and no value is bent by more than `MAX_BEND`: a cell
+        // that would need more keeps part of its error (reported).
         let (cells, _) = measure(root);
-        let mut private = vec![vec![1.0; cells_at(rank, k)]; k as usize + 1];
+        let mut private = vec![1.0; cells_at(rank, k)];
         for (c, &(want, have, own)) in cells.iter().enumerate() {
-            if own > 0.0 && (want - have).abs() > 0.0 {
-                let f = (1.0 + (want - have) / own).max(0.0);
+            if own > 0.0 && want != have {
+                let f = (1.0 + (want - have) / own).clamp(1.0 - MAX_BEND, 1.0 + MAX_BEND);
                 correction.largest_private_scale =
                     correction.largest_private_scale.max((f - 1.0).abs());
-                private[k as usize][c] = f;
+                private[c] = f;
             }
         }
-        // Shared values stay (factor 1 above depth k).
-        scale(root, &private);
+        for_each_value(root, rank, 0, [0; 4], &mut |p| {
+            let (residual, peak) = residual_of(&p);
+            if is_bendable(&p, k, peak) {
+                *p.value = residual * private[p.inc] + peak;
+            }
+        });
         correction.after = measure(root).1;
         correction
     }

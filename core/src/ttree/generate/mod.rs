@@ -23,7 +23,8 @@
 //! Totals are exact per incident cell: each cell's residual is first normalised to the model's
 //! mean residual total over the cell, and after the build (and any cull) `exact` scales the
 //! residual until every cell at level k holds the model's mean total over it (peak included),
-//! the part no shared node can give going into the values that belong to that cell alone.
+//! the part no shared node can give going into the values that belong to that cell alone
+//! (away from the peak, and by at most half of them).
 //!
 //! The modules: `settings` (what a build is asked for and what it did), `build` (the
 //! top-down construction), `exact` (the model's cell means and the totals' correction),
