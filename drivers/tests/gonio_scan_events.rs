@@ -142,6 +142,7 @@ async fn events() -> String {
         GonioOptions {
             settle: Duration::ZERO,
             detector_solid_angle_sr: 2.4e-4,
+            dark_current_a: 0.0,
         },
     );
     g.home().await.unwrap();

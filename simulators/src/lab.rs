@@ -64,6 +64,9 @@ pub struct LabConfig {
     pub beam_fwhm_deg: f64,
     pub noise_relative: f64,
     pub noise_floor_a: f64,
+    /// The detector's offset: what it reads without light (amplifier offset, stray light).
+    /// Zero by default; a calibration measures and subtracts it.
+    pub dark_current_a: f64,
     pub seed: u64,
     /// Relative amplitude of the lamp's slow drift (one hour period, sim time). Off by default: a
     /// drift ties the readings to wall-clock timing, and a scan should reproduce bit for bit.
@@ -86,6 +89,7 @@ impl Default for LabConfig {
             beam_fwhm_deg: 1.0,
             noise_relative: 1e-3,
             noise_floor_a: 2e-14,
+            dark_current_a: 0.0,
             seed: 1,
             lamp_drift: 0.0,
             monitor_lx: 1200.0,
@@ -109,6 +113,9 @@ pub struct Scene {
     /// The sample in each band ([`SpectralBand::ALL`]'s order), and the band the detector reads.
     in_band: Vec<Arc<dyn AnalyticBsdf>>,
     band: Mutex<SpectralBand>,
+    /// A sample mounted in place of the lab's own for a while (a calibration's diffuse
+    /// standard), read the same in every band.
+    mounted: Mutex<Option<Arc<dyn AnalyticBsdf>>>,
     rng: Mutex<SplitMix64>,
     /// Lamp output relative to its nominal, settable while the lab runs (an ageing lamp).
     lamp_output: Mutex<f64>,
@@ -147,14 +154,24 @@ impl Scene {
         self.band.lock().map(|b| *b).unwrap_or_default()
     }
 
+    /// Mounts `sample` in place of the lab's own (`None` puts the lab's own back).
+    pub fn mount(&self, sample: Option<Arc<dyn AnalyticBsdf>>) {
+        if let Ok(mut m) = self.mounted.lock() {
+            *m = sample;
+        }
+    }
+
     /// The sample as the current detector reads it.
-    fn read_sample(&self) -> &dyn AnalyticBsdf {
+    fn read_sample(&self) -> Arc<dyn AnalyticBsdf> {
+        if let Some(m) = self.mounted.lock().ok().and_then(|m| m.clone()) {
+            return m;
+        }
         let band = self.band();
         SpectralBand::ALL
             .iter()
             .position(|b| *b == band)
             .and_then(|k| self.in_band.get(k))
-            .map_or(self.sample.as_ref(), |s| s.as_ref())
+            .map_or_else(|| Arc::clone(&self.sample), Arc::clone)
     }
 
     fn position(&self, device: u8, now: Duration) -> f64 {
@@ -205,6 +222,7 @@ impl Scene {
             return ideal;
         };
         let noisy = ideal * (1.0 + self.config.noise_relative * rng.normal())
+            + self.config.dark_current_a
             + self.config.noise_floor_a * rng.normal();
         noisy.max(0.0)
     }
@@ -269,6 +287,7 @@ impl Lab {
                 .map(|b| sample.in_band(*b))
                 .collect(),
             band: Mutex::new(SpectralBand::Visible),
+            mounted: Mutex::new(None),
             sample,
             rng: Mutex::new(SplitMix64::new(config.seed)),
             lamp_output: Mutex::new(1.0),
@@ -443,6 +462,7 @@ async fn connect_with<D: Detector>(
     let options = GonioOptions {
         settle: Duration::ZERO,
         detector_solid_angle_sr: c.detector_solid_angle_sr(),
+        dark_current_a: c.dark_current_a,
     };
     let mut g = Goniophotometer::new(c.kinematics.clone(), axes, detector, Some(monitor), options);
     g.home().await?;

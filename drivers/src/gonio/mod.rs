@@ -2,12 +2,14 @@
 //! directions), motion axes, a photocurrent detector, an optional lamp-monitor photometer, and the
 //! unobstructed-beam reference that turns detector currents into BSDF values:
 //!
-//!   BSDF(i, o) = I(i, o) / (I_ref * Omega_det * |cos theta_o|) * (E_ref / E_now)
+//!   BSDF(i, o) = (I(i, o) - I_dark) / ((I_ref - I_dark) * Omega_det * |cos theta_o|) * (E_ref / E_now)
 //!
 //! with I_ref the current of the unobstructed beam (sample slid out, detector in the beam),
-//! Omega_det the detector's solid angle seen from the sample, and E the lamp monitor's reading
-//! (lamp drift). Source: Ward et al. 2021 section 2 and Fig. 2.
+//! I_dark what the detector reads with no light from the lamp, Omega_det the detector's solid
+//! angle seen from the sample, and E the lamp monitor's reading (lamp drift). Source: Ward et
+//! al. 2021 section 2 and Fig. 2. [`calibration`] measures I_dark and Omega_det.
 
+pub mod calibration;
 pub mod kinematics;
 pub mod scan;
 
@@ -186,7 +188,7 @@ impl IncidentResult {
 pub enum ScanError {
     #[error("no unobstructed-beam reference: measure or set it before scanning")]
     NoReference,
-    #[error("the reference current {0} A is not positive")]
+    #[error("the reference current less the dark current, {0} A, is not positive")]
     BadReference(f64),
     #[error("incident direction {theta_in_deg}/{phi_in_deg} deg: {source}")]
     Incident {
@@ -199,11 +201,16 @@ pub enum ScanError {
     Device(#[from] DeviceFault),
 }
 
-/// How long to let the detector settle after a move (amplifier and mechanics).
+/// How the readings become BSDF values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GonioOptions {
+    /// How long to let the detector settle after a move (amplifier and mechanics).
     pub settle: Duration,
+    /// The detector's solid angle seen from the sample.
     pub detector_solid_angle_sr: f64,
+    /// What the detector reads without light from the lamp, subtracted from every reading
+    /// (the reference included).
+    pub dark_current_a: f64,
 }
 
 #[derive(Debug)]
@@ -352,7 +359,11 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
                 grazing: 0,
             };
             let planned = samples.len();
-            let norm = 1.0 / (reference.current_a * self.options.detector_solid_angle_sr) * drift;
+            let beam = reference.current_a - self.options.dark_current_a;
+            if beam <= 0.0 || !beam.is_finite() {
+                return Err(ScanError::BadReference(beam));
+            }
+            let norm = 1.0 / (beam * self.options.detector_solid_angle_sr) * drift;
             let mut ctx = PassContext {
                 index,
                 theta_in,
@@ -433,7 +444,7 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
             }
             Err(e) => return Err(e.into()),
         };
-        let bsdf = reading.current_a * ctx.norm / cos_out;
+        let bsdf = (reading.current_a - self.options.dark_current_a) * ctx.norm / cos_out;
         let (theta_out, phi_out) = to_angles_deg(s.exit);
         let point = ScanPoint {
             incident_index: ctx.index,

@@ -300,6 +300,40 @@ fn calibrate_turns_raw_currents_into_the_bsdf_they_measured_and_names_the_calibr
             a.bsdf_per_sr
         );
     }
+    // The same numbers from a calibration scan's record, as `GET /v1/scans/{id}` gives it.
+    let record = serde_json::json!({"id": 7, "kind": "calibration", "calibration": {
+        "source": "calibration_scan", "calibration_scan_id": 7, "instrument_id": "gonio-lab",
+        "band": "Visible", "beam_current_a": beam, "dark_current_a": dark,
+        "detector_solid_angle_sr": omega}});
+    let record_path = dir.join("calibration-scan-7.json");
+    std::fs::write(&record_path, record.to_string()).unwrap();
+    let from_scan = dir.join("from-scan");
+    let out = gonio(&[
+        "calibrate",
+        raw_path.to_str().unwrap(),
+        "-o",
+        from_scan.to_str().unwrap(),
+        "--from-scan",
+        record_path.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let again = std::fs::read_to_string(from_scan.join("tf_030.txt")).unwrap();
+    assert!(
+        again.contains("#calibration calibration scan 7 on gonio-lab"),
+        "{again}"
+    );
+    let numbers = |t: &str| -> Vec<String> {
+        t.lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(str::to_string)
+            .collect()
+    };
+    assert_eq!(numbers(&again), numbers(&text));
     // A calibration that cannot be (the beam below the dark current) is refused.
     let bad = gonio(&[
         "calibrate",

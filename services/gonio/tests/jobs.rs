@@ -719,6 +719,30 @@ fn the_demo_runs_from_nothing_and_its_files_verify_offline_and_tampering_fails()
         let a: Vec<&str> = a.iter().map(String::as_str).collect();
         gonio(&a)
     };
+    // The certificate names the calibration each scan was normalised with: the demo's
+    // calibration scan of each detector head.
+    let body: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cert).unwrap()).unwrap();
+    let prov = &body["certificate"]["provenance"];
+    let calibrations = prov["calibrations"].as_array().unwrap();
+    assert_eq!(calibrations.len(), 2, "{prov}");
+    for scan in prov["scans"].as_array().unwrap() {
+        let c = &scan["calibration"];
+        assert_eq!(c["source"], "calibration_scan", "{scan}");
+        assert!(
+            calibrations
+                .iter()
+                .any(|k| k["scan_id"] == c["calibration_scan_id"]),
+            "{scan}"
+        );
+    }
+    let model_meta = &prov["model"]["metadata"];
+    assert!(
+        model_meta["calibration"]
+            .as_str()
+            .is_some_and(|n| n.starts_with("calibration scan")),
+        "{model_meta}"
+    );
     let ok = run(args(&xml, &cert));
     assert_eq!(
         ok.status.code(),

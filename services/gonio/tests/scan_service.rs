@@ -365,6 +365,150 @@ async fn a_meter_log_is_stored_and_exported_as_csv() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuses_without_one() {
+    // Hardware as the service sees it (the simulated lab's ptys), with a detector offset the
+    // BSDF must not keep: 4e-10 A is more than a Lambertian 0.3's reading at 1e-5 A of beam.
+    let dir = scratch("calibrated-lab");
+    let config = gonio_sim::lab::LabConfig {
+        speed: 2000.0,
+        dark_current_a: 4e-10,
+        ..Default::default()
+    };
+    let fabric = std::sync::Arc::new(gonio_sim::virtual_sample::RollerShadeFabric::lab_default());
+    let lab = gonio_sim::lab::Lab::start(&dir.join("lab"), config, fabric.clone())
+        .await
+        .unwrap();
+    // No solid angle stated: the instrument connects, but will not scan uncalibrated.
+    let instrument = format!(
+        "[[instrument]]\nid = \"gonio-serial\"\nkind = \"goniophotometer\"\nport = \"{}\"\nsettings = {{ detector_port = \"{}\" }}\n",
+        lab.zaber.path().display(),
+        lab.detector.path().display(),
+    );
+    let svc = start(&sqlite_url("serial-calibration"), &instrument).await;
+    let op = svc.client("operate");
+    let inst = eventually("the instrument connected", || async {
+        let i = op.get("/v1/instruments/gonio-serial").await.ok()?;
+        (i["state"] != "offline").then_some(i)
+    })
+    .await;
+    assert_eq!(inst["state"], "idle", "{inst}");
+    let bsdf = json!({"instrument": "gonio-serial", "plan": small_plan()});
+    let (status, p) = op
+        .call(reqwest::Method::POST, "/v1/scans", Some(&bsdf), &[])
+        .await
+        .unwrap();
+    let detail = p["detail"].as_str().unwrap_or_default();
+    assert_eq!(status, 409, "{p}");
+    assert!(
+        detail.contains("calibration scan") && detail.contains("detector_solid_angle_sr"),
+        "{detail}"
+    );
+    // Without a standard and without a stated solid angle the calibration itself is refused.
+    let (status, p) = op
+        .call(
+            reqwest::Method::POST,
+            "/v1/scans",
+            Some(&json!({"instrument": "gonio-serial", "plan": {"calibration": {}}})),
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        (status.as_u16(), p["errors"][0]["pointer"].as_str()),
+        (422, Some("/plan/calibration/standard")),
+        "{p}"
+    );
+    // The operator mounts a white standard and calibrates.
+    lab.scene.mount(Some(std::sync::Arc::new(
+        gonio_sim::virtual_sample::GlossyReflector::diffuse_standard(0.99),
+    )));
+    let cal_id = op
+        .post(
+            "/v1/scans",
+            &json!({"instrument": "gonio-serial", "plan": {"calibration": {
+                "standard": {"name": "Spectralon SRS-99 #4411", "reflectance": 0.99}}}}),
+        )
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    let done = wait_state(&op, cal_id, ScanState::Completed).await;
+    lab.scene.mount(None);
+    let cal = &done["calibration"];
+    let truth_sr = lab.config.detector_solid_angle_sr();
+    let sr = cal["detector_solid_angle_sr"].as_f64().unwrap();
+    let dark = cal["dark_current_a"].as_f64().unwrap();
+    assert_eq!(cal["source"], "calibration_scan", "{cal}");
+    assert!(
+        (sr / truth_sr - 1.0).abs() < 0.003,
+        "{sr} sr against {truth_sr}: {cal}"
+    );
+    assert!((dark / 4e-10 - 1.0).abs() < 0.01, "dark {dark}: {cal}");
+    assert!(cal["standard_spread"].as_f64().unwrap() < 0.02, "{cal}");
+    assert_eq!(cal["standard_readings"], 16, "{cal}");
+    // The standard's readings are the scan's points: reflectance / pi.
+    let data = op.get(&format!("/v1/scans/{cal_id}/data")).await.unwrap();
+    for p in data["bsdf_points"].as_array().unwrap() {
+        let v = p["bsdf_per_sr"].as_f64().unwrap();
+        assert!((v * std::f64::consts::PI / 0.99 - 1.0).abs() < 0.01, "{p}");
+    }
+    // A calibration of another scan kind's or band's head is refused by name.
+    let (status, p) = op
+        .call(
+            reqwest::Method::POST,
+            "/v1/scans",
+            Some(&json!({"instrument": "gonio-serial", "plan": small_plan(),
+                         "calibration_scan_id": cal_id + 1000})),
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        (status.as_u16(), p["errors"][0]["pointer"].as_str()),
+        (422, Some("/calibration_scan_id")),
+        "{p}"
+    );
+    // Now a BSDF scan is accepted, takes the newest calibration, and its values are the
+    // virtual fabric's own: the dark current is gone.
+    let id = op.post("/v1/scans", &bsdf).await.unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    let scan = wait_state(&op, id, ScanState::Completed).await;
+    assert_eq!(scan["calibration_scan_id"], cal_id, "{scan}");
+    assert_eq!(scan["calibration"]["calibration_scan_id"], cal_id, "{scan}");
+    let data = op.get(&format!("/v1/scans/{id}/data")).await.unwrap();
+    let mut errors: Vec<f64> = Vec::new();
+    for p in data["bsdf_points"].as_array().unwrap() {
+        let at = |k: &str| p[k].as_f64().unwrap();
+        let i = gonio_core::geom::Direction::from_angles_deg(at("theta_in_deg"), at("phi_in_deg"))
+            .unwrap();
+        let o =
+            gonio_core::geom::Direction::from_angles_deg(at("theta_out_deg"), at("phi_out_deg"))
+                .unwrap();
+        use gonio_sim::virtual_sample::AnalyticBsdf;
+        let truth = fabric.reading_per_sr(&i, &o, lab.config.beam_fwhm_deg);
+        if truth > 1e-3 {
+            errors.push((at("bsdf_per_sr") / truth - 1.0).abs());
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    assert!(errors.len() > 20, "{} points compared", errors.len());
+    let median = errors[errors.len() / 2];
+    let worst = errors[errors.len() - 1];
+    eprintln!(
+        "calibration scan: {cal}\nBSDF scan against the virtual fabric: median relative error {median:.2e}, \
+         worst {worst:.2e} over {} points",
+        errors.len()
+    );
+    assert!(
+        median < 0.003 && worst < 0.02,
+        "median {median}, worst {worst}"
+    );
+    svc.stop().await;
+    drop(lab);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_goniophotometer_configured_by_its_serial_ports_scans() {
     // The simulated lab's devices stand in for the hardware: the service opens their pty paths
     // as it would open /dev/serial/by-id/... for a real goniophotometer.

@@ -13,6 +13,7 @@
 
 pub mod api;
 pub mod auth;
+pub mod calibration;
 pub mod config;
 pub mod events;
 pub mod instruments;

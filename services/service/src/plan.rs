@@ -1,8 +1,10 @@
 //! Scan plans as clients send them, their validation (every bad field named, by JSON pointer),
 //! and the dry run: point count, time estimate and limit check, without touching an instrument.
 //!
-//! Two kinds of plan: a BSDF scan on a goniophotometer (incident directions, a first pass over
-//! the exit sphere at `step_deg`, optional peak refinement), and a meter log (a photometer or
+//! Three kinds of plan: a BSDF scan on a goniophotometer (incident directions, a first pass over
+//! the exit sphere at `step_deg`, optional peak refinement); a calibration of a goniophotometer
+//! (the unobstructed beam, the dark current, and the detector's solid angle from a diffuse
+//! standard), which the BSDF scans after it reference; and a meter log (a photometer or
 //! luminance meter read every `interval_ms` for `duration_s`).
 
 use gonio_drivers::gonio::kinematics::{Kinematics, from_angles_deg};
@@ -51,6 +53,80 @@ pub struct BsdfPlan {
     pub band: gonio_core::band::SpectralBand,
 }
 
+fn default_dark_readings() -> u32 {
+    8
+}
+
+/// A diffuse reflectance standard mounted for a calibration (a white Spectralon target).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ReflectanceStandard {
+    /// Its name and serial, kept with the calibration.
+    #[schema(min_length = 1, max_length = 200)]
+    pub name: String,
+    /// Its certified hemispherical reflectance in the plan's band, (0, 1].
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
+    pub reflectance: f64,
+}
+
+/// A goniophotometer's calibration: the unobstructed beam's current (sample slid out), the dark
+/// current (detector turned away from the beam), and, with a standard mounted, the detector's
+/// solid angle from readings of it at normal incidence. Without a standard the solid angle is
+/// the one gonio.toml states (`settings.detector_solid_angle_sr`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationPlan {
+    #[serde(default)]
+    pub standard: Option<ReflectanceStandard>,
+    /// Dark readings averaged.
+    #[serde(default = "default_dark_readings")]
+    #[schema(minimum = 1, maximum = 1000)]
+    pub dark_readings: u32,
+    /// The detector head calibrated; the BSDF scans of this band reference it.
+    #[serde(default)]
+    pub band: gonio_core::band::SpectralBand,
+}
+
+impl CalibrationPlan {
+    /// Readings of the standard (every direction; some may be unreachable).
+    pub fn standard_points(&self) -> usize {
+        if self.standard.is_some() {
+            gonio_drivers::gonio::calibration::STANDARD_EXITS_DEG.len()
+        } else {
+            0
+        }
+    }
+
+    fn validate(&self, at: &str, errors: &mut Vec<FieldError>) {
+        if self.band.is_colour_channel() {
+            errors.push(FieldError::new(
+                format!("{at}/band"),
+                "a detector band: Visible (photopic) or Solar (radiometric)",
+            ));
+        }
+        if !(1..=1000).contains(&self.dark_readings) {
+            errors.push(FieldError::new(
+                format!("{at}/dark_readings"),
+                format!("{} is outside 1..=1000", self.dark_readings),
+            ));
+        }
+        if let Some(s) = &self.standard {
+            if !(s.reflectance.is_finite() && s.reflectance > 0.0 && s.reflectance <= 1.0) {
+                errors.push(FieldError::new(
+                    format!("{at}/standard/reflectance"),
+                    format!("{} is outside (0, 1]", s.reflectance),
+                ));
+            }
+            if s.name.trim().is_empty() || s.name.len() > 200 {
+                errors.push(FieldError::new(
+                    format!("{at}/standard/name"),
+                    "the standard's name and serial, 1 to 200 characters",
+                ));
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MeterLogPlan {
@@ -65,13 +141,24 @@ pub struct MeterLogPlan {
 #[serde(rename_all = "snake_case")]
 pub enum PlanSpec {
     Bsdf(BsdfPlan),
+    Calibration(CalibrationPlan),
     MeterLog(MeterLogPlan),
 }
 
 impl PlanSpec {
+    /// The detector band a goniophotometer plan needs.
+    pub fn band(&self) -> Option<gonio_core::band::SpectralBand> {
+        match self {
+            PlanSpec::Bsdf(p) => Some(p.band),
+            PlanSpec::Calibration(p) => Some(p.band),
+            PlanSpec::MeterLog(_) => None,
+        }
+    }
+
     pub fn kind(&self) -> &'static str {
         match self {
             PlanSpec::Bsdf(_) => "bsdf",
+            PlanSpec::Calibration(_) => "calibration",
             PlanSpec::MeterLog(_) => "meter_log",
         }
     }
@@ -79,7 +166,7 @@ impl PlanSpec {
     /// Which instrument kinds can run it.
     pub fn runs_on(&self, instrument_kind: &str) -> bool {
         match self {
-            PlanSpec::Bsdf(_) => instrument_kind == "goniophotometer",
+            PlanSpec::Bsdf(_) | PlanSpec::Calibration(_) => instrument_kind == "goniophotometer",
             PlanSpec::MeterLog(_) => {
                 matches!(instrument_kind, "luminance_meter" | "illuminance_meter")
             }
@@ -99,6 +186,11 @@ pub struct ScanRequest {
     pub plan_id: Option<i64>,
     #[serde(default)]
     pub plan: Option<PlanSpec>,
+    /// A BSDF scan: the calibration scan (on the same instrument, in the same band) its readings
+    /// are normalised with. Without it, the instrument's newest completed calibration in the
+    /// plan's band when the scan starts, else gonio.toml's stated solid angle.
+    #[serde(default)]
+    pub calibration_scan_id: Option<i64>,
 }
 
 /// POST /v1/plans and /v1/plans/dry-run.
@@ -332,6 +424,7 @@ impl PlanSpec {
         let mut errors = Vec::new();
         match self {
             PlanSpec::Bsdf(p) => p.validate(&format!("{at}/bsdf"), &mut errors),
+            PlanSpec::Calibration(p) => p.validate(&format!("{at}/calibration"), &mut errors),
             PlanSpec::MeterLog(p) => p.validate(&format!("{at}/meter_log"), &mut errors),
         }
         errors
@@ -342,6 +435,7 @@ impl PlanSpec {
     pub fn point_count(&self) -> usize {
         match self {
             PlanSpec::Bsdf(p) => p.first_pass_len() * p.incident.len(),
+            PlanSpec::Calibration(p) => p.standard_points(),
             PlanSpec::MeterLog(p) => p.readings() as usize,
         }
     }
@@ -378,6 +472,16 @@ impl PlanSpec {
                     violations,
                 }
             }
+            PlanSpec::Calibration(p) => DryRun {
+                kind: "calibration".into(),
+                point_count: p.standard_points(),
+                refinement_points_max: 0,
+                unreachable_points: 0,
+                // The reference and the dark readings, then the standard's points.
+                estimate_s: (1 + p.dark_readings as usize + p.standard_points()) as f64
+                    * seconds_per_point,
+                violations: vec![],
+            },
             PlanSpec::MeterLog(p) => DryRun {
                 kind: "meter_log".into(),
                 point_count: p.readings() as usize,

@@ -100,10 +100,12 @@ pub struct NewScan {
     pub instrument_id: String,
     pub sample_id: Option<i64>,
     pub plan_id: Option<i64>,
-    /// bsdf or meter_log.
+    /// bsdf, calibration or meter_log.
     pub kind: String,
     pub plan: serde_json::Value,
     pub points_total: i64,
+    /// A BSDF scan: the calibration scan the request named (else chosen when it starts).
+    pub calibration_scan_id: Option<i64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -130,6 +132,11 @@ pub struct ScanRecord {
     pub finished_ms: Option<i64>,
     /// Where a resumed run starts (see migrations 0002).
     pub checkpoint: Option<serde_json::Value>,
+    /// The calibration scan a BSDF scan's readings are normalised with (migrations 0006).
+    pub calibration_scan_id: Option<i64>,
+    /// What a calibration scan measured, or what a BSDF scan was normalised with: the beam and
+    /// dark currents, the detector's solid angle and where each came from.
+    pub calibration: Option<serde_json::Value>,
 }
 
 impl Record for ScanRecord {
@@ -137,7 +144,7 @@ impl Record for ScanRecord {
     const TABLE: &'static str = "scans";
     const COLUMNS: &'static str = "id, instrument_id, sample_id, plan_id, kind, plan_json, state, reason, \
          queue_rank, points_total, points_done, chunks_done, control, current_run, created_ms, \
-         updated_ms, started_ms, finished_ms, checkpoint_json";
+         updated_ms, started_ms, finished_ms, checkpoint_json, calibration_scan_id, calibration_json";
 
     fn from_row(r: &AnyRow) -> StoreResult<ScanRecord> {
         let control: Option<String> = get(r, "control")?;
@@ -164,6 +171,8 @@ impl Record for ScanRecord {
             started_ms: get(r, "started_ms")?,
             finished_ms: get(r, "finished_ms")?,
             checkpoint: json_opt(r, "checkpoint_json")?,
+            calibration_scan_id: get(r, "calibration_scan_id")?,
+            calibration: json_opt(r, "calibration_json")?,
         })
     }
 }
@@ -220,8 +229,8 @@ impl Store {
             .try_get("r")?;
         let sql = format!(
             "INSERT INTO scans (instrument_id, sample_id, plan_id, kind, plan_json, state, queue_rank, \
-             points_total, created_ms, updated_ms) VALUES ($1, $2, $3, $4, $5, 'queued', $6, $7, $8, $8) \
-             RETURNING {}",
+             points_total, created_ms, updated_ms, calibration_scan_id) \
+             VALUES ($1, $2, $3, $4, $5, 'queued', $6, $7, $8, $8, $9) RETURNING {}",
             ScanRecord::COLUMNS
         );
         let row = sqlx::query(&sql)
@@ -233,6 +242,7 @@ impl Store {
             .bind(rank)
             .bind(s.points_total)
             .bind(now)
+            .bind(s.calibration_scan_id)
             .fetch_one(&mut *tx)
             .await?;
         let scan = ScanRecord::from_row(&row)?;
@@ -243,6 +253,46 @@ impl Store {
 
     pub async fn get_scan(&self, id: i64) -> StoreResult<Option<ScanRecord>> {
         self.get_record(id).await
+    }
+
+    /// The calibration scans of an instrument, newest first, whatever their state.
+    pub async fn calibration_scans(&self, instrument_id: &str) -> StoreResult<Vec<ScanRecord>> {
+        self.find_all(
+            "kind = 'calibration' AND instrument_id = $1 ORDER BY id DESC",
+            &[instrument_id.into()],
+        )
+        .await
+    }
+
+    /// Writes the calibration a running scan measured or is normalised with, and the calibration
+    /// scan it references; fenced like a chunk (only the run that owns the scan writes).
+    pub async fn set_calibration(
+        &self,
+        scan: i64,
+        run: i64,
+        calibration_scan_id: Option<i64>,
+        calibration: &serde_json::Value,
+    ) -> StoreResult<ScanRecord> {
+        let mut tx = self.write().await?;
+        let moved = sqlx::query(
+            "UPDATE scans SET calibration_scan_id = $3, calibration_json = $4, updated_ms = $5 \
+             WHERE id = $1 AND current_run = $2 AND state = 'running'",
+        )
+        .bind(scan)
+        .bind(run)
+        .bind(calibration_scan_id)
+        .bind(calibration.to_string())
+        .bind(now_ms())
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if moved != 1 {
+            return Err(StoreError::Fenced { scan, run });
+        }
+        let record = scan_in(&mut tx, scan).await?;
+        push_event(&mut tx, scan, "calibration", calibration).await?;
+        tx.commit().await?;
+        Ok(record)
     }
 
     /// Newest first, in pages (the cursor is the last id of the previous page); `state` filters.

@@ -31,6 +31,7 @@ async fn a_scan(store: &Store, instrument: &str, points: i64) -> ScanRecord {
                 kind: "bsdf".into(),
                 plan: serde_json::json!({"incident": []}),
                 points_total: points,
+                calibration_scan_id: None,
             },
             None,
         )
@@ -380,6 +381,7 @@ async fn idempotency_keys_tokens_and_artifacts() {
             kind: "bsdf".into(),
             plan: serde_json::json!({}),
             points_total: 3,
+            calibration_scan_id: None,
         };
         let key = IdempotencyWrite {
             token_id: token,

@@ -290,6 +290,33 @@ fn merge_repeats(points: Vec<ScanPoint>) -> Vec<ScanPoint> {
     out
 }
 
+/// The calibration a scan's readings were normalised with, as pab-opto's calibration header
+/// lines (`calibration`, `beam_current_a`, `dark_current_a`, `detector_solid_angle_sr`), which
+/// the fit keeps in the model's metadata.
+fn calibration_metadata(scan: &gonio_store::ScanRecord) -> Vec<(String, String)> {
+    let Some(c) = &scan.calibration else {
+        return Vec::new();
+    };
+    let name = match c["calibration_scan_id"].as_i64() {
+        Some(id) => format!("calibration scan {id} on {}", scan.instrument_id),
+        None => c["solid_angle_from"]
+            .as_str()
+            .unwrap_or("stated")
+            .to_string(),
+    };
+    let mut out = vec![("calibration".to_string(), name)];
+    for key in [
+        "beam_current_a",
+        "dark_current_a",
+        "detector_solid_angle_sr",
+    ] {
+        if let Some(v) = c[key].as_f64() {
+            out.push((key.to_string(), format!("{v:e}")));
+        }
+    }
+    out
+}
+
 /// The points of stored BSDF scans grouped per (incident direction, component), in measured
 /// order, as one measurement set; the sample's record becomes each scan's header metadata.
 async fn measurement_set(store: &Store, scan_ids: &[i64]) -> Result<MeasurementSet, Work> {
@@ -316,6 +343,7 @@ async fn measurement_set(store: &Store, scan_ids: &[i64]) -> Result<MeasurementS
             ("gonio_scan".to_string(), id.to_string()),
             ("instrument".to_string(), scan.instrument_id.clone()),
         ];
+        meta.extend(calibration_metadata(&scan));
         if let Some(sid) = scan.sample_id
             && let Some(s) = store.get_sample(sid).await?
         {

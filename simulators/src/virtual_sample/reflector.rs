@@ -25,6 +25,17 @@ impl Default for GlossyReflector {
     }
 }
 
+impl GlossyReflector {
+    /// A white diffuse reflectance standard (a Spectralon target): Lambertian, no gloss.
+    pub fn diffuse_standard(reflectance: f64) -> Self {
+        GlossyReflector {
+            diffuse_reflectance: reflectance,
+            gloss_reflectance: 0.0,
+            ..GlossyReflector::default()
+        }
+    }
+}
+
 impl AnalyticBsdf for GlossyReflector {
     /// Grey: every band reads the same.
     fn in_band(&self, _: SpectralBand) -> std::sync::Arc<dyn AnalyticBsdf> {

@@ -22,26 +22,70 @@ pub struct CalibrateArgs {
     /// The folder for the calibrated files (same names).
     #[arg(short, long)]
     output: PathBuf,
+    /// A calibration scan's record, as `GET /v1/scans/{id}` returns it (or its `calibration`
+    /// member alone): the beam, dark current and solid angle it measured, and its name.
+    #[arg(long, value_name = "JSON", conflicts_with_all = ["beam_current_a", "detector_solid_angle_sr", "name"])]
+    from_scan: Option<PathBuf>,
     /// The unobstructed beam's current on the detector's axis, in amperes.
-    #[arg(long)]
-    beam_current_a: f64,
+    #[arg(long, required_unless_present = "from_scan")]
+    beam_current_a: Option<f64>,
     /// The dark current (lamp shuttered), in amperes.
     #[arg(long, default_value_t = 0.0)]
     dark_current_a: f64,
     /// The detector's solid angle seen from the sample, in steradians.
-    #[arg(long)]
-    detector_solid_angle_sr: f64,
+    #[arg(long, required_unless_present = "from_scan")]
+    detector_solid_angle_sr: Option<f64>,
     /// A name for this calibration (a date, a beam-scan id), kept in every file.
-    #[arg(long)]
-    name: String,
+    #[arg(long, required_unless_present = "from_scan")]
+    name: Option<String>,
+}
+
+/// The calibration a calibration scan's stored record holds.
+fn from_scan_record(path: &std::path::Path) -> anyhow::Result<Calibration> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let c = if v.get("calibration").is_some_and(|c| c.is_object()) {
+        &v["calibration"]
+    } else {
+        &v
+    };
+    let num = |k: &str| {
+        c[k].as_f64().with_context(|| {
+            format!(
+                "{}: no {k}: not a completed calibration scan's record",
+                path.display()
+            )
+        })
+    };
+    let name = match c["calibration_scan_id"].as_i64() {
+        Some(id) => format!(
+            "calibration scan {id} on {}",
+            c["instrument_id"].as_str().unwrap_or("?")
+        ),
+        None => bail!(
+            "{}: not a calibration scan's own record (no calibration_scan_id)",
+            path.display()
+        ),
+    };
+    Ok(Calibration {
+        name,
+        beam_current_a: num("beam_current_a")?,
+        dark_current_a: num("dark_current_a")?,
+        detector_solid_angle_sr: num("detector_solid_angle_sr")?,
+    })
 }
 
 pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
-    let cal = Calibration {
-        name: args.name.clone(),
-        beam_current_a: args.beam_current_a,
-        dark_current_a: args.dark_current_a,
-        detector_solid_angle_sr: args.detector_solid_angle_sr,
+    let cal = match &args.from_scan {
+        Some(path) => from_scan_record(path)?,
+        None => Calibration {
+            name: args.name.clone().unwrap_or_default(),
+            beam_current_a: args.beam_current_a.unwrap_or(f64::NAN),
+            dark_current_a: args.dark_current_a,
+            detector_solid_angle_sr: args.detector_solid_angle_sr.unwrap_or(f64::NAN),
+        },
     };
     if let Err(why) = cal.check() {
         bail!("the calibration cannot be used: {why}");

@@ -177,10 +177,24 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             )
             .await?;
         instrument_hours += dry["estimate_s"].as_f64().unwrap_or(0.0) / 3600.0;
+        // First the head's calibration, as a lab does it: the beam, the dark current and a
+        // white diffuse standard (the simulated lab mounts one by itself); the BSDF scan
+        // after it is normalised with what it measures.
+        let calibration = op
+            .post(
+                "/v1/scans",
+                &json!({"instrument": "gonio-1", "plan": {"calibration": {"band": band,
+                        "standard": {"name": "virtual Spectralon 99 %", "reflectance": 0.99}}}}),
+            )
+            .await?;
+        let calibration_id = calibration["scan"]["id"]
+            .as_i64()
+            .context("calibration scan id")?;
         let created = op
             .post(
                 "/v1/scans",
-                &json!({"instrument": "gonio-1", "sample_id": sample["id"], "plan": plan}),
+                &json!({"instrument": "gonio-1", "sample_id": sample["id"], "plan": plan,
+                        "calibration_scan_id": calibration_id}),
             )
             .await?;
         scan_ids.push((*band, created["scan"]["id"].as_i64().context("scan id")?));
@@ -196,9 +210,15 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         })
         .await?;
         let points = scan["points_done"].as_i64().unwrap_or(0);
+        let cal = &scan["calibration"];
         println!(
-            "scan {scan_id} ({band}): {points} points at {} incidences on the simulated goniophotometer",
-            incident.len()
+            "scan {scan_id} ({band}): {points} points at {} incidences on the simulated goniophotometer, \
+             calibrated by scan {} (detector {:.4e} sr from the standard, spread {:.2} %; dark {:.2e} A)",
+            incident.len(),
+            scan["calibration_scan_id"],
+            cal["detector_solid_angle_sr"].as_f64().unwrap_or(f64::NAN),
+            100.0 * cal["standard_spread"].as_f64().unwrap_or(f64::NAN),
+            cal["dark_current_a"].as_f64().unwrap_or(f64::NAN),
         );
     }
     println!(

@@ -20,7 +20,8 @@ pub struct ScanArgs {
 
 #[derive(Debug, Subcommand)]
 enum ScanCommand {
-    /// Queues a scan: a plan file (JSON: {"bsdf": {...}} or {"meter_log": {...}}) or a stored plan.
+    /// Queues a scan: a plan file (JSON: {"bsdf": {...}}, {"calibration": {...}} or
+    /// {"meter_log": {...}}) or a stored plan.
     Submit {
         #[arg(long)]
         instrument: String,
@@ -30,6 +31,10 @@ enum ScanCommand {
         plan_id: Option<i64>,
         #[arg(long)]
         sample_id: Option<i64>,
+        /// A BSDF scan: the calibration scan its readings are normalised with (default: the
+        /// instrument's newest completed one of the plan's band).
+        #[arg(long)]
+        calibration_scan_id: Option<i64>,
         /// Sent as Idempotency-Key: a retried submit never queues twice.
         #[arg(long)]
         idempotency_key: Option<String>,
@@ -72,6 +77,7 @@ pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
                 plan,
                 plan_id,
                 sample_id,
+                calibration_scan_id,
                 idempotency_key,
                 watch,
             } => {
@@ -88,6 +94,9 @@ pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
                 }
                 if let Some(id) = sample_id {
                     body["sample_id"] = id.into();
+                }
+                if let Some(id) = calibration_scan_id {
+                    body["calibration_scan_id"] = id.into();
                 }
                 let headers: Vec<(&str, &str)> = idempotency_key
                     .as_deref()

@@ -100,6 +100,8 @@ where
     components(schemas(
         Problem, crate::plan::FieldError, crate::plan::ScanRequest, crate::plan::PlanRequest,
         crate::plan::PlanSpec, crate::plan::BsdfPlan, crate::plan::MeterLogPlan,
+        crate::plan::CalibrationPlan, crate::plan::ReflectanceStandard,
+        crate::calibration::Calibration, crate::calibration::CalibrationSource,
         crate::plan::IncidentAngles, gonio_drivers::gonio::scan::Refinement,
         gonio_drivers::gonio::scan::Coverage, gonio_drivers::gonio::scan::Pattern,
         crate::plan::DryRun,

@@ -528,6 +528,7 @@ async fn provenance(app: &App, f: &BsdfFileRecord) -> Result<serde_json::Value, 
     };
     let mut scans = Vec::new();
     let mut instruments = std::collections::BTreeMap::new();
+    let mut calibrations = std::collections::BTreeMap::new();
     for &sid in &model.scan_ids {
         let Some(s) = app.store.get_scan(sid).await? else {
             continue;
@@ -537,7 +538,21 @@ async fn provenance(app: &App, f: &BsdfFileRecord) -> Result<serde_json::Value, 
             "id": s.id, "instrument_id": s.instrument_id, "points": s.points_done,
             "plan_sha256": gonio_store::sha256_hex(plan.as_bytes()), "plan": s.plan,
             "started_ms": s.started_ms, "finished_ms": s.finished_ms,
+            // What its currents were normalised with, and where that came from.
+            "calibration": s.calibration,
         }));
+        if let Some(cid) = s.calibration_scan_id
+            && !calibrations.contains_key(&cid)
+            && let Some(c) = app.store.get_scan(cid).await?
+        {
+            calibrations.insert(
+                cid,
+                serde_json::json!({
+                    "scan_id": c.id, "instrument_id": c.instrument_id, "plan": c.plan,
+                    "state": c.state, "finished_ms": c.finished_ms, "calibration": c.calibration,
+                }),
+            );
+        }
         if let Some(i) = app.store.get_instrument(&s.instrument_id).await? {
             instruments.insert(
                 i.id.clone(),
@@ -551,6 +566,8 @@ async fn provenance(app: &App, f: &BsdfFileRecord) -> Result<serde_json::Value, 
         "sample": sample,
         "scans": scans,
         "instruments": instruments.into_values().collect::<Vec<_>>(),
+        // The calibration scans the scans reference, each with what it measured.
+        "calibrations": calibrations.into_values().collect::<Vec<_>>(),
         "model": {
             "id": model.id, "gmod_sha256": model.gmod_sha256, "symmetry_requested": model.symmetry,
             "points": model.points, "fit_report": model.fit_report, "metadata": model.metadata,

@@ -46,22 +46,22 @@ pub(crate) async fn check(app: &App, req: &PlanRequest) -> Result<DryRun, ApiErr
                         ),
                     ));
                 }
-                if let crate::plan::PlanSpec::Bsdf(p) = &req.plan
+                if let Some(band) = req.plan.band()
                     && cfg.kind.as_str() == "goniophotometer"
-                    && !cfg.reads_band(p.band)
+                    && !cfg.reads_band(band)
                 {
                     errors.push(crate::plan::FieldError::new(
-                        "/plan/bsdf/band",
+                        format!("/plan/{}/band", req.plan.kind()),
                         format!(
                             "{id}'s detector reads {} (detector_band in gonio.toml): fit the {} head \
                              and set detector_band = \"{}\", or plan a {} scan",
                             cfg.settings.detector_band,
-                            if p.band == gonio_core::band::SpectralBand::Solar {
+                            if band == gonio_core::band::SpectralBand::Solar {
                                 "radiometric"
                             } else {
                                 "photopic"
                             },
-                            p.band,
+                            band,
                             cfg.settings.detector_band
                         ),
                     ));

@@ -114,6 +114,47 @@ pub async fn create(
             format!("sample {id} does not exist"),
         ));
     }
+    if let Some(cfg) = app.lab.instrument(&req.instrument) {
+        match &plan {
+            PlanSpec::Bsdf(b) => {
+                if let Err((pointer, detail)) = crate::calibration::check_submission(
+                    &app.store,
+                    &cfg,
+                    b,
+                    req.calibration_scan_id,
+                )
+                .await?
+                {
+                    return Err(match pointer {
+                        Some(p) => ApiError::invalid(p, detail),
+                        None => ApiError::Conflict(detail),
+                    });
+                }
+            }
+            PlanSpec::Calibration(c)
+                if c.standard.is_none()
+                    && crate::calibration::stated(&cfg, c.band, None).is_none()
+                    && !cfg.is_simulated() =>
+            {
+                return Err(ApiError::invalid(
+                    "/plan/calibration/standard",
+                    format!(
+                        "{} states no detector solid angle (settings.detector_solid_angle_sr in \
+                         gonio.toml), so the calibration must measure it: mount a diffuse \
+                         reflectance standard and give its name and reflectance",
+                        cfg.id
+                    ),
+                ));
+            }
+            _ if req.calibration_scan_id.is_some() => {
+                return Err(ApiError::invalid(
+                    "/calibration_scan_id",
+                    format!("a {} scan is not calibrated by another", plan.kind()),
+                ));
+            }
+            _ => {}
+        }
+    }
     let new = NewScan {
         instrument_id: req.instrument.clone(),
         sample_id: req.sample_id,
@@ -121,6 +162,7 @@ pub async fn create(
         kind: plan.kind().into(),
         plan: serde_json::to_value(&plan).map_err(|e| ApiError::Internal(e.to_string()))?,
         points_total: dry.point_count as i64,
+        calibration_scan_id: req.calibration_scan_id,
     };
     let write = key.as_ref().map(|k| IdempotencyWrite {
         token_id: principal.token_id,

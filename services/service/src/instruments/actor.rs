@@ -7,8 +7,9 @@
 
 use super::source::{Device, MeterSource, ScanSource, Simulators, SourceFault};
 use super::{ActorCommand, InstrumentConfig};
+use crate::calibration::Calibration;
 use crate::events::EventHub;
-use crate::plan::{BsdfPlan, MeterLogPlan, PlanSpec};
+use crate::plan::{BsdfPlan, CalibrationPlan, MeterLogPlan, PlanSpec};
 use futures::FutureExt;
 use gonio_store::{
     BsdfPoint, ChunkPoints, Claim, Control, MeterReading, ScanState, Store, StoreError, now_ms,
@@ -212,11 +213,104 @@ async fn execute(
         first_point: claim.scan.points_done,
     };
     match (plan, d) {
-        (PlanSpec::Bsdf(p), Device::Gonio(g)) => run_bsdf(&mut run, g.as_mut(), &p, claim).await,
+        (PlanSpec::Bsdf(p), Device::Gonio(g)) => {
+            run_bsdf(&mut run, g.as_mut(), &p, claim, config).await
+        }
+        (PlanSpec::Calibration(p), Device::Gonio(g)) => {
+            run_calibration(&mut run, g.as_mut(), &p, claim, config).await
+        }
         (PlanSpec::MeterLog(p), Device::Luminance(m)) => run_meter(&mut run, m, &p, claim).await,
         (PlanSpec::MeterLog(p), Device::Illuminance(m)) => run_meter(&mut run, m, &p, claim).await,
         (p, d) => End::Fault(format!("a {} plan cannot run on {d:?}", p.kind())),
     }
+}
+
+/// A calibration scan: the beam, the dark current and the standard's readings, kept as the
+/// scan's calibration (and the standard's readings as its points, BSDF by the calibration it
+/// found: a Lambertian standard reads reflectance / pi). Measured again whole when resumed; the
+/// points of an earlier run stay.
+async fn run_calibration<S: ScanSource>(
+    run: &mut Run<'_>,
+    src: &mut S,
+    plan: &CalibrationPlan,
+    claim: &Claim,
+    config: &InstrumentConfig,
+) -> End {
+    let readings = match src.calibrate(plan).await {
+        Ok(r) => r,
+        Err(e) => return End::Fault(format!("calibrating: {e}")),
+    };
+    let simulated = src.simulated_calibration();
+    let cal = match crate::calibration::from_readings(
+        config,
+        claim.scan.id,
+        plan,
+        &readings,
+        simulated,
+    ) {
+        Ok(c) => c,
+        Err(e) => return End::Fault(e),
+    };
+    tracing::info!(dark_current_a = cal.dark_current_a, detector_solid_angle_sr = cal.detector_solid_angle_sr,
+                   spread = ?cal.standard_spread, "calibration measured");
+    if let Err(e) = run
+        .store
+        .set_calibration(run.scan, run.run, None, &cal.to_json())
+        .await
+    {
+        return match e {
+            StoreError::Fenced { .. } => End::Fenced,
+            other => End::Store(other.to_string()),
+        };
+    }
+    if claim.scan.points_done == 0 && !readings.standard.is_empty() {
+        let points = readings
+            .standard
+            .iter()
+            .map(|r| BsdfPoint {
+                incident_index: 0,
+                theta_in_deg: 0.0,
+                phi_in_deg: 0.0,
+                theta_out_deg: r.theta_out_deg,
+                phi_out_deg: r.phi_out_deg,
+                bsdf_per_sr: r.relative_per_cos / cal.detector_solid_angle_sr,
+            })
+            .collect();
+        if let Err(end) = run
+            .commit(
+                ChunkPoints::Bsdf(points),
+                serde_json::json!({"calibrated": true}),
+            )
+            .await
+        {
+            return end;
+        }
+    }
+    End::Completed
+}
+
+/// The calibration a BSDF scan's run normalises with, written on the scan by its first run.
+async fn calibration_of(
+    run: &Run<'_>,
+    simulated: Option<(f64, f64)>,
+    plan: &BsdfPlan,
+    claim: &Claim,
+    config: &InstrumentConfig,
+) -> Result<Calibration, End> {
+    let cal = crate::calibration::resolve(run.store, config, &claim.scan, plan.band, simulated)
+        .await
+        .map_err(End::Fault)?;
+    if claim.scan.calibration.is_none() {
+        run.store
+            .set_calibration(run.scan, run.run, cal.calibration_scan_id, &cal.to_json())
+            .await
+            .map_err(|e| match e {
+                StoreError::Fenced { .. } => End::Fenced,
+                other => End::Store(other.to_string()),
+            })?;
+        tracing::info!(calibration = %cal.name(), "scan calibrated");
+    }
+    Ok(cal)
 }
 
 async fn run_bsdf<S: ScanSource>(
@@ -224,6 +318,7 @@ async fn run_bsdf<S: ScanSource>(
     src: &mut S,
     plan: &BsdfPlan,
     claim: &Claim,
+    config: &InstrumentConfig,
 ) -> End {
     let cp: Option<BsdfCheckpoint> = claim
         .scan
@@ -238,7 +333,12 @@ async fn run_bsdf<S: ScanSource>(
     if start >= plan.incident.len() {
         return End::Completed;
     }
-    if let Err(e) = src.prepare().await {
+    let simulated = src.simulated_calibration();
+    let cal = match calibration_of(run, simulated, plan, claim, config).await {
+        Ok(c) => c,
+        Err(end) => return end,
+    };
+    if let Err(e) = src.prepare(&cal).await {
         return End::Fault(format!("preparing: {e}"));
     }
     for index in start..plan.incident.len() {

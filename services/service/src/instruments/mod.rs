@@ -71,6 +71,8 @@ pub struct InstrumentSettings {
     /// sim:// only: after this many points of a run, the detector stops answering long enough
     /// for the driver to give up (a device fault, for tests of fault handling).
     pub sim_fault_after_points: Option<u64>,
+    /// sim:// only: the simulated detector's dark current (its offset without light), in A.
+    pub sim_dark_current_a: f64,
     /// A goniophotometer on serial ports: `port` is its Zaber chain (devices 1-4: sample tilt,
     /// sample rotation, detector azimuth, detector elevation; 5: the sample slide), these are its
     /// P-9710 detector and its optional T-10A lamp monitor.
@@ -81,7 +83,8 @@ pub struct InstrumentSettings {
     pub steps_per_mm: f64,
     /// Travel of the sample slide out of the beam; none: no slide (no automatic reference).
     pub slide_out_mm: Option<f64>,
-    /// The detector's effective solid angle seen from the sample, for the BSDF normalisation.
+    /// The detector's effective solid angle seen from the sample, for the BSDF normalisation,
+    /// when no calibration scan measures it (`crate::calibration`).
     pub detector_solid_angle_sr: Option<f64>,
     /// A goniophotometer on serial ports: the band its detector head reads (`Visible` for a
     /// photopic head, `Solar` for a radiometric one). A plan of another band is refused until
@@ -98,6 +101,7 @@ impl Default for InstrumentSettings {
             sim_speed: 200.0,
             sim_seed: 1,
             sim_fault_after_points: None,
+            sim_dark_current_a: 0.0,
             detector_port: None,
             monitor_port: None,
             steps_per_deg: 1000.0,

@@ -38,6 +38,20 @@ impl PointHook for SimHarness {
         self.lab.scene.set_band(band);
     }
 
+    fn mount_standard(&mut self, reflectance: Option<f64>) {
+        self.lab.scene.mount(reflectance.map(|r| {
+            Arc::new(gonio_sim::virtual_sample::GlossyReflector::diffuse_standard(r))
+                as Arc<dyn gonio_sim::virtual_sample::AnalyticBsdf>
+        }));
+    }
+
+    fn known_calibration(&self) -> Option<(f64, f64)> {
+        Some((
+            self.lab.config.detector_solid_angle_sr(),
+            self.lab.config.dark_current_a,
+        ))
+    }
+
     /// Counts a point the scan took, and fires the injected fault when its time has come.
     fn point_taken(&mut self) {
         let Some(f) = self.fault.as_mut() else {
@@ -68,6 +82,7 @@ pub async fn connect(
             let config = LabConfig {
                 speed,
                 seed: cfg.settings.sim_seed,
+                dark_current_a: cfg.settings.sim_dark_current_a,
                 ..LabConfig::default()
             };
             let sample = Arc::new(gonio_sim::virtual_sample::RollerShadeFabric::lab_default());

@@ -6,7 +6,8 @@
 //! `super::connect` picks one or the other.
 
 use super::{InstrumentConfig, InstrumentKind};
-use crate::plan::BsdfPlan;
+use crate::calibration::{Calibration, CalibrationReadings};
+use crate::plan::{BsdfPlan, CalibrationPlan};
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::{ScanError, ScanEvent};
 use gonio_drivers::instrument::{Detector, LuminanceMeter, MotionAxis, Photometer};
@@ -34,9 +35,22 @@ pub enum SourceFault {
 
 /// A goniophotometer as the service drives it.
 pub trait ScanSource: Send {
-    /// Ready to measure: axes homed, the unobstructed-beam reference taken. Run at the start of
-    /// every run (a resumed run re-establishes its state; physical steps are not idempotent).
-    fn prepare(&mut self) -> impl Future<Output = Result<(), SourceFault>> + Send;
+    /// Ready to measure with `calibration`'s dark current and solid angle: axes homed, the
+    /// unobstructed-beam reference taken. Run at the start of every run (a resumed run
+    /// re-establishes its state; physical steps are not idempotent).
+    fn prepare(
+        &mut self,
+        calibration: &Calibration,
+    ) -> impl Future<Output = Result<(), SourceFault>> + Send;
+    /// A calibration: the beam, the mean of `plan.dark_readings` dark readings and, with a
+    /// standard mounted, its readings at normal incidence.
+    fn calibrate(
+        &mut self,
+        plan: &CalibrationPlan,
+    ) -> impl Future<Output = Result<CalibrationReadings, SourceFault>> + Send;
+    /// What a simulated lab knows of its own detector (solid angle, dark current); `None` for
+    /// real hardware, which must be calibrated.
+    fn simulated_calibration(&self) -> Option<(f64, f64)>;
     /// Measures incident direction `index` of `plan`, every point sent to `points` as it is read.
     fn scan_incident(
         &mut self,
@@ -61,6 +75,11 @@ pub trait PointHook: Send + std::fmt::Debug {
     /// that band's detector head on. (Real heads are changed by the operator; the plan was
     /// checked against the head gonio.toml names.)
     fn detector_band(&mut self, band: gonio_core::band::SpectralBand);
+    /// A calibration mounts a diffuse standard of this reflectance (`None`: takes it off again).
+    /// A real one is mounted by the operator, who gave its reflectance in the plan.
+    fn mount_standard(&mut self, reflectance: Option<f64>);
+    /// A simulated lab's own detector: its solid angle and dark current.
+    fn known_calibration(&self) -> Option<(f64, f64)>;
 }
 
 /// The drivers' goniophotometer, whatever its axes and detector.
@@ -76,10 +95,49 @@ where
     D: Detector + Sync,
     P: Photometer + Sync,
 {
-    async fn prepare(&mut self) -> Result<(), SourceFault> {
+    async fn prepare(&mut self, calibration: &Calibration) -> Result<(), SourceFault> {
+        self.gonio.options.detector_solid_angle_sr = calibration.detector_solid_angle_sr;
+        self.gonio.options.dark_current_a = calibration.dark_current_a;
         self.gonio.home().await?;
         self.gonio.measure_reference().await?;
         Ok(())
+    }
+
+    async fn calibrate(
+        &mut self,
+        plan: &CalibrationPlan,
+    ) -> Result<CalibrationReadings, SourceFault> {
+        if let Some(h) = self.hook.as_mut() {
+            h.detector_band(plan.band);
+        }
+        self.gonio.home().await?;
+        let beam = self.gonio.measure_reference().await?;
+        let dark = self.gonio.measure_dark(plan.dark_readings as usize).await?;
+        let standard = match &plan.standard {
+            None => Vec::new(),
+            Some(s) => {
+                if let Some(h) = self.hook.as_mut() {
+                    h.mount_standard(Some(s.reflectance));
+                }
+                let r = self
+                    .gonio
+                    .read_standard(&gonio_drivers::gonio::calibration::STANDARD_EXITS_DEG, dark)
+                    .await;
+                if let Some(h) = self.hook.as_mut() {
+                    h.mount_standard(None);
+                }
+                r?
+            }
+        };
+        Ok(CalibrationReadings {
+            beam_current_a: beam.current_a,
+            dark_current_a: dark,
+            standard,
+        })
+    }
+
+    fn simulated_calibration(&self) -> Option<(f64, f64)> {
+        self.hook.as_ref().and_then(|h| h.known_calibration())
     }
 
     async fn scan_incident(
@@ -245,35 +303,16 @@ async fn connect_serial_gonio(
             Some(m)
         }
     };
+    // The solid angle and the dark current are set per scan from its calibration
+    // (`crate::calibration`); a scan without one is refused before it reaches the axes.
     let options = GonioOptions {
         settle: Duration::ZERO,
-        detector_solid_angle_sr: detector_solid_angle_sr(cfg)?,
+        detector_solid_angle_sr: f64::NAN,
+        dark_current_a: 0.0,
     };
     let mut g = Goniophotometer::new(k, axes, detector, monitor, options);
     g.home().await?;
     Ok(g)
-}
-
-/// The detector's solid angle the BSDF is normalised with, as gonio.toml states it. A real
-/// goniophotometer has no default: a wrong solid angle scales every BSDF it measures, so
-/// without one the instrument refuses to scan and says what to do. (A `sim://` lab knows its
-/// own and never comes here.)
-pub(super) fn detector_solid_angle_sr(cfg: &InstrumentConfig) -> Result<f64, SourceFault> {
-    match cfg.settings.detector_solid_angle_sr {
-        Some(sr) if sr.is_finite() && sr > 0.0 => Ok(sr),
-        other => Err(SourceFault::Open(format!(
-            "{}: {} settings.detector_solid_angle_sr: a goniophotometer on serial ports normalises \
-             every reading by its detector's solid angle seen from the sample; state it in gonio.toml \
-             (the detector aperture's area over the squared distance to the sample, in sr, or what a \
-             calibration against a known diffuse standard gives), or export the raw currents and turn \
-             them into BSDF with `gonio calibrate`",
-            cfg.id,
-            match other {
-                None => "no".to_string(),
-                Some(v) => format!("an unusable ({v})"),
-            }
-        ))),
-    }
 }
 
 /// Opens an instrument on its serial ports and brings it to remote mode.
@@ -330,41 +369,4 @@ pub(super) async fn illuminance_meter(
     );
     m.enter_pc_mode().await?;
     Ok(m)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::instruments::{InstrumentKind, InstrumentSettings};
-
-    fn serial(sr: Option<f64>) -> InstrumentConfig {
-        InstrumentConfig {
-            id: "gonio-lab".into(),
-            kind: InstrumentKind::Goniophotometer,
-            port: "/dev/serial/by-id/zaber".into(),
-            settings: InstrumentSettings {
-                detector_solid_angle_sr: sr,
-                ..InstrumentSettings::default()
-            },
-        }
-    }
-
-    #[test]
-    fn a_serial_goniophotometer_without_its_solid_angle_refuses_and_says_what_to_do() {
-        // With or without the simulators built in: no silent default for real hardware.
-        let e = detector_solid_angle_sr(&serial(None))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("gonio-lab")
-                && e.contains("detector_solid_angle_sr")
-                && e.contains("gonio calibrate"),
-            "{e}"
-        );
-        assert!(detector_solid_angle_sr(&serial(Some(-1.0))).is_err());
-        assert_eq!(
-            detector_solid_angle_sr(&serial(Some(2.4e-4))).unwrap(),
-            2.4e-4
-        );
-    }
 }

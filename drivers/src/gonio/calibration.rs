@@ -1,0 +1,193 @@
+//! Calibration: what turns a serial goniophotometer's currents into BSDF besides the beam
+//! reference. The dark current is read with the sample slid out and the detector turned away
+//! from the beam (no light from the lamp reaches it; what it reads is its own offset and the
+//! room's stray light, both to be subtracted). The detector's solid angle comes from a diffuse
+//! reflectance standard of known reflectance rho: a Lambertian sample's BSDF is rho / pi, so
+//! each reading of it at normal incidence gives
+//!
+//!   Omega_det = pi * (I - I_dark) / (rho * (I_ref - I_dark) * |cos theta_o|)
+//!
+//! and the median over several exit directions is the estimate, their spread its check (a
+//! standard that is not Lambertian, or a detector that sees more than the sample, spreads).
+
+use super::kinematics::{DetectorPose, from_angles_deg};
+use super::{Goniophotometer, ScanError};
+use crate::fault::DeviceFault;
+use crate::instrument::{Detector, MotionAxis, Photometer};
+
+/// Where the detector looks for the dark reading: square to the beam, which the sample slide
+/// has cleared.
+pub const DARK_POSE: DetectorPose = DetectorPose {
+    azimuth_deg: 0.0,
+    elevation_deg: 0.0,
+};
+
+/// The exit directions (theta, phi degrees) a diffuse standard is read at, lit at normal
+/// incidence: four rings clear of the lamp's shadow and of grazing, four azimuths each.
+pub const STANDARD_EXITS_DEG: [(f64, f64); 16] = [
+    (15.0, 0.0),
+    (15.0, 90.0),
+    (15.0, 180.0),
+    (15.0, 270.0),
+    (30.0, 45.0),
+    (30.0, 135.0),
+    (30.0, 225.0),
+    (30.0, 315.0),
+    (45.0, 0.0),
+    (45.0, 90.0),
+    (45.0, 180.0),
+    (45.0, 270.0),
+    (60.0, 45.0),
+    (60.0, 135.0),
+    (60.0, 225.0),
+    (60.0, 315.0),
+];
+
+/// One reading of the standard: where, and its current relative to the beam's, both less the
+/// dark current and divided by |cos theta_o| (BSDF times the detector's solid angle).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StandardReading {
+    pub theta_out_deg: f64,
+    pub phi_out_deg: f64,
+    pub current_a: f64,
+    pub relative_per_cos: f64,
+}
+
+/// The detector's solid angle a diffuse standard gives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolidAngleEstimate {
+    /// Median over the readings.
+    pub detector_solid_angle_sr: f64,
+    /// (largest - smallest) / median of the readings' estimates.
+    pub spread: f64,
+    pub readings: usize,
+}
+
+/// The median estimate from a standard of reflectance `reflectance`; `None` without readings.
+pub fn solid_angle_from_standard(
+    readings: &[StandardReading],
+    reflectance: f64,
+) -> Option<SolidAngleEstimate> {
+    let mut each: Vec<f64> = readings
+        .iter()
+        .map(|r| std::f64::consts::PI * r.relative_per_cos / reflectance)
+        .filter(|v| v.is_finite())
+        .collect();
+    if each.is_empty() || reflectance <= 0.0 {
+        return None;
+    }
+    each.sort_by(f64::total_cmp);
+    let n = each.len();
+    let median = if n % 2 == 1 {
+        each[n / 2]
+    } else {
+        0.5 * (each[n / 2 - 1] + each[n / 2])
+    };
+    Some(SolidAngleEstimate {
+        detector_solid_angle_sr: median,
+        spread: (each[n - 1] - each[0]) / median,
+        readings: n,
+    })
+}
+
+impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
+    /// The dark current: the mean of `readings` readings with the sample out of the beam and the
+    /// detector turned away from it. The sample goes back into the beam after.
+    pub async fn measure_dark(&mut self, readings: usize) -> Result<f64, ScanError> {
+        if let Some(s) = &self.axes.sample_slide {
+            s.axis.start_move(s.out_of_beam_mm).await?;
+            s.axis.wait().await?;
+        }
+        self.move_detector(DARK_POSE).await?;
+        tokio::time::sleep(self.options.settle).await;
+        let mut sum = 0.0;
+        for _ in 0..readings.max(1) {
+            sum += self.detector.read_current().await?.current_a;
+        }
+        if let Some(s) = &self.axes.sample_slide {
+            s.axis.start_move(s.in_beam_mm).await?;
+            s.axis.wait().await?;
+        }
+        let dark = sum / readings.max(1) as f64;
+        tracing::info!(dark_current_a = dark, readings, "dark current");
+        Ok(dark)
+    }
+
+    /// Reads the mounted standard at normal incidence at `exits_deg`, against the reference
+    /// (which must have been measured) and `dark_current_a`. Directions the detector cannot
+    /// reach, or reads out of range, are left out.
+    pub async fn read_standard(
+        &mut self,
+        exits_deg: &[(f64, f64)],
+        dark_current_a: f64,
+    ) -> Result<Vec<StandardReading>, ScanError> {
+        let reference = self.reference.ok_or(ScanError::NoReference)?;
+        let beam = reference.current_a - dark_current_a;
+        if beam <= 0.0 || !beam.is_finite() {
+            return Err(ScanError::BadReference(beam));
+        }
+        let pose = self
+            .kinematics
+            .sample_pose(0.0, 0.0)
+            .map_err(|source| ScanError::Incident {
+                theta_in_deg: 0.0,
+                phi_in_deg: 0.0,
+                source,
+            })?;
+        self.move_sample(pose).await?;
+        let drift = match (reference.monitor_lx, self.monitor_lx().await?) {
+            (Some(r), Some(n)) if n > 0.0 => r / n,
+            _ => 1.0,
+        };
+        let mut out = Vec::with_capacity(exits_deg.len());
+        for &(theta_out_deg, phi_out_deg) in exits_deg {
+            let exit = from_angles_deg(theta_out_deg, phi_out_deg);
+            let Ok(det) = self.kinematics.detector_pose(pose, exit) else {
+                continue;
+            };
+            self.move_detector(det).await?;
+            if !self.options.settle.is_zero() {
+                tokio::time::sleep(self.options.settle).await;
+            }
+            let current_a = match self.detector.read_current().await {
+                Ok(r) => r.current_a,
+                Err(DeviceFault::OverRange { .. } | DeviceFault::UnderRange { .. }) => continue,
+                Err(e) => return Err(e.into()),
+            };
+            out.push(StandardReading {
+                theta_out_deg,
+                phi_out_deg,
+                current_a,
+                relative_per_cos: (current_a - dark_current_a) / beam * drift / exit.z.abs(),
+            });
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reading(relative_per_cos: f64) -> StandardReading {
+        StandardReading {
+            theta_out_deg: 30.0,
+            phi_out_deg: 0.0,
+            current_a: 0.0,
+            relative_per_cos,
+        }
+    }
+
+    #[test]
+    fn a_lambertian_standard_gives_the_solid_angle_and_its_spread() {
+        // rho = 0.99, Omega = 2.4e-4: each reading is rho / pi * Omega.
+        let omega = 2.4e-4;
+        let v = 0.99 / std::f64::consts::PI * omega;
+        let readings = [reading(v * 0.99), reading(v), reading(v * 1.01)];
+        let e = solid_angle_from_standard(&readings, 0.99).unwrap();
+        assert!((e.detector_solid_angle_sr / omega - 1.0).abs() < 1e-12);
+        assert!((e.spread - 0.02).abs() < 1e-12);
+        assert_eq!(e.readings, 3);
+        assert!(solid_angle_from_standard(&[], 0.99).is_none());
+    }
+}
