@@ -239,8 +239,9 @@ impl<'a> Builder<'a> {
         }
         let inc = self.inc_index(depth, ia, ib);
         let peak_here = self.has_peak(depth, inc, [ea, eb]);
+        // Levels below the tree's own (a peak's cells, one finer) are never coarsened.
         let coarse_limit = match &self.reached {
-            Some((r, coarse)) if !r[depth as usize][inc] => Some(*coarse),
+            Some((r, coarse)) if r.get(depth as usize).is_some_and(|l| !l[inc]) => Some(*coarse),
             _ => None,
         };
         let child_depth = depth + 1;
