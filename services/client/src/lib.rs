@@ -71,6 +71,31 @@ impl Client {
         Ok((status, value))
     }
 
+    /// A POST of a body that is not JSON (a scene's TOML), with its content type; the status
+    /// and the JSON answer.
+    pub async fn post_text(
+        &self,
+        path: &str,
+        content_type: &str,
+        body: String,
+        headers: &[(&str, &str)],
+    ) -> Result<(StatusCode, Value), ClientError> {
+        let mut req = self
+            .http
+            .post(format!("{}{path}", self.base))
+            .bearer_auth(&self.token)
+            .header(reqwest::header::CONTENT_TYPE, content_type)
+            .body(body);
+        for (k, v) in headers {
+            req = req.header(*k, *v);
+        }
+        let resp = req.send().await?;
+        let status = resp.status();
+        let text = resp.text().await?;
+        let value = serde_json::from_str(&text).unwrap_or(Value::String(text));
+        Ok((status, value))
+    }
+
     /// A call that must succeed (2xx).
     pub async fn ok(
         &self,

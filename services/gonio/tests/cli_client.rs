@@ -189,6 +189,33 @@ fn the_scan_client_submits_watches_and_controls() {
             .any(|l| l.contains("RS-5 grey") && l.contains("Woven shade")),
         "{samples}"
     );
+    // Scenes: stored from the TOML `gonio scene` reads, listed, shown.
+    let scene_file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../docs/scenes/south-office.toml");
+    let scene = gonio(
+        &["scenes", "create", scene_file.to_str().unwrap(), "--json"],
+        &env,
+    );
+    assert!(scene.status.success(), "{}", text(&scene));
+    let stored_scene: serde_json::Value = serde_json::from_slice(&scene.stdout).unwrap();
+    assert_eq!(stored_scene["components"], serde_json::json!(["tb", "rb"]));
+    let scenes = text(&gonio(&["scenes", "list"], &env));
+    assert!(
+        scenes
+            .lines()
+            .any(|l| l.contains("Berkeley office, south facade") && l.contains("tb,rb")),
+        "{scenes}"
+    );
+    let shown = text(&gonio(
+        &["scenes", "show", &stored_scene["id"].to_string()],
+        &env,
+    ));
+    assert!(shown.contains("[facade]"), "{shown}");
+    let bad_scene = dir.join("bad-scene.toml");
+    std::fs::write(&bad_scene, "name = \"x\"\nmargin_deg = \"wide\"\n").unwrap();
+    let refused = gonio(&["scenes", "create", bad_scene.to_str().unwrap()], &env);
+    assert_eq!(refused.status.code(), Some(1), "{}", text(&refused));
+    assert!(text(&refused).contains("line 2"), "{}", text(&refused));
     let dry = gonio(
         &[
             "plans",

@@ -773,3 +773,228 @@ fn the_demo_runs_from_nothing_and_its_files_verify_offline_and_tampering_fails()
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stdout).contains("signature"));
 }
+
+/// The transmission tree of a tree file.
+fn tf_tree(body: &[u8]) -> gonio_core::ttree::TensorTree {
+    use gonio_core::xml::{BsdfData, ScatteringData};
+    let doc = gonio_core::xml::read_bsdf_xml(std::str::from_utf8(body).unwrap()).unwrap();
+    let BsdfData::TensorTree { spectra, .. } = doc.data else {
+        panic!("not a tree file");
+    };
+    let block = spectra[0]
+        .blocks
+        .iter()
+        .find(|b| b.component == Component::InteriorToExterior)
+        .unwrap();
+    match &block.data {
+        ScatteringData::Tree(t) => t.clone(),
+        _ => panic!("not a tree block"),
+    }
+}
+
+/// The components of a file's blocks, in its order.
+fn file_components(body: &[u8]) -> Vec<Component> {
+    use gonio_core::xml::BsdfData;
+    let doc = gonio_core::xml::read_bsdf_xml(std::str::from_utf8(body).unwrap()).unwrap();
+    let spectra = match &doc.data {
+        BsdfData::Klems { spectra, .. } | BsdfData::TensorTree { spectra, .. } => spectra,
+    };
+    spectra[0].blocks.iter().map(|b| b.component).collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn scenes_are_resources_and_a_file_request_names_one() {
+    let dir = scratch("scenes-http");
+    let svc = start(
+        &format!("sqlite://{}", dir.join("gonio.db").display()),
+        &certify_settings(&dir),
+    )
+    .await;
+    let model = svc
+        .store
+        .import_model(&fabric_model(&GOOD_METADATA))
+        .await
+        .unwrap();
+    let op = svc.client("operate");
+    // A profile as `gonio scene` reads it: two front-side incidences, transmission only.
+    let profile = "name = \"Atrium screen\"\ncomponents = [\"tf\"]\nmargin_deg = 5.0\n\n\
+                   [[direction]]\ntheta_deg = 30\nphi_deg = 90\n\n\
+                   [[direction]]\ntheta_deg = 45\nphi_deg = 90\n";
+    let (status, toml_scene) = op
+        .post_text("/v1/scenes", "application/toml", profile.into(), &[])
+        .await
+        .unwrap();
+    assert_eq!(status, 201, "{toml_scene}");
+    assert_eq!(toml_scene["components"], serde_json::json!(["tf"]));
+    assert_eq!(toml_scene["front_directions"], 2, "{toml_scene}");
+    assert_eq!(toml_scene["back_directions"], 0, "{toml_scene}");
+    assert_eq!(toml_scene["profile_toml"], profile);
+    let scene_id = toml_scene["id"].as_i64().unwrap();
+    // The same keys as JSON, kept as TOML; reflection and transmission this time.
+    let (status, json_scene) = op
+        .call(
+            reqwest::Method::POST,
+            "/v1/scenes",
+            Some(
+                &serde_json::json!({"name": "Atrium, both", "components": ["tf", "rf"],
+                "direction": [{"theta_deg": 30, "phi_deg": 90}]}),
+            ),
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(status, 201, "{json_scene}");
+    assert!(
+        json_scene["profile_toml"]
+            .as_str()
+            .unwrap()
+            .contains("name = \"Atrium, both\""),
+        "{json_scene}"
+    );
+    // A bad profile is refused with where; a body of another type with 415.
+    let (status, p) = op
+        .post_text(
+            "/v1/scenes",
+            "application/toml",
+            "name = \"x\"\nmargin_deg = \"wide\"\n".into(),
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(status, 422, "{p}");
+    assert!(
+        p["errors"][0]["detail"]
+            .as_str()
+            .unwrap()
+            .contains("line 2"),
+        "{p}"
+    );
+    let (status, _) = op
+        .post_text("/v1/scenes", "text/plain", profile.into(), &[])
+        .await
+        .unwrap();
+    assert_eq!(status, 415);
+    let read = svc.client("read");
+    let (status, _) = read
+        .post_text("/v1/scenes", "application/toml", profile.into(), &[])
+        .await
+        .unwrap();
+    assert_eq!(status, 403, "a reader may not store scenes");
+    let listed = read.get("/v1/scenes").await.unwrap();
+    assert_eq!(listed.as_array().unwrap().len(), 2, "{listed}");
+    let (status, _) = read
+        .call(reqwest::Method::GET, "/v1/scenes/999", None, &[])
+        .await
+        .unwrap();
+    assert_eq!(status, 404);
+
+    let http = reqwest::Client::new();
+    let token = &svc.tokens["read"];
+    let fetch = |q: String| {
+        let http = http.clone();
+        let url = format!("{}/v1/models/{}/bsdf?{q}", svc.base, model.id);
+        async move {
+            eventually(&q, || async {
+                let r = http.get(&url).bearer_auth(token).send().await.ok()?;
+                match r.status().as_u16() {
+                    200 => Some(Ok((
+                        r.headers()["gonio-file-id"]
+                            .to_str()
+                            .unwrap()
+                            .parse::<i64>()
+                            .unwrap(),
+                        r.bytes().await.unwrap().to_vec(),
+                    ))),
+                    202 => None,
+                    s => Some(Err((s, r.text().await.unwrap_or_default()))),
+                }
+            })
+            .await
+        }
+    };
+    // An unknown or malformed scene is refused before any job.
+    for q in ["basis=ttree&k=5&scene=999", "basis=ttree&k=5&scene=atrium"] {
+        let (s, text) = fetch(q.into()).await.unwrap_err();
+        assert!(s == 400 && text.contains("scene"), "{q}: {s} {text}");
+    }
+    let (_, full_tree) = fetch("basis=ttree&k=5".into()).await.unwrap();
+    let (tree_id, scene_tree) = fetch(format!("basis=ttree&k=5&scene={scene_id}"))
+        .await
+        .unwrap();
+    assert_eq!(file_components(&full_tree).len(), 2);
+    assert_eq!(
+        file_components(&scene_tree),
+        [Component::InteriorToExterior]
+    );
+    // The scene's transmission tree is coarse where its light never falls, and the same as
+    // the full tree's at the scene's incidences.
+    let (full_tf, scene_tf) = (tf_tree(&full_tree), tf_tree(&scene_tree));
+    let (full_n, scene_n) = (full_tf.values().len(), scene_tf.values().len());
+    // (Rank 3 at k = 5: the through peak's cells stay fine at every incidence, so the saving
+    // is the diffuse part's: about a third here.)
+    assert!(
+        scene_n * 5 < full_n * 4,
+        "{scene_n} values in the scene's tree against {full_n}"
+    );
+    for theta in [30.0f64, 45.0] {
+        let i = gonio_core::geom::Direction::from_angles_deg(theta, 90.0).unwrap();
+        for (t, p) in [(150.0f64, 270.0f64), (170.0, 0.0), (120.0, 200.0)] {
+            let o = gonio_core::geom::Direction::from_angles_deg(t, p).unwrap();
+            let pos = gonio_core::ttree::tree_position(full_tf.rank(), &i, &o);
+            let (a, b) = (full_tf.lookup(&pos), scene_tf.lookup(&pos));
+            assert!(
+                gonio_tests::close(a, b, 1e-9, 1e-12),
+                "{theta} -> {t}/{p}: {a} vs {b}"
+            );
+        }
+    }
+    // A Klems file of the scene's components only.
+    let both = json_scene["id"].as_i64().unwrap();
+    let (_, klems) = fetch(format!("basis=klems-half&scene={both}"))
+        .await
+        .unwrap();
+    assert_eq!(
+        file_components(&klems),
+        [Component::InteriorReflection, Component::InteriorToExterior]
+    );
+    let (_, klems_t) = fetch(format!("basis=klems-half&scene={scene_id}"))
+        .await
+        .unwrap();
+    assert_eq!(file_components(&klems_t), [Component::InteriorToExterior]);
+    // The certificate names the scene, as stored.
+    let (s, cert) = svc
+        .client("certify")
+        .call(
+            reqwest::Method::POST,
+            &format!("/v1/files/{tree_id}/certificate"),
+            None,
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(s, 201, "{cert}");
+    let scene = &cert["certificate"]["provenance"]["scene"];
+    assert_eq!(scene["id"], scene_id, "{scene}");
+    assert_eq!(scene["sha256"], toml_scene["sha256"], "{scene}");
+    assert_eq!(scene["profile_toml"], profile, "{scene}");
+    // A scene whose components the model lacks fails its job, saying which.
+    let (status, back) = op
+        .post_text(
+            "/v1/scenes",
+            "application/toml",
+            std::fs::read_to_string(
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../../docs/scenes/south-office.toml"),
+            )
+            .unwrap(),
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(status, 201, "{back}");
+    let (s, text) = fetch(format!("basis=ttree&k=4&scene={}", back["id"]))
+        .await
+        .unwrap_err();
+    assert!(s == 422 && text.contains("tb, rb"), "{s} {text}");
+    svc.stop().await;
+}

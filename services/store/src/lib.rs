@@ -29,6 +29,7 @@ mod row;
 mod runs;
 mod samples;
 mod scans;
+mod scenes;
 #[cfg(feature = "testing")]
 pub mod testing;
 mod tokens;
@@ -48,6 +49,7 @@ pub use record::Page;
 pub use runs::{Claim, RunRecord, StoredChunk};
 pub use samples::{NewSample, Sample};
 pub use scans::{Control, NewScan, ScanRecord, ScanState};
+pub use scenes::SceneRecord;
 pub use tokens::{LAST_USED_RESOLUTION_MS, TokenRecord};
 
 use sqlx::any::AnyPoolOptions;

@@ -8,6 +8,8 @@ use gonio_core::fit::Model;
 use gonio_core::gate::{self, Gate, GateSettings, Reading, TotalError};
 use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, KlemsStats, generate_klems};
 use gonio_core::qa::QaReport;
+use gonio_core::scene::Scene;
+use gonio_core::ttree::generate::IncidentRegion;
 use gonio_core::ttree::{TreeSettings, tree_document};
 use gonio_core::window::{self, Derived, Incomplete, MaterialField, WINDOW_BASIS};
 use gonio_core::xml::{
@@ -108,9 +110,10 @@ pub struct BsdfRequest {
     /// Tensor trees: culling percentile (as `rttree_reduce -t`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cull: Option<f64>,
-    /// Tensor trees: a scene the tree is refined for.
+    /// A stored scene (`POST /v1/scenes`): a tree refined where its light falls, and trees
+    /// and Klems files of its components only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub scene: Option<String>,
+    pub scene: Option<i64>,
     /// Klems files: `window` for WINDOW (Klems Full only); Radiance's when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub profile: Option<Profile>,
@@ -146,6 +149,21 @@ impl BsdfRequest {
         let profile = profile
             .map(|p| Profile::parse(p).ok_or_else(|| err("profile", "one of radiance, window")))
             .transpose()?;
+        let scene = scene
+            .map(|s| {
+                s.trim()
+                    .parse::<i64>()
+                    .ok()
+                    .filter(|id| *id > 0)
+                    .ok_or_else(|| err("scene", "the id of a stored scene (POST /v1/scenes)"))
+            })
+            .transpose()?;
+        if scene.is_some() && profile == Some(Profile::Window) {
+            return Err(err(
+                "scene",
+                "a WINDOW file holds every component on every incidence; omit scene",
+            ));
+        }
         if profile == Some(Profile::Window) && basis != Basis::KlemsFull {
             return Err(err(
                 "profile",
@@ -167,12 +185,6 @@ impl BsdfRequest {
                     "a percentile in 0..100 (blocks whose variation is below it merge)",
                 ));
             }
-            if scene.is_some() {
-                return Err(err(
-                    "scene",
-                    "trees refined for a scene are not available yet; omit scene",
-                ));
-            }
             return Ok(BsdfRequest {
                 basis,
                 k: Some(k),
@@ -181,14 +193,14 @@ impl BsdfRequest {
                 profile,
             });
         }
-        if k.is_some() || cull.is_some() || scene.is_some() {
-            return Err(err("basis", "k, cull and scene apply to basis=ttree only"));
+        if k.is_some() || cull.is_some() {
+            return Err(err("basis", "k and cull apply to basis=ttree only"));
         }
         Ok(BsdfRequest {
             basis,
             k: None,
             cull: None,
-            scene: None,
+            scene,
             profile,
         })
     }
@@ -222,6 +234,11 @@ pub enum GenerateError {
     WindowBasis(String),
     #[error("a WINDOW file needs these Material fields: {}", describe_missing(.0))]
     Material(Vec<(MaterialField, &'static str)>),
+    #[error("the model holds none of scene {scene:?}'s components ({})", .wanted.join(", "))]
+    SceneComponents {
+        scene: String,
+        wanted: Vec<&'static str>,
+    },
     #[error("writing the XML: {0}")]
     Write(#[from] std::io::Error),
 }
@@ -481,15 +498,23 @@ fn material_from(
 }
 
 /// Generates the file a request asks for.
-pub fn generate(model: &Model, request: &BsdfRequest) -> Result<Generated, GenerateError> {
+pub fn generate(
+    model: &Model,
+    request: &BsdfRequest,
+    scene: Option<&Scene>,
+) -> Result<Generated, GenerateError> {
     if model.interpolants.is_empty() {
         return Err(GenerateError::EmptyModel);
     }
+    let components = scene_components(model, scene)?;
     let Some(basis) = request.basis.klems() else {
-        return generate_tree(model, request);
+        return generate_tree(model, request, scene, &components);
     };
     let profile = request.profile.unwrap_or_default();
-    let tables = klems_tables(model, &basis, &KlemsSettings::default(), profile);
+    let mut tables = klems_tables(model, &basis, &KlemsSettings::default(), profile);
+    if scene.is_some() {
+        tables.retain(|t| components.contains(&t.component));
+    }
     let stats = tables
         .iter()
         .map(|t| serde_json::json!({"band": t.band, "component": t.component, "stats": t.stats}))
@@ -516,24 +541,72 @@ pub fn generate(model: &Model, request: &BsdfRequest) -> Result<Generated, Gener
     Ok(generated)
 }
 
-/// A tensor tree of every component, at resolution 2^k, culled if asked.
-fn generate_tree(model: &Model, request: &BsdfRequest) -> Result<Generated, GenerateError> {
+/// The components a scene uses that the model holds (every one without a scene); a scene
+/// that uses none of the model's is refused.
+fn scene_components(model: &Model, scene: Option<&Scene>) -> Result<Vec<Component>, GenerateError> {
+    let held: Vec<Component> = model.interpolants.iter().map(|i| i.component).collect();
+    let Some(sc) = scene else {
+        return Ok(held);
+    };
+    let used: Vec<Component> = sc
+        .components
+        .iter()
+        .copied()
+        .filter(|c| held.contains(c))
+        .collect();
+    if used.is_empty() {
+        return Err(GenerateError::SceneComponents {
+            scene: sc.name.clone(),
+            wanted: sc.components.iter().map(|c| c.radiance_name()).collect(),
+        });
+    }
+    Ok(used)
+}
+
+/// Incident cells a scene's light reaches are built at 2^k; the rest at 2^COARSE_SCENE_K
+/// (as `gonio ttree --scene` does by default).
+pub const COARSE_SCENE_K: u8 = 3;
+
+/// A tensor tree of every component (or a scene's), at resolution 2^k, culled if asked.
+fn generate_tree(
+    model: &Model,
+    request: &BsdfRequest,
+    scene: Option<&Scene>,
+    components: &[Component],
+) -> Result<Generated, GenerateError> {
     let settings = TreeSettings {
         log2_res: request.k.unwrap_or(6) as u8,
         cull_pct: request.cull,
+        regions: scene
+            .iter()
+            .flat_map(|sc| {
+                components.iter().map(move |&c| {
+                    (
+                        c,
+                        IncidentRegion {
+                            directions: sc.incident_directions(c),
+                            margin_rad: sc.margin_deg.to_radians(),
+                            coarse_log2_res: COARSE_SCENE_K,
+                        },
+                    )
+                })
+            })
+            .collect(),
         ..TreeSettings::default()
     };
     let (doc, tree_stats) = tree_document(
         model,
-        &[],
+        components,
         &settings,
         device_type_or_other(material_of(model)),
     );
-    // tree_document builds every Radiance band's components, band by band in the model's order.
+    // tree_document builds every Radiance band's components asked for, band by band in the
+    // model's order.
     let stats = Profile::Radiance
         .bands()
         .iter()
         .flat_map(|b| model.in_band(*b))
+        .filter(|it| components.contains(&it.component))
         .zip(&tree_stats)
         .map(
             |(it, st)| serde_json::json!({"band": it.band, "component": it.component, "stats": st}),
@@ -601,5 +674,27 @@ mod tests {
         assert_eq!(e.parameter, "profile");
         assert!(BsdfRequest::from_query(Some("ttree"), None, None, None, Some("window")).is_err());
         assert!(BsdfRequest::from_query(None, None, None, None, Some("wincalc")).is_err());
+        // A scene is a stored scene's id, in the key after the tree's parameters; Klems files
+        // take one too, WINDOW's do not.
+        let scene = |basis, s: &str, profile| {
+            BsdfRequest::from_query(Some(basis), None, None, Some(s.to_string()), profile)
+        };
+        assert_eq!(
+            scene("ttree", "3", None).unwrap().key(),
+            "basis=ttree&k=6&scene=3"
+        );
+        assert_eq!(
+            scene("klems-half", "3", None).unwrap().key(),
+            "basis=klems-half&scene=3"
+        );
+        for bad in ["atrium", "0", "-2"] {
+            assert_eq!(scene("ttree", bad, None).unwrap_err().parameter, "scene");
+        }
+        assert_eq!(
+            scene("klems-full", "3", Some("window"))
+                .unwrap_err()
+                .parameter,
+            "scene"
+        );
     }
 }

@@ -208,10 +208,25 @@ impl Worker {
             .model_gmod(job.model_id)
             .await?
             .ok_or_else(|| Work::Failed(format!("model {} is not fitted", job.model_id)))?;
+        // A scene the request names: its stored profile, parsed as when it was stored.
+        let scene = match request.scene {
+            None => None,
+            Some(id) => {
+                let record = self
+                    .store
+                    .get_scene(id)
+                    .await?
+                    .ok_or_else(|| Work::Failed(format!("scene {id} does not exist")))?;
+                Some(
+                    gonio_core::scene::Scene::from_toml_str(&record.profile_toml)
+                        .map_err(|e| Work::Failed(format!("scene {id}: {e}")))?,
+                )
+            }
+        };
         let started = Instant::now();
         let generated = tokio::task::spawn_blocking(move || {
             let model = read_model(&mut gmod.as_slice()).map_err(|e| e.to_string())?;
-            generate(&model, &request).map_err(|e| e.to_string())
+            generate(&model, &request, scene.as_ref()).map_err(|e| e.to_string())
         })
         .await
         .map_err(|e| Work::Failed(format!("generation panicked: {e}")))?

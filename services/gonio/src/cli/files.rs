@@ -41,6 +41,10 @@ enum FilesCommand {
         /// Material fields WINDOW reads (klems-full only).
         #[arg(long)]
         profile: Option<String>,
+        /// A stored scene's id (`gonio scenes create`): a tree refined where its light falls,
+        /// and a file of its components only.
+        #[arg(long)]
+        scene: Option<i64>,
         #[arg(short, long)]
         output: PathBuf,
         /// Give up waiting after this many seconds.
@@ -146,6 +150,7 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                 k,
                 cull,
                 profile,
+                scene,
                 output,
                 timeout_s,
             } => {
@@ -158,6 +163,9 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                 }
                 if let Some(p) = &profile {
                     path.push_str(&format!("&profile={p}"));
+                }
+                if let Some(sc) = scene {
+                    path.push_str(&format!("&scene={sc}"));
                 }
                 let (headers, bytes) =
                     match get_file(&client, &path, Duration::from_secs(timeout_s)).await? {

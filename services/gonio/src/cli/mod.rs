@@ -17,6 +17,7 @@ mod plot;
 mod samples;
 mod scan;
 mod scene;
+mod scenes;
 mod serve;
 mod token;
 mod ttree;
@@ -106,6 +107,8 @@ enum Command {
     Samples(samples::SamplesArgs),
     /// The service's scan plans, and the dry run.
     Plans(plans::PlansArgs),
+    /// The service's scene profiles, which file requests name (`files get --scene`).
+    Scenes(scenes::ScenesArgs),
     /// BSDF files of the service's models: download (checked), certify.
     Files(files::FilesArgs),
     /// The lab's signing key.
@@ -152,6 +155,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Jobs(a) => jobs::run(a),
         Command::Samples(a) => samples::run(a),
         Command::Plans(a) => plans::run(a),
+        Command::Scenes(a) => scenes::run(a),
         Command::Files(a) => files::run(a),
         Command::Key(a) => key::run(a),
         Command::Verify(a) => verify::run(a),

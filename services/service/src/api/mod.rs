@@ -8,6 +8,7 @@ mod plans;
 pub mod problem;
 mod samples;
 mod scans;
+pub mod scenes;
 pub mod tokens;
 
 use crate::auth::{self, Principal, Scope};
@@ -96,6 +97,7 @@ where
         models::create, models::list, models::get_one, models::gmod, models::bsdf, models::jobs,
         models::job, models::retry, models::file, models::file_xml, models::certify, models::certificate,
         models::certificates,
+        scenes::create, scenes::list, scenes::get_one,
     ),
     components(schemas(
         Problem, crate::plan::FieldError, crate::plan::ScanRequest, crate::plan::PlanRequest,
@@ -115,6 +117,7 @@ where
         models::JobAccepted, models::CertifiedEntry, gonio_store::JobRecord,
         gonio_store::ModelRecord, gonio_store::BsdfFileRecord,
         gonio_workers::certify::CertificateFile, gonio_workers::certify::SignatureBlock,
+        scenes::SceneView,
     )),
     modifiers(&BearerAuth),
     security(("bearer" = [])),
@@ -186,7 +189,8 @@ pub fn router(app: App) -> Router {
         .merge(scans::routes())
         .merge(data::routes())
         .merge(tokens::routes())
-        .merge(models::routes());
+        .merge(models::routes())
+        .merge(scenes::routes());
     Router::new()
         .nest("/v1", v1)
         .route("/openapi.json", get(openapi_json))

@@ -76,7 +76,8 @@ pub struct BsdfQuery {
     pub k: Option<u32>,
     /// ttree: culling tolerance.
     pub cull: Option<f64>,
-    /// ttree: a scene to refine for.
+    /// A stored scene's id (`POST /v1/scenes`): a tree refined only where the scene's light
+    /// falls, and trees and Klems files (Radiance's profile) of the scene's components only.
     pub scene: Option<String>,
     /// Klems: `radiance` (default) or `window` (WINDOW's engine and the shading databases:
     /// Visible and Solar, all four components, Klems Full, the Material fields it reads).
@@ -343,6 +344,14 @@ pub async fn bsdf(
         .get_model(id)
         .await?
         .ok_or(not_found("model", id))?;
+    if let Some(sid) = request.scene
+        && app.store.get_scene(sid).await?.is_none()
+    {
+        return Err(ApiError::BadParameter(crate::plan::FieldError::new(
+            "scene",
+            format!("scene {sid} does not exist (POST /v1/scenes stores one)"),
+        )));
+    }
     let key = request.key();
     if let Some(f) = app.store.bsdf_file(id, &key).await? {
         return serve_file(&app, &f, &headers).await;
@@ -562,6 +571,14 @@ async fn provenance(app: &App, f: &BsdfFileRecord) -> Result<serde_json::Value, 
             );
         }
     }
+    let scene = match f.request.get("scene").and_then(|s| s.as_i64()) {
+        None => serde_json::Value::Null,
+        Some(sid) => match app.store.get_scene(sid).await? {
+            Some(s) => serde_json::json!({"id": s.id, "name": s.name, "sha256": s.sha256,
+                                          "profile_toml": s.profile_toml}),
+            None => serde_json::json!({"id": sid}),
+        },
+    };
     Ok(serde_json::json!({
         "sample": sample,
         "scans": scans,
@@ -574,6 +591,8 @@ async fn provenance(app: &App, f: &BsdfFileRecord) -> Result<serde_json::Value, 
         },
         "settings": {"fit": {"symmetry": model.symmetry, "defaults": "gonio_core::fit::FitSettings::default"},
                      "generate": f.request},
+        // The scene the file was limited to, as stored.
+        "scene": scene,
         // Components the file holds that were not measured (a WINDOW file from one measured
         // side), each with how it was derived.
         "derived": f.errors.get("derived").cloned().unwrap_or_else(|| serde_json::json!([])),
