@@ -1,6 +1,8 @@
 //! Crash safety with a real process: `gonio serve` is killed with SIGKILL in the middle of a
 //! scan and started again; the scan is found interrupted, resumes from its last checkpoint, and
-//! completes with no point lost or duplicated (the same points as an uninterrupted run).
+//! completes with no point lost or duplicated (the same points as an uninterrupted run). Stopped
+//! with SIGTERM instead, it lets the running chunk commit, exits 0, and the scan resumes the same
+//! way.
 
 mod support;
 
@@ -61,7 +63,24 @@ fn point_keys(data: &Value) -> Vec<String> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_9_mid_scan_then_restart_resumes_from_the_last_checkpoint() {
-    let dir = scratch("crash");
+    interrupt_then_resume("crash", Stop::Kill).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_mid_scan_ends_at_a_checkpoint_and_restart_resumes_from_it() {
+    interrupt_then_resume("sigterm", Stop::Term).await;
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stop {
+    /// SIGKILL: no shutdown code runs.
+    Kill,
+    /// SIGTERM: the graceful shutdown.
+    Term,
+}
+
+async fn interrupt_then_resume(name: &str, how: Stop) {
+    let dir = scratch(name);
     let config = dir.join("gonio.toml");
     let db = format!("sqlite://{}", dir.join("gonio.db").display());
     std::fs::write(
@@ -108,8 +127,24 @@ async fn kill_9_mid_scan_then_restart_resumes_from_the_last_checkpoint() {
         (s["chunks_done"].as_i64()? >= 3).then_some(s["points_total"].as_i64()?)
     })
     .await;
-    first.0.kill().unwrap(); // SIGKILL: no shutdown code runs
-    first.0.wait().unwrap();
+    match how {
+        Stop::Kill => {
+            first.0.kill().unwrap();
+            first.0.wait().unwrap();
+        }
+        Stop::Term => {
+            let pid = first.0.id().to_string();
+            let sent = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+            assert!(sent.success());
+            // The running chunk commits, the axes park, and the process ends by itself.
+            let status = eventually("gonio serve exits after SIGTERM", || {
+                let s = first.0.try_wait().unwrap();
+                async move { s }
+            })
+            .await;
+            assert!(status.success(), "exit status after SIGTERM: {status}");
+        }
+    }
     drop(first);
 
     // What the dead process left: a scan still marked running, part of its points committed.
@@ -117,10 +152,10 @@ async fn kill_9_mid_scan_then_restart_resumes_from_the_last_checkpoint() {
         .await
         .unwrap();
     let left = store.get_scan(id).await.unwrap().unwrap();
-    assert_eq!(left.state.as_str(), "running", "killed mid-scan");
+    assert_eq!(left.state.as_str(), "running", "{how:?} mid-scan");
     assert!(
         left.points_done < total,
-        "killed before the end: {} of {total}",
+        "stopped before the end: {} of {total}",
         left.points_done
     );
     let at_kill = left.points_done;
@@ -171,7 +206,7 @@ async fn kill_9_mid_scan_then_restart_resumes_from_the_last_checkpoint() {
     let reference = point_keys(&c.get(&format!("/v1/scans/{again}/data")).await.unwrap());
     assert_eq!(keys, reference, "no point lost");
     eprintln!(
-        "killed at {at_kill} of {} points (checkpoint {}); resumed and completed",
+        "{how:?} at {at_kill} of {} points (checkpoint {}); resumed and completed",
         keys.len(),
         left.chunks_done
     );

@@ -7,6 +7,9 @@
 //! signing_key = "/etc/gonio/lab.key"   # certificates; none: certification is refused
 //! workers = 1                          # in-process fit/generate workers
 //! job_lease_ms = 30000
+//! header_read_timeout_ms = 10000       # a client slower than this with its headers is dropped
+//! request_timeout_ms = 60000           # a request (its body read and answer; not event streams)
+//! shutdown_grace_ms = 30000            # on stop: running scans commit their chunk, connections end
 //!
 //! [[instrument]]
 //! id = "gonio-1"
@@ -36,6 +39,29 @@ pub struct Settings {
     /// How long a job's claim lasts without a heartbeat.
     #[serde(default = "default_lease_ms")]
     pub job_lease_ms: u64,
+    /// A connection that has not sent a request's headers in this time is closed.
+    #[serde(default = "default_header_read_timeout_ms")]
+    pub header_read_timeout_ms: u64,
+    /// A request not answered in this time (a body sent too slowly, most often) gets 408; event
+    /// streams are not bounded.
+    #[serde(default = "default_request_timeout_ms")]
+    pub request_timeout_ms: u64,
+    /// On shutdown: how long running scans may take to commit the chunk they are in, and open
+    /// connections to finish.
+    #[serde(default = "default_shutdown_grace_ms")]
+    pub shutdown_grace_ms: u64,
+}
+
+fn default_header_read_timeout_ms() -> u64 {
+    10_000
+}
+
+fn default_request_timeout_ms() -> u64 {
+    60_000
+}
+
+fn default_shutdown_grace_ms() -> u64 {
+    30_000
 }
 
 fn default_workers() -> usize {
@@ -60,6 +86,9 @@ impl std::fmt::Debug for Settings {
             .field("signing_key", &self.signing_key)
             .field("workers", &self.workers)
             .field("job_lease_ms", &self.job_lease_ms)
+            .field("header_read_timeout_ms", &self.header_read_timeout_ms)
+            .field("request_timeout_ms", &self.request_timeout_ms)
+            .field("shutdown_grace_ms", &self.shutdown_grace_ms)
             .finish()
     }
 }
@@ -95,6 +124,9 @@ impl Default for Settings {
             signing_key: None,
             workers: default_workers(),
             job_lease_ms: default_lease_ms(),
+            header_read_timeout_ms: default_header_read_timeout_ms(),
+            request_timeout_ms: default_request_timeout_ms(),
+            shutdown_grace_ms: default_shutdown_grace_ms(),
         }
     }
 }

@@ -2,17 +2,21 @@
 //! Last-Event-ID replays from); this hub only tells the SSE tasks of this process that a scan has
 //! something new, so they read the store at once instead of at their next poll.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use tokio::sync::broadcast;
 
 #[derive(Debug, Clone)]
 pub struct EventHub {
     tx: broadcast::Sender<i64>,
+    closing: Arc<AtomicBool>,
 }
 
 impl Default for EventHub {
     fn default() -> Self {
         EventHub {
             tx: broadcast::channel(1024).0,
+            closing: Arc::new(AtomicBool::new(false)),
         }
     }
 }
@@ -30,6 +34,16 @@ impl EventHub {
 
     /// What [`Self::notify_all`] sends: no scan has this id.
     pub const ALL: i64 = -1;
+
+    /// The service is stopping: every stream sends what the log holds and ends.
+    pub fn close(&self) {
+        self.closing.store(true, Ordering::SeqCst);
+        self.notify_all();
+    }
+
+    pub fn is_closing(&self) -> bool {
+        self.closing.load(Ordering::SeqCst)
+    }
 
     pub fn subscribe(&self) -> broadcast::Receiver<i64> {
         self.tx.subscribe()

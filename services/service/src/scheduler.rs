@@ -12,8 +12,11 @@ const POLL: Duration = Duration::from_millis(500);
 pub async fn run(store: Store, lab: Lab) {
     let wake = lab.wake_handle();
     loop {
+        if lab.is_stopping() {
+            return;
+        }
         for id in lab.ids() {
-            if lab.is_busy(&id) {
+            if lab.is_busy(&id) || lab.is_stopping() {
                 continue;
             }
             match store.claim_next(&id).await {

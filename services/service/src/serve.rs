@@ -1,5 +1,10 @@
 //! Starting the service: open the store (migrations applied), recover interrupted runs, start the
 //! instrument actors and the scheduler, and serve the API until shutdown.
+//!
+//! Connections are served by hyper directly (HTTP/1 and HTTP/2), so a client that sends its
+//! headers too slowly is dropped (`header_read_timeout_ms`). Shutdown stops taking connections,
+//! lets every running scan commit the chunk it is in (the next start resumes it from there) and
+//! open requests finish, within `shutdown_grace_ms`.
 
 use crate::api::{self, App};
 use crate::config::Settings;
@@ -7,6 +12,7 @@ use crate::events::EventHub;
 use crate::instruments::Lab;
 use gonio_store::{Store, StoreError, StoreOptions};
 use gonio_workers::worker::{Worker, WorkerEvent, WorkerOptions};
+use std::time::Duration;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
@@ -29,6 +35,15 @@ pub struct Service {
     pub listener: tokio::net::TcpListener,
     /// In-process fit and generate workers, started by [`Service::run`].
     pub workers: Vec<Worker>,
+    pub limits: Limits,
+}
+
+/// What bounds a connection, a request and the shutdown.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    pub header_read_timeout: Duration,
+    pub request_timeout: Duration,
+    pub shutdown_grace: Duration,
 }
 
 impl Service {
@@ -78,6 +93,11 @@ impl Service {
             },
             listener,
             workers,
+            limits: Limits {
+                header_read_timeout: Duration::from_millis(settings.header_read_timeout_ms.max(1)),
+                request_timeout: Duration::from_millis(settings.request_timeout_ms.max(1)),
+                shutdown_grace: Duration::from_millis(settings.shutdown_grace_ms),
+            },
         })
     }
 
@@ -102,10 +122,22 @@ impl Service {
                 }))
             })
             .collect();
-        let router = api::router(self.app);
-        let served = axum::serve(self.listener, router)
-            .with_graceful_shutdown(shutdown)
-            .await;
+        let lab = self.app.lab.clone();
+        let hub = self.app.hub.clone();
+        // Event streams end when the shutdown begins (each sends what the log holds first).
+        let stopping = lab.clone();
+        let shutdown = async move {
+            shutdown.await;
+            stopping.begin_stop();
+            hub.close();
+        };
+        let router = api::router(self.app, self.limits.request_timeout);
+        let served = serve_connections(self.listener, router, self.limits, shutdown).await;
+        // Running scans end at their next commit; the next start resumes them from it.
+        let idle = lab.stop(self.limits.shutdown_grace).await;
+        if !idle {
+            tracing::warn!(grace = ?self.limits.shutdown_grace, "a run did not reach its checkpoint in time; the next start resumes it from the last one");
+        }
         let _ = stop.send(true);
         for t in tasks {
             // A job in progress is left to its lease: another worker redoes it.
@@ -113,4 +145,57 @@ impl Service {
         }
         served
     }
+}
+
+/// Accepts connections until `shutdown`, each served by hyper with a header read timeout; then
+/// waits, at most the grace, for the open ones to finish (an event stream ends with it).
+async fn serve_connections(
+    listener: tokio::net::TcpListener,
+    router: axum::Router,
+    limits: Limits,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
+    use tower::ServiceExt;
+    let mut builder = hyper_util::server::conn::auto::Builder::new(TokioExecutor::new());
+    builder
+        .http1()
+        .timer(TokioTimer::new())
+        .header_read_timeout(limits.header_read_timeout);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let (stream, peer) = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok(a) => a,
+                Err(e) => {
+                    // Out of file descriptors and the like: wait a little, keep serving.
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            () = &mut shutdown => break,
+        };
+        let service = hyper_util::service::TowerToHyperService::new(router.clone().map_request(
+            |req: axum::http::Request<hyper::body::Incoming>| req.map(axum::body::Body::new),
+        ));
+        let conn = builder
+            .serve_connection_with_upgrades(TokioIo::new(stream), service)
+            .into_owned();
+        let watched = graceful.watch(conn);
+        tokio::spawn(async move {
+            if let Err(e) = watched.await {
+                tracing::debug!(%peer, error = %e, "connection ended");
+            }
+        });
+    }
+    drop(listener);
+    if tokio::time::timeout(limits.shutdown_grace, graceful.shutdown())
+        .await
+        .is_err()
+    {
+        tracing::info!("connections still open at the end of the grace period are dropped");
+    }
+    Ok(())
 }

@@ -52,9 +52,15 @@ pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
         use std::io::Write as _;
         let _ = std::io::stdout().flush();
         tracing::info!(%addr, settings = ?settings, "serving");
+        // Ctrl-C or SIGTERM (systemd's stop): running scans commit their chunk first.
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
         service
-            .run(async {
-                let _ = tokio::signal::ctrl_c().await;
+            .run(async move {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+                tracing::info!("stopping");
             })
             .await?;
         Ok::<_, anyhow::Error>(())

@@ -152,8 +152,28 @@ async fn fallback() -> ApiError {
     }
 }
 
+/// The header a request id travels in, both ways.
+pub const REQUEST_ID: &str = "x-request-id";
+
+/// A request's id: the client's own `X-Request-Id` when it is 1 to 128 visible characters,
+/// else one made here (unique in the process: its start time and a counter).
+fn request_id(headers: &axum::http::HeaderMap) -> String {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    static STARTED: std::sync::OnceLock<i64> = std::sync::OnceLock::new();
+    if let Some(v) = headers.get(REQUEST_ID).and_then(|v| v.to_str().ok())
+        && (1..=128).contains(&v.len())
+        && v.bytes().all(|b| b.is_ascii_graphic())
+    {
+        return v.to_string();
+    }
+    let started = STARTED.get_or_init(gonio_store::now_ms);
+    format!("{started:x}-{:x}", NEXT.fetch_add(1, Ordering::Relaxed))
+}
+
 /// A span per request, keyed by the route template (not the raw URI, which carries ids and
-/// tokens); the outcome is one event inside it.
+/// tokens) and the request id, which the response echoes; the outcome (status, latency) is one
+/// event inside it.
 async fn trace_request(
     matched: Option<axum::extract::MatchedPath>,
     req: axum::extract::Request,
@@ -165,23 +185,44 @@ async fn trace_request(
         .map(|m| m.as_str().to_string())
         .unwrap_or_else(|| "(unrouted)".into());
     let method = req.method().clone();
-    let span = tracing::debug_span!("request", %method, route = %route);
+    let id = request_id(req.headers());
+    let span = tracing::info_span!("request", %method, route = %route, request_id = %id);
     let started = std::time::Instant::now();
     async move {
-        let response = next.run(req).await;
-        tracing::debug!(
+        let mut response = next.run(req).await;
+        tracing::info!(
             status = response.status().as_u16(),
-            elapsed_us = started.elapsed().as_micros() as u64,
+            latency_us = started.elapsed().as_micros() as u64,
             "answered"
         );
+        if let Ok(v) = axum::http::HeaderValue::from_str(&id) {
+            response.headers_mut().insert(REQUEST_ID, v);
+        }
         response
     }
     .instrument(span)
     .await
 }
 
-/// The whole service.
-pub fn router(app: App) -> Router {
+/// Bounds a request's whole exchange (its body read included): a client that sends its body
+/// too slowly gets 408 instead of holding a task. Event streams are long by design and exempt.
+async fn bound_request(
+    axum::extract::State(limit): axum::extract::State<std::time::Duration>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    if req.uri().path().ends_with("/events") {
+        return next.run(req).await;
+    }
+    match tokio::time::timeout(limit, next.run(req)).await {
+        Ok(r) => r,
+        Err(_) => ApiError::TimedOut(limit).into_response(),
+    }
+}
+
+/// The whole service; `request_timeout` bounds every request but event streams.
+pub fn router(app: App, request_timeout: std::time::Duration) -> Router {
     let v1 = Router::new()
         .merge(samples::routes())
         .merge(instruments::routes())
@@ -196,6 +237,10 @@ pub fn router(app: App) -> Router {
         .route("/openapi.json", get(openapi_json))
         .route("/healthz", get(healthz))
         .fallback(fallback)
+        .layer(axum::middleware::from_fn_with_state(
+            request_timeout,
+            bound_request,
+        ))
         .route_layer(axum::middleware::from_fn(trace_request))
         .layer(axum::extract::DefaultBodyLimit::max(4 * 1024 * 1024))
         .with_state(app)

@@ -50,6 +50,9 @@ pub enum ApiError {
     JobFailed { job: i64, reason: String },
     #[error("{0}")]
     NotConfigured(String),
+    /// The request was not read and answered within the service's bound.
+    #[error("the request took longer than {0:?} (a body sent too slowly?)")]
+    TimedOut(std::time::Duration),
     #[error(transparent)]
     Store(StoreError),
     #[error("{0}")]
@@ -114,6 +117,11 @@ impl ApiError {
                 StatusCode::SERVICE_UNAVAILABLE,
                 "not-configured",
                 "Not configured",
+            ),
+            ApiError::TimedOut(_) => (
+                StatusCode::REQUEST_TIMEOUT,
+                "request-timeout",
+                "Request timeout",
             ),
             ApiError::Store(_) | ApiError::Internal(_) => (
                 StatusCode::INTERNAL_SERVER_ERROR,

@@ -447,8 +447,10 @@ fn event_stream(
                     return None;
                 }
             }
+            let closing = t.app.hub.is_closing();
             match t.app.store.get_scan(t.scan).await {
-                Ok(Some(s)) if s.state.is_final() => {
+                // Final, or the service stopping: what the log holds, then the end.
+                Ok(Some(s)) if s.state.is_final() || closing => {
                     // One more read: the final event may have landed after the last one.
                     t.done = true;
                     if let Ok(events) = t.app.store.events_after(t.scan, t.last, 256).await {

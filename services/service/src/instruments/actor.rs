@@ -40,12 +40,16 @@ enum End {
     Fault(String),
     /// The run lost its scan (recovered by another start): it must not write anything more.
     Fenced,
+    /// The service is stopping: the run ends at the checkpoint it just committed, and the
+    /// scan stays `running` for the next start to resume.
+    Stopping,
     Store(String),
 }
 
 struct Run<'a> {
     store: &'a Store,
     hub: &'a EventHub,
+    stopping: &'a AtomicBool,
     scan: i64,
     run: i64,
     seq: i64,
@@ -76,6 +80,7 @@ impl Run<'_> {
         self.hub.notify(self.scan);
         match rec.control {
             Some(c) => Err(End::Control(c)),
+            None if self.stopping.load(Ordering::SeqCst) => Err(End::Stopping),
             None => Ok(()),
         }
     }
@@ -88,6 +93,7 @@ pub async fn run(
     mut rx: mpsc::Receiver<ActorCommand>,
     busy: Arc<AtomicBool>,
     wake: Arc<Notify>,
+    stopping: Arc<AtomicBool>,
 ) {
     let id = config.id.clone();
     let mut device: Option<(Device, Simulators)> = None;
@@ -107,7 +113,7 @@ pub async fn run(
                     .set_instrument_state(&id, "busy", Some(&format!("scan {}", claim.scan.id)))
                     .await;
                 let end = {
-                    let fut = execute(&config, &store, &hub, &mut device, &claim);
+                    let fut = execute(&config, &store, &hub, &stopping, &mut device, &claim);
                     match AssertUnwindSafe(tracing::Instrument::instrument(fut, span.clone()))
                         .catch_unwind()
                         .await
@@ -193,6 +199,7 @@ async fn execute(
     config: &InstrumentConfig,
     store: &Store,
     hub: &EventHub,
+    stopping: &AtomicBool,
     device: &mut Option<(Device, Simulators)>,
     claim: &Claim,
 ) -> End {
@@ -207,6 +214,7 @@ async fn execute(
     let mut run = Run {
         store,
         hub,
+        stopping,
         scan: claim.scan.id,
         run: claim.run_id,
         seq: claim.scan.chunks_done,
@@ -468,6 +476,13 @@ async fn finish(store: &Store, hub: &EventHub, claim: &Claim, end: End) {
         }
         End::Fenced => {
             tracing::warn!("the run no longer owns its scan; it ends without writing");
+            return;
+        }
+        End::Stopping => {
+            tracing::info!(
+                "the service stops: the run ends at its last checkpoint, and the next start resumes it"
+            );
+            hub.notify(claim.scan.id);
             return;
         }
     };

@@ -165,6 +165,8 @@ struct Handle {
 struct LabInner {
     instruments: BTreeMap<String, Handle>,
     wake: Arc<Notify>,
+    /// The service is stopping: runs end at their next commit, and none starts.
+    stopping: Arc<AtomicBool>,
 }
 
 /// The running instruments. Cheap to clone.
@@ -183,6 +185,7 @@ impl Lab {
         configs: Vec<InstrumentConfig>,
     ) -> Result<Lab, gonio_store::StoreError> {
         let wake = Arc::new(Notify::new());
+        let stopping = Arc::new(AtomicBool::new(false));
         let mut instruments = BTreeMap::new();
         for config in configs {
             let settings = serde_json::to_value(&config.settings).unwrap_or_default();
@@ -198,11 +201,16 @@ impl Lab {
                 rx,
                 Arc::clone(&busy),
                 Arc::clone(&wake),
+                Arc::clone(&stopping),
             ));
             instruments.insert(config.id.clone(), Handle { config, tx, busy });
         }
         Ok(Lab {
-            inner: Arc::new(LabInner { instruments, wake }),
+            inner: Arc::new(LabInner {
+                instruments,
+                wake,
+                stopping,
+            }),
         })
     }
 
@@ -212,6 +220,7 @@ impl Lab {
             inner: Arc::new(LabInner {
                 instruments: BTreeMap::new(),
                 wake: Arc::new(Notify::new()),
+                stopping: Arc::new(AtomicBool::new(false)),
             }),
         }
     }
@@ -236,6 +245,37 @@ impl Lab {
     /// A control was requested for a scan on this instrument (honoured at the next checkpoint).
     pub fn control(&self, _instrument: &str) {
         self.wake();
+    }
+
+    /// Stops the lab: no run starts any more, a running one ends at its next commit (its scan
+    /// stays `running` in the store, and the next start resumes it from that checkpoint) and
+    /// its instrument goes to its safe state. True when every actor was idle within `grace`.
+    pub async fn stop(&self, grace: std::time::Duration) -> bool {
+        self.begin_stop();
+        let deadline = tokio::time::Instant::now() + grace;
+        loop {
+            let busy = self
+                .inner
+                .instruments
+                .values()
+                .any(|h| h.busy.load(Ordering::SeqCst));
+            if !busy {
+                return true;
+            }
+            if tokio::time::Instant::now() >= deadline {
+                return false;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+        }
+    }
+
+    /// No run starts from now on, and running ones end at their next commit.
+    pub fn begin_stop(&self) {
+        self.inner.stopping.store(true, Ordering::SeqCst);
+    }
+
+    pub fn is_stopping(&self) -> bool {
+        self.inner.stopping.load(Ordering::SeqCst)
     }
 
     pub fn is_busy(&self, id: &str) -> bool {
