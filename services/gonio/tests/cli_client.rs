@@ -290,6 +290,19 @@ fn the_scan_client_submits_watches_and_controls() {
 
     let list = gonio(&["scan", "list"], &env);
     assert!(text(&list).contains("completed"), "{}", text(&list));
+    // The same as JSON, and one scan with the calibration it was normalised with.
+    let listed = gonio(&["scan", "list", "--json"], &env);
+    let page: serde_json::Value = serde_json::from_slice(&listed.stdout).unwrap();
+    assert_eq!(page["scans"][0]["state"], "completed", "{page}");
+    let shown = text(&gonio(&["scan", "show", "1"], &env));
+    assert!(
+        shown.contains("bsdf completed on gonio-1")
+            && shown.contains("the simulated lab's detector"),
+        "{shown}"
+    );
+    let one = gonio(&["scan", "show", "1", "--json"], &env);
+    let one: serde_json::Value = serde_json::from_slice(&one.stdout).unwrap();
+    assert_eq!(one["calibration"]["source"], "simulated_lab", "{one}");
     // Controls on a finished scan are refused with the reason; exit 1.
     let pause = gonio(&["scan", "pause", "1"], &env);
     assert_eq!(pause.status.code(), Some(1), "{}", text(&pause));

@@ -8,7 +8,6 @@ use super::{EXIT_CHECKS_FAILED, EXIT_OK};
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use gonio_client::Client;
-use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -89,9 +88,7 @@ async fn get_file(
     timeout: Duration,
 ) -> anyhow::Result<Result<(reqwest::header::HeaderMap, Vec<u8>), String>> {
     let start = std::time::Instant::now();
-    let bar = ProgressBar::new_spinner();
-    bar.set_style(ProgressStyle::with_template("{spinner} {elapsed} {msg}").expect("template"));
-    bar.enable_steady_tick(Duration::from_millis(120));
+    let bar = super::progress::spinner("requesting the file");
     loop {
         let (status, headers, bytes) = client.get_bytes(path).await?;
         match status.as_u16() {

@@ -87,7 +87,14 @@ pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
         ..FitSettings::default()
     };
     let t1 = Instant::now();
-    let (model, reports) = fit(&set, &settings)?;
+    let bar = super::progress::spinner(format!(
+        "fitting {} scans ({} readings)",
+        set.scans.len(),
+        set.point_count()
+    ));
+    let fitted = fit(&set, &settings);
+    bar.finish_and_clear();
+    let (model, reports) = fitted?;
     let fit_s = t1.elapsed().as_secs_f64();
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(&args.output)

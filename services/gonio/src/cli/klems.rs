@@ -79,7 +79,9 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
         ProfileChoice::Radiance => Profile::Radiance,
         ProfileChoice::Window => Profile::Window,
     };
+    let bar = super::progress::spinner(format!("Klems quadrature ({})", basis.name()));
     let tables = klems_tables(&model, &basis, &settings, profile);
+    bar.finish_and_clear();
     if tables.is_empty() {
         bail!(
             "{}: the model holds no {} component",

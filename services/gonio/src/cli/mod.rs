@@ -14,6 +14,7 @@ mod klems;
 mod peaks;
 mod plans;
 mod plot;
+mod progress;
 mod samples;
 mod scan;
 mod scene;

@@ -14,6 +14,9 @@ use std::process::ExitCode;
 pub struct ScanArgs {
     #[command(flatten)]
     service: ServiceArgs,
+    /// Print the service's records as JSON instead of lines for people.
+    #[arg(long, global = true)]
+    json: bool,
     #[command(subcommand)]
     command: ScanCommand,
 }
@@ -53,6 +56,10 @@ enum ScanCommand {
     Watch {
         id: i64,
     },
+    /// One scan: its state, points, plan and the calibration it was normalised with.
+    Show {
+        id: i64,
+    },
     Pause {
         id: i64,
     },
@@ -69,6 +76,7 @@ enum ScanCommand {
 
 pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
     let client = a.service.client();
+    let json_out = a.json;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {
@@ -110,12 +118,22 @@ pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
                     return Ok(ExitCode::from(1));
                 }
                 let id = op["scan"]["id"].as_i64().unwrap_or(-1);
-                println!(
-                    "scan {id} queued ({} points planned)",
-                    op["scan"]["points_total"]
-                );
                 if watch {
-                    return watch_scan(&client, id).await;
+                    if !json_out {
+                        println!(
+                            "scan {id} queued ({} points planned)",
+                            op["scan"]["points_total"]
+                        );
+                    }
+                    return watch_scan(&client, id, json_out).await;
+                }
+                if json_out {
+                    println!("{}", serde_json::to_string_pretty(&op)?);
+                } else {
+                    println!(
+                        "scan {id} queued ({} points planned)",
+                        op["scan"]["points_total"]
+                    );
                 }
                 Ok(ExitCode::SUCCESS)
             }
@@ -125,6 +143,10 @@ pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
                     path.push_str(&format!("&state={s}"));
                 }
                 let page = client.get(&path).await?;
+                if json_out {
+                    println!("{}", serde_json::to_string_pretty(&page)?);
+                    return Ok(ExitCode::SUCCESS);
+                }
                 println!(
                     "{:>6}  {:<10} {:<12} {:>14}  reason",
                     "id", "state", "instrument", "points"
@@ -142,11 +164,12 @@ pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
                 }
                 Ok(ExitCode::SUCCESS)
             }
-            ScanCommand::Watch { id } => watch_scan(&client, id).await,
-            ScanCommand::Pause { id } => control(&client, id, "pause").await,
-            ScanCommand::Resume { id } => control(&client, id, "resume").await,
-            ScanCommand::Stop { id } => control(&client, id, "stop").await,
-            ScanCommand::Abort { id } => control(&client, id, "abort").await,
+            ScanCommand::Watch { id } => watch_scan(&client, id, json_out).await,
+            ScanCommand::Show { id } => show(&client, id, json_out).await,
+            ScanCommand::Pause { id } => control(&client, id, "pause", json_out).await,
+            ScanCommand::Resume { id } => control(&client, id, "resume", json_out).await,
+            ScanCommand::Stop { id } => control(&client, id, "stop", json_out).await,
+            ScanCommand::Abort { id } => control(&client, id, "abort", json_out).await,
         }
     })
 }
@@ -164,7 +187,47 @@ pub(super) fn problem_text(v: &Value) -> String {
     s
 }
 
-async fn control(client: &Client, id: i64, verb: &str) -> anyhow::Result<ExitCode> {
+async fn show(client: &Client, id: i64, json_out: bool) -> anyhow::Result<ExitCode> {
+    let (status, s) = client
+        .call(reqwest::Method::GET, &format!("/v1/scans/{id}"), None, &[])
+        .await?;
+    if !status.is_success() {
+        eprintln!("gonio: scan {id}: {status}: {}", problem_text(&s));
+        return Ok(ExitCode::from(1));
+    }
+    if json_out {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "scan {id}: {} {} on {}, {}/{} points{}",
+        s["kind"].as_str().unwrap_or(""),
+        s["state"].as_str().unwrap_or(""),
+        s["instrument_id"].as_str().unwrap_or(""),
+        s["points_done"],
+        s["points_total"],
+        s["reason"]
+            .as_str()
+            .map(|r| format!(" ({r})"))
+            .unwrap_or_default()
+    );
+    let c = &s["calibration"];
+    if c.is_object() {
+        println!(
+            "calibration: {} sr ({}), dark current {} A{}",
+            c["detector_solid_angle_sr"],
+            c["solid_angle_from"].as_str().unwrap_or(""),
+            c["dark_current_a"],
+            c["calibration_scan_id"]
+                .as_i64()
+                .map(|n| format!(", calibration scan {n}"))
+                .unwrap_or_default()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn control(client: &Client, id: i64, verb: &str, json_out: bool) -> anyhow::Result<ExitCode> {
     let (status, op) = client
         .call(
             reqwest::Method::POST,
@@ -177,6 +240,10 @@ async fn control(client: &Client, id: i64, verb: &str) -> anyhow::Result<ExitCod
         eprintln!("gonio: {verb} refused ({status}): {}", problem_text(&op));
         return Ok(ExitCode::from(1));
     }
+    if json_out {
+        println!("{}", serde_json::to_string_pretty(&op)?);
+        return Ok(ExitCode::SUCCESS);
+    }
     let s = &op["scan"];
     let pending = if s["control"].is_null() {
         ""
@@ -187,7 +254,7 @@ async fn control(client: &Client, id: i64, verb: &str) -> anyhow::Result<ExitCod
     Ok(ExitCode::SUCCESS)
 }
 
-async fn watch_scan(client: &Client, id: i64) -> anyhow::Result<ExitCode> {
+async fn watch_scan(client: &Client, id: i64, json_out: bool) -> anyhow::Result<ExitCode> {
     let scan = client.get(&format!("/v1/scans/{id}")).await?;
     let bar = ProgressBar::new(scan["points_total"].as_u64().unwrap_or(0));
     bar.set_style(
@@ -231,17 +298,21 @@ async fn watch_scan(client: &Client, id: i64) -> anyhow::Result<ExitCode> {
     }
     bar.finish_and_clear();
     let scan = client.get(&format!("/v1/scans/{id}")).await?;
-    println!(
-        "scan {id}: {} ({}/{} points){}",
-        state,
-        scan["points_done"],
-        scan["points_total"],
-        if reason.is_empty() {
-            String::new()
-        } else {
-            format!(": {reason}")
-        }
-    );
+    if json_out {
+        println!("{}", serde_json::to_string_pretty(&scan)?);
+    } else {
+        println!(
+            "scan {id}: {} ({}/{} points){}",
+            state,
+            scan["points_done"],
+            scan["points_total"],
+            if reason.is_empty() {
+                String::new()
+            } else {
+                format!(": {reason}")
+            }
+        );
+    }
     Ok(if state == "completed" {
         ExitCode::SUCCESS
     } else {

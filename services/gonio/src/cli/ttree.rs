@@ -157,6 +157,8 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
         ..TreeSettings::default()
     };
     let material = gonio_workers::bsdf::device_type_or_other(args.material.material(&model));
+    let bar = (args.k >= 7)
+        .then(|| super::progress::spinner(format!("building the k = {} tree", args.k)));
     let (doc, stats) = tree_document(&model, &components, &settings, material.clone());
     let built_s = t0.elapsed().as_secs_f64();
     let mut scene_report = None;
@@ -167,7 +169,13 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             ..settings.clone()
         };
         let all: Vec<Component> = model.interpolants.iter().map(|i| i.component).collect();
+        if let Some(b) = &bar {
+            b.set_message(format!("building the full k = {} tree to compare", args.k));
+        }
         let (full, full_stats) = tree_document(&model, &all, &full_settings, material);
+        if let Some(b) = &bar {
+            b.finish_and_clear();
+        }
         let full_s = t_full.elapsed().as_secs_f64();
         let full_values: usize = full_stats.iter().map(|s| s.values).sum();
         let values: usize = stats.iter().map(|s| s.values).sum();
@@ -207,6 +215,9 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
         scene_report = Some(
             serde_json::json!({"scene": sc.name, "values": values, "full_values": full_values, "build_s": built_s, "full_build_s": full_s, "components": per_component}),
         );
+    }
+    if let Some(b) = &bar {
+        b.finish_and_clear();
     }
     let mut errors: Vec<(Component, Vec<IncidenceError>)> = Vec::new();
     let mut cell_errors: Vec<serde_json::Value> = Vec::new();
