@@ -303,6 +303,41 @@ fn the_scan_client_submits_watches_and_controls() {
     let one = gonio(&["scan", "show", "1", "--json"], &env);
     let one: serde_json::Value = serde_json::from_slice(&one.stdout).unwrap();
     assert_eq!(one["calibration"]["source"], "simulated_lab", "{one}");
+    // A model of it: fitted (waiting with a spinner), listed, shown, its .gmod downloaded.
+    let fitted = gonio(
+        &[
+            "models",
+            "create",
+            "--scan-id",
+            "1",
+            "--symmetry",
+            "isotropic",
+            "--wait",
+            "--json",
+        ],
+        &env,
+    );
+    assert_eq!(fitted.status.code(), Some(0), "{}", text(&fitted));
+    let view: serde_json::Value = serde_json::from_slice(&fitted.stdout).unwrap();
+    assert_eq!(view["model"]["state"], "ready", "{view}");
+    let model_id = view["model"]["id"].to_string();
+    let models = text(&gonio(&["models", "list"], &env));
+    assert!(
+        models
+            .lines()
+            .any(|l| l.trim_start().starts_with(&model_id) && l.contains("ready")),
+        "{models}"
+    );
+    let gmod = dir.join("scan-1.gmod");
+    let got = gonio(
+        &["models", "gmod", &model_id, "-o", gmod.to_str().unwrap()],
+        &env,
+    );
+    assert!(got.status.success(), "{}", text(&got));
+    assert!(std::fs::read(&gmod).unwrap().starts_with(b"GMOD"));
+    let missing = gonio(&["models", "show", "999"], &env);
+    assert_eq!(missing.status.code(), Some(1), "{}", text(&missing));
+    assert!(text(&missing).contains("404"), "{}", text(&missing));
     // Controls on a finished scan are refused with the reason; exit 1.
     let pause = gonio(&["scan", "pause", "1"], &env);
     assert_eq!(pause.status.code(), Some(1), "{}", text(&pause));

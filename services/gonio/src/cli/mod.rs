@@ -11,6 +11,7 @@ mod inputs;
 mod jobs;
 mod key;
 mod klems;
+mod models;
 mod peaks;
 mod plans;
 mod plot;
@@ -110,6 +111,8 @@ enum Command {
     Plans(plans::PlansArgs),
     /// The service's scene profiles, which file requests name (`files get --scene`).
     Scenes(scenes::ScenesArgs),
+    /// The service's fitted models: list, fit scans (and wait), show, download the .gmod.
+    Models(models::ModelsArgs),
     /// BSDF files of the service's models: download (checked), certify.
     Files(files::FilesArgs),
     /// The lab's signing key.
@@ -157,6 +160,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Samples(a) => samples::run(a),
         Command::Plans(a) => plans::run(a),
         Command::Scenes(a) => scenes::run(a),
+        Command::Models(a) => models::run(a),
         Command::Files(a) => files::run(a),
         Command::Key(a) => key::run(a),
         Command::Verify(a) => verify::run(a),
