@@ -61,11 +61,23 @@ where
     Fut: std::future::Future<Output = anyhow::Result<Option<T>>>,
 {
     let start = Instant::now();
+    // A spinner while the service works (on a terminal only); cleared before anything prints.
+    let bar = super::progress::spinner(format!("waiting for {what}"));
     loop {
-        if let Some(v) = f().await? {
-            return Ok(v);
+        let polled = f().await;
+        match polled {
+            Ok(Some(v)) => {
+                bar.finish_and_clear();
+                return Ok(v);
+            }
+            Ok(None) => {}
+            Err(e) => {
+                bar.finish_and_clear();
+                return Err(e);
+            }
         }
         if start.elapsed() > bound {
+            bar.finish_and_clear();
             bail!("gave up waiting for {what} after {bound:?}");
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
@@ -200,14 +212,18 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         scan_ids.push((*band, created["scan"]["id"].as_i64().context("scan id")?));
     }
     for &(band, scan_id) in &scan_ids {
-        let scan = until("the scan", Duration::from_secs(1200), || async {
-            let s = op.get(&format!("/v1/scans/{scan_id}")).await?;
-            match s["state"].as_str() {
-                Some("completed") => Ok(Some(s)),
-                Some("queued" | "running") => Ok(None),
-                other => bail!("scan {scan_id} ended {other:?}: {}", s["reason"]),
-            }
-        })
+        let scan = until(
+            &format!("scan {scan_id} ({band})"),
+            Duration::from_secs(1200),
+            || async {
+                let s = op.get(&format!("/v1/scans/{scan_id}")).await?;
+                match s["state"].as_str() {
+                    Some("completed") => Ok(Some(s)),
+                    Some("queued" | "running") => Ok(None),
+                    other => bail!("scan {scan_id} ended {other:?}: {}", s["reason"]),
+                }
+            },
+        )
         .await?;
         let points = scan["points_done"].as_i64().unwrap_or(0);
         let cal = &scan["calibration"];
@@ -271,14 +287,18 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         let url = format!("{base}/v1/models/{model_id}/bsdf?{query}");
         let first = http.get(&url).bearer_auth(&operator).send().await?;
         let first_status = first.status().as_u16();
-        let resp = until("the file", Duration::from_secs(600), || async {
-            let r = http.get(&url).bearer_auth(&operator).send().await?;
-            match r.status().as_u16() {
-                200 => Ok(Some(r)),
-                202 => Ok(None),
-                s => bail!("{query}: HTTP {s}: {}", r.text().await.unwrap_or_default()),
-            }
-        })
+        let resp = until(
+            &format!("the file {query}"),
+            Duration::from_secs(600),
+            || async {
+                let r = http.get(&url).bearer_auth(&operator).send().await?;
+                match r.status().as_u16() {
+                    200 => Ok(Some(r)),
+                    202 => Ok(None),
+                    s => bail!("{query}: HTTP {s}: {}", r.text().await.unwrap_or_default()),
+                }
+            },
+        )
         .await?;
         let etag = resp
             .headers()
