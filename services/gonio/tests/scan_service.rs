@@ -469,41 +469,59 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
         "{p}"
     );
     // Now a BSDF scan is accepted, takes the newest calibration, and its values are the
-    // virtual fabric's own: the dark current is gone.
-    let id = op.post("/v1/scans", &bsdf).await.unwrap()["scan"]["id"]
-        .as_i64()
-        .unwrap();
-    let scan = wait_state(&op, id, ScanState::Completed).await;
-    assert_eq!(scan["calibration_scan_id"], cal_id, "{scan}");
-    assert_eq!(scan["calibration"]["calibration_scan_id"], cal_id, "{scan}");
-    let data = op.get(&format!("/v1/scans/{id}/data")).await.unwrap();
-    let mut errors: Vec<f64> = Vec::new();
-    for p in data["bsdf_points"].as_array().unwrap() {
-        let at = |k: &str| p[k].as_f64().unwrap();
-        let i = gonio_core::geom::Direction::from_angles_deg(at("theta_in_deg"), at("phi_in_deg"))
+    // virtual fabric's own: the dark current is gone. The same for a sample the calibration
+    // was not built around: the glossy fabric, with lobes on reflection and transmission.
+    let glossy = std::sync::Arc::new(gonio_sim::virtual_sample::RollerShadeFabric::glossy());
+    for (name, sample) in [
+        (
+            "fabric",
+            fabric.clone() as std::sync::Arc<dyn gonio_sim::virtual_sample::AnalyticBsdf>,
+        ),
+        ("glossy fabric", glossy.clone()),
+    ] {
+        lab.scene
+            .mount((name != "fabric").then(|| std::sync::Arc::clone(&sample)));
+        let id = op.post("/v1/scans", &bsdf).await.unwrap()["scan"]["id"]
+            .as_i64()
             .unwrap();
-        let o =
-            gonio_core::geom::Direction::from_angles_deg(at("theta_out_deg"), at("phi_out_deg"))
-                .unwrap();
-        use gonio_sim::virtual_sample::AnalyticBsdf;
-        let truth = fabric.reading_per_sr(&i, &o, lab.config.beam_fwhm_deg);
-        if truth > 1e-3 {
-            errors.push((at("bsdf_per_sr") / truth - 1.0).abs());
+        let scan = wait_state(&op, id, ScanState::Completed).await;
+        assert_eq!(scan["calibration_scan_id"], cal_id, "{scan}");
+        assert_eq!(scan["calibration"]["calibration_scan_id"], cal_id, "{scan}");
+        let data = op.get(&format!("/v1/scans/{id}/data")).await.unwrap();
+        let mut errors: Vec<f64> = Vec::new();
+        for p in data["bsdf_points"].as_array().unwrap() {
+            let at = |k: &str| p[k].as_f64().unwrap();
+            let i =
+                gonio_core::geom::Direction::from_angles_deg(at("theta_in_deg"), at("phi_in_deg"))
+                    .unwrap();
+            let o = gonio_core::geom::Direction::from_angles_deg(
+                at("theta_out_deg"),
+                at("phi_out_deg"),
+            )
+            .unwrap();
+            let truth = sample.reading_per_sr(&i, &o, lab.config.beam_fwhm_deg);
+            if truth > 1e-3 {
+                errors.push((at("bsdf_per_sr") / truth - 1.0).abs());
+            }
         }
+        errors.sort_by(f64::total_cmp);
+        assert!(
+            errors.len() > 20,
+            "{name}: {} points compared",
+            errors.len()
+        );
+        let median = errors[errors.len() / 2];
+        let worst = errors[errors.len() - 1];
+        eprintln!(
+            "calibration scan: {cal}\nBSDF scan of the virtual {name}: median relative error \
+             {median:.2e}, worst {worst:.2e} over {} points",
+            errors.len()
+        );
+        assert!(
+            median < 0.003 && worst < 0.02,
+            "{name}: median {median}, worst {worst}"
+        );
     }
-    errors.sort_by(f64::total_cmp);
-    assert!(errors.len() > 20, "{} points compared", errors.len());
-    let median = errors[errors.len() / 2];
-    let worst = errors[errors.len() - 1];
-    eprintln!(
-        "calibration scan: {cal}\nBSDF scan against the virtual fabric: median relative error {median:.2e}, \
-         worst {worst:.2e} over {} points",
-        errors.len()
-    );
-    assert!(
-        median < 0.003 && worst < 0.02,
-        "median {median}, worst {worst}"
-    );
     svc.stop().await;
     drop(lab);
 }

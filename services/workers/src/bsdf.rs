@@ -578,20 +578,8 @@ fn generate_tree(
         log2_res: request.k.unwrap_or(6) as u8,
         cull_pct: request.cull,
         regions: scene
-            .iter()
-            .flat_map(|sc| {
-                components.iter().map(move |&c| {
-                    (
-                        c,
-                        IncidentRegion {
-                            directions: sc.incident_directions(c),
-                            margin_rad: sc.margin_deg.to_radians(),
-                            coarse_log2_res: COARSE_SCENE_K,
-                        },
-                    )
-                })
-            })
-            .collect(),
+            .map(|sc| IncidentRegion::of_scene(sc, components, COARSE_SCENE_K))
+            .unwrap_or_default(),
         ..TreeSettings::default()
     };
     let (doc, tree_stats) = tree_document(

@@ -305,6 +305,21 @@ fn merge_repeats(points: Vec<ScanPoint>) -> Vec<ScanPoint> {
     out
 }
 
+/// The name a stored calibration (a scan's `calibration`) goes by in models and files: the
+/// calibration scan that measured it, or where its numbers were stated.
+pub fn calibration_name(c: &serde_json::Value) -> String {
+    match c["calibration_scan_id"].as_i64() {
+        Some(id) => format!(
+            "calibration scan {id} on {}",
+            c["instrument_id"].as_str().unwrap_or("?")
+        ),
+        None => c["solid_angle_from"]
+            .as_str()
+            .unwrap_or("stated")
+            .to_string(),
+    }
+}
+
 /// The calibration a scan's readings were normalised with, as pab-opto's calibration header
 /// lines (`calibration`, `beam_current_a`, `dark_current_a`, `detector_solid_angle_sr`), which
 /// the fit keeps in the model's metadata.
@@ -312,14 +327,7 @@ fn calibration_metadata(scan: &gonio_store::ScanRecord) -> Vec<(String, String)>
     let Some(c) = &scan.calibration else {
         return Vec::new();
     };
-    let name = match c["calibration_scan_id"].as_i64() {
-        Some(id) => format!("calibration scan {id} on {}", scan.instrument_id),
-        None => c["solid_angle_from"]
-            .as_str()
-            .unwrap_or("stated")
-            .to_string(),
-    };
-    let mut out = vec![("calibration".to_string(), name)];
+    let mut out = vec![("calibration".to_string(), calibration_name(c))];
     for key in [
         "beam_current_a",
         "dark_current_a",

@@ -43,6 +43,30 @@ pub struct IncidentRegion {
     pub coarse_log2_res: u8,
 }
 
+impl IncidentRegion {
+    /// The regions a scene makes for `components`: each component's incident directions in
+    /// the scene, reached within its margin, `coarse_log2_res` elsewhere.
+    pub fn of_scene(
+        scene: &crate::scene::Scene,
+        components: &[Component],
+        coarse_log2_res: u8,
+    ) -> Vec<(Component, IncidentRegion)> {
+        components
+            .iter()
+            .map(|&c| {
+                (
+                    c,
+                    IncidentRegion {
+                        directions: scene.incident_directions(c),
+                        margin_rad: scene.margin_deg.to_radians(),
+                        coarse_log2_res,
+                    },
+                )
+            })
+            .collect()
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct TreeSettings {
     /// k: 2^k cells per side of each hemisphere's square at the finest level.

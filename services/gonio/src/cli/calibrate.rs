@@ -59,16 +59,13 @@ fn from_scan_record(path: &std::path::Path) -> anyhow::Result<Calibration> {
             )
         })
     };
-    let name = match c["calibration_scan_id"].as_i64() {
-        Some(id) => format!(
-            "calibration scan {id} on {}",
-            c["instrument_id"].as_str().unwrap_or("?")
-        ),
-        None => bail!(
+    if c["calibration_scan_id"].as_i64().is_none() {
+        bail!(
             "{}: not a calibration scan's own record (no calibration_scan_id)",
             path.display()
-        ),
-    };
+        );
+    }
+    let name = gonio_workers::worker::calibration_name(c);
     Ok(Calibration {
         name,
         beam_current_a: num("beam_current_a")?,

@@ -63,25 +63,20 @@ where
     let start = Instant::now();
     // A spinner while the service works (on a terminal only); cleared before anything prints.
     let bar = super::progress::spinner(format!("waiting for {what}"));
-    loop {
-        let polled = f().await;
-        match polled {
-            Ok(Some(v)) => {
-                bar.finish_and_clear();
+    let outcome = async {
+        loop {
+            if let Some(v) = f().await? {
                 return Ok(v);
             }
-            Ok(None) => {}
-            Err(e) => {
-                bar.finish_and_clear();
-                return Err(e);
+            if start.elapsed() > bound {
+                bail!("gave up waiting for {what} after {bound:?}");
             }
+            tokio::time::sleep(Duration::from_millis(50)).await;
         }
-        if start.elapsed() > bound {
-            bar.finish_and_clear();
-            bail!("gave up waiting for {what} after {bound:?}");
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
     }
+    .await;
+    bar.finish_and_clear();
+    outcome
 }
 
 struct Stage {

@@ -64,7 +64,7 @@ pub struct TtreeArgs {
     #[arg(long)]
     scene: Option<PathBuf>,
     /// Resolution of the incident cells the scene does not reach.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = gonio_workers::bsdf::COARSE_SCENE_K)]
     coarse_k: u8,
     /// With --scene, leave out building the full tree for comparison.
     #[arg(long)]
@@ -140,20 +140,9 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             PeakChoice::Extractable => PeakPlacement::Extractable,
         },
         regions: scene
-            .iter()
-            .flat_map(|sc| {
-                components.iter().map(move |&c| {
-                    (
-                        c,
-                        IncidentRegion {
-                            directions: sc.incident_directions(c),
-                            margin_rad: sc.margin_deg.to_radians(),
-                            coarse_log2_res: args.coarse_k,
-                        },
-                    )
-                })
-            })
-            .collect(),
+            .as_ref()
+            .map(|sc| IncidentRegion::of_scene(sc, &components, args.coarse_k))
+            .unwrap_or_default(),
         ..TreeSettings::default()
     };
     let material = gonio_workers::bsdf::device_type_or_other(args.material.material(&model));

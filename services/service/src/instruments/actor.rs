@@ -46,6 +46,16 @@ enum End {
     Store(String),
 }
 
+/// A store write that failed: fenced (another start owns the scan), or the store itself.
+impl From<StoreError> for End {
+    fn from(e: StoreError) -> End {
+        match e {
+            StoreError::Fenced { .. } => End::Fenced,
+            other => End::Store(other.to_string()),
+        }
+    }
+}
+
 struct Run<'a> {
     store: &'a Store,
     hub: &'a EventHub,
@@ -71,10 +81,7 @@ impl Run<'_> {
                 Some(&cp),
             )
             .await
-            .map_err(|e| match e {
-                StoreError::Fenced { .. } => End::Fenced,
-                other => End::Store(other.to_string()),
-            })?;
+            .map_err(End::from)?;
         self.seq += 1;
         self.first_point += n;
         self.hub.notify(self.scan);
@@ -266,10 +273,7 @@ async fn run_calibration<S: ScanSource>(
         .set_calibration(run.scan, run.run, None, &cal.to_json())
         .await
     {
-        return match e {
-            StoreError::Fenced { .. } => End::Fenced,
-            other => End::Store(other.to_string()),
-        };
+        return e.into();
     }
     if claim.scan.points_done == 0 && !readings.standard.is_empty() {
         let points = readings
@@ -312,10 +316,7 @@ async fn calibration_of(
         run.store
             .set_calibration(run.scan, run.run, cal.calibration_scan_id, &cal.to_json())
             .await
-            .map_err(|e| match e {
-                StoreError::Fenced { .. } => End::Fenced,
-                other => End::Store(other.to_string()),
-            })?;
+            .map_err(End::from)?;
         tracing::info!(calibration = %cal.name(), "scan calibrated");
     }
     Ok(cal)
