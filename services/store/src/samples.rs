@@ -102,7 +102,9 @@ impl Store {
             "INSERT INTO samples (name, manufacturer, product, thickness_mm, openness, device_type, \
              conductivity_w_per_mk, emissivity_front, emissivity_back, tir, permeability_factor, \
              same_both_sides, created_ms) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13) RETURNING {}",
+             VALUES ($1, $2, $3, $4, $5, $6, CAST($7 AS DOUBLE PRECISION), \
+             CAST($8 AS DOUBLE PRECISION), CAST($9 AS DOUBLE PRECISION), \
+             CAST($10 AS DOUBLE PRECISION), CAST($11 AS DOUBLE PRECISION), $12, $13) RETURNING {}",
             Sample::COLUMNS
         );
         let row = sqlx::query(&sql)
@@ -112,11 +114,11 @@ impl Store {
             .bind(s.thickness_mm)
             .bind(s.openness)
             .bind(&s.device_type)
-            .bind(s.conductivity_w_per_mk)
-            .bind(s.emissivity_front)
-            .bind(s.emissivity_back)
-            .bind(s.tir)
-            .bind(s.permeability_factor)
+            .bind(real_as_text(s.conductivity_w_per_mk))
+            .bind(real_as_text(s.emissivity_front))
+            .bind(real_as_text(s.emissivity_back))
+            .bind(real_as_text(s.tir))
+            .bind(real_as_text(s.permeability_factor))
             .bind(i64::from(s.same_both_sides))
             .bind(now_ms())
             .fetch_one(&mut *tx)
@@ -133,4 +135,13 @@ impl Store {
     pub async fn list_samples(&self, page: Page) -> StoreResult<Vec<Sample>> {
         self.list_records(None, page).await
     }
+}
+
+/// An optional real bound as text, cast back by the query. sqlx's Any driver (0.8) sends a null
+/// `f64` to PostgreSQL as a null `float4`; the statement it prepares for that call is cached per
+/// connection with a `float4` parameter, and a later value (8 bytes) on the same connection is
+/// refused ("incorrect binary data format"). Text is text whether null or not. `{:e}` is the
+/// shortest form that reads back as the same number (subnormals included).
+fn real_as_text(v: Option<f64>) -> Option<String> {
+    v.map(|x| format!("{x:e}"))
 }

@@ -102,6 +102,25 @@ async fn samples_instruments_and_plans_round_trip() {
     }
 }
 
+/// Optional reals in every order of null and not, many times over the pool's connections: a
+/// statement first prepared for a null must take a number later (and the smallest subnormal
+/// and the largest double come back as they went in).
+#[tokio::test]
+async fn optional_reals_are_stored_whatever_came_before_them() {
+    for (db, store) in stores("optional-reals").await {
+        for i in 0..24 {
+            let mut s = sample();
+            let v = [None, Some(0.5), Some(5e-324), Some(f64::MAX)][i % 4];
+            s.conductivity_w_per_mk = v;
+            s.emissivity_front = if i % 3 == 0 { None } else { Some(1e-300) };
+            let made = store.create_sample(&s, None).await.unwrap().unwrap();
+            let back = store.get_sample(made.id).await.unwrap().unwrap();
+            assert_eq!(back.sample.conductivity_w_per_mk, v, "{db} {i}");
+            assert_eq!(back.sample.emissivity_front, s.emissivity_front, "{db} {i}");
+        }
+    }
+}
+
 #[tokio::test]
 async fn a_run_commits_chunks_with_checkpoints_and_fences_a_stale_run() {
     for (db, store) in stores("chunks").await {
