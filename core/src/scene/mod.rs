@@ -96,7 +96,7 @@ pub enum SceneErrorKind {
     NoSource,
     #[error("[{missing}] is missing: a site scene needs [site], [facade] and [hours]")]
     Incomplete { missing: &'static str },
-    #[error("both a site and a [[direction]] list: give one of the two")]
+    #[error("a [[direction]] list beside [site], [facade] or [hours]: give one of the two")]
     BothSources,
     #[error("first_hour = {first} is after last_hour = {last}")]
     HoursReversed { first: f64, last: f64 },
@@ -391,11 +391,13 @@ impl Scene {
                 .collect(),
         };
         let (source, samples) = match (&raw.site, &raw.direction) {
-            (Some(_), Some(d)) => return Err(at.err(d.span(), SceneErrorKind::BothSources)),
+            (_, Some(d)) if raw.site.is_some() || raw.facade.is_some() || raw.hours.is_some() => {
+                return Err(at.err(d.span(), SceneErrorKind::BothSources));
+            }
             (None, None) if raw.facade.is_none() && raw.hours.is_none() => {
                 return Err(at.whole(SceneErrorKind::NoSource));
             }
-            (None, Some(list)) => {
+            (_, Some(list)) => {
                 if list.get_ref().is_empty() {
                     return Err(at.err(list.span(), SceneErrorKind::Empty { field: "direction" }));
                 }
@@ -469,7 +471,7 @@ impl Scene {
                 }
                 let mut v = Vec::new();
                 for s in list.get_ref() {
-                    let name = s.get_ref().trim();
+                    let name = s.get_ref().as_str();
                     let c = Component::from_radiance_name(name).ok_or_else(|| {
                         at.err(s.span(), SceneErrorKind::UnknownComponent(name.to_string()))
                     })?;
@@ -603,7 +605,7 @@ fn parse_hours(at: &Located, h: &Spanned<RawHours>) -> Result<Hours, SceneError>
     let days = match &r.days {
         None => (0..7).collect(),
         Some(d) => match d.get_ref() {
-            RawDays::All(s) if s.trim().eq_ignore_ascii_case("all") => (0..7).collect(),
+            RawDays::All(s) if s.eq_ignore_ascii_case("all") => (0..7).collect(),
             RawDays::All(s) => {
                 return Err(at.err(d.span(), SceneErrorKind::UnknownDay(s.clone())));
             }
@@ -613,7 +615,7 @@ fn parse_hours(at: &Located, h: &Spanned<RawHours>) -> Result<Hours, SceneError>
             RawDays::List(v) => {
                 let mut days = Vec::new();
                 for s in v {
-                    let key = s.trim().to_ascii_lowercase();
+                    let key = s.to_ascii_lowercase();
                     let i = DAY_NAMES
                         .iter()
                         .position(|n| key.starts_with(n))

@@ -167,12 +167,12 @@ async fn bad_input_is_refused_naming_the_field_and_nothing_is_written() {
         (json!({"instrument": "gonio-1", "plan": {"bsdf": {"incident": [{"theta_deg": 0, "phi_deg": 0}, {"theta_deg": 181, "phi_deg": 0}], "coverage": "sphere", "step_deg": 30}}}).to_string(), 422, "/plan/bsdf/incident/1/theta_deg"),
         (json!({"instrument": "gonio-1", "plan": {"bsdf": {"incident": [{"theta_deg": 10, "phi_deg": -5}], "coverage": "sphere", "step_deg": 30}}}).to_string(), 422, "/plan/bsdf/incident/0/phi_deg"),
         (json!({"instrument": "gonio-1", "plan": {"bsdf": {"incident": [{"theta_deg": "ten", "phi_deg": 0}], "coverage": "sphere", "step_deg": 30}}}).to_string(), 422, "/plan/bsdf/incident/0/theta_deg"),
-        (json!({"instrument": "gonio-1", "plan": {"bsdf": {"incident": vec![json!({"theta_deg": 10, "phi_deg": 0}); 400], "coverage": "sphere", "step_deg": 0.5}}}).to_string(), 422, "/plan/bsdf/step_deg"),
-        (json!({"instrument": "gonio-9", "plan": ok_plan}).to_string(), 422, "/instrument"),
-        (json!({"instrument": "gonio-1", "sample_id": 77, "plan": ok_plan}).to_string(), 422, "/sample_id"),
-        (json!({"instrument": "gonio-1", "plan_id": 5}).to_string(), 422, "/plan_id"),
+        (json!({"instrument": "gonio-1", "plan": {"bsdf": {"incident": vec![json!({"theta_deg": 10, "phi_deg": 0}); 400], "coverage": "sphere", "step_deg": 0.5}}}).to_string(), 409, "/plan/bsdf/step_deg"),
+        (json!({"instrument": "gonio-9", "plan": ok_plan}).to_string(), 404, "/instrument"),
+        (json!({"instrument": "gonio-1", "sample_id": 77, "plan": ok_plan}).to_string(), 404, "/sample_id"),
+        (json!({"instrument": "gonio-1", "plan_id": 5}).to_string(), 404, "/plan_id"),
         (json!({"instrument": "gonio-1"}).to_string(), 422, "/plan"),
-        (json!({"instrument": "gonio-1", "plan": {"meter_log": {"interval_ms": 100, "duration_s": 1}}}).to_string(), 422, "/plan"),
+        (json!({"instrument": "gonio-1", "plan": {"meter_log": {"interval_ms": 100, "duration_s": 1}}}).to_string(), 409, "/plan"),
         (json!({"instrument": "ls-off", "plan": {"meter_log": {"interval_ms": 1, "duration_s": -1}}}).to_string(), 422, "/plan/meter_log/interval_ms"),
     ];
     for (body, want, pointer) in &cases {
@@ -270,7 +270,7 @@ async fn bad_input_is_refused_naming_the_field_and_nothing_is_written() {
         )
         .await
         .unwrap();
-    assert_eq!((s1.as_u16(), s2.as_u16()), (202, 422), "{p}");
+    assert_eq!((s1.as_u16(), s2.as_u16()), (202, 409), "{p}");
     // Nothing was written by any refused request: one scan (the accepted one), no samples.
     let scans = op.get("/v1/scans").await.unwrap();
     assert_eq!(scans["scans"].as_array().unwrap().len(), 1);
@@ -372,7 +372,7 @@ async fn pages_queue_order_instruments_and_the_openapi_document() {
         .unwrap();
     assert_eq!(
         (status.as_u16(), p["errors"][0]["pointer"].as_str()),
-        (422, Some("/scan_id"))
+        (404, Some("/scan_id"))
     );
     // The OpenAPI document names every path.
     let doc: Value = reqwest::get(format!("{}/openapi.json", svc.base))

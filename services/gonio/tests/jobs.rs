@@ -443,7 +443,8 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
         .send()
         .await
         .unwrap();
-    assert_eq!(bad.status(), 400);
+    // k with a Klems basis: each parameter valid, together a contradiction.
+    assert_eq!(bad.status(), 409);
     assert_eq!(bad.headers()["content-type"], "application/problem+json");
     let first = http
         .get(url(good.id, "basis=klems-quarter"))
@@ -551,7 +552,7 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
         )
         .await
         .unwrap();
-    assert_eq!(s, 422, "{refused}");
+    assert_eq!(s, 409, "{refused}");
     assert!(
         refused["detail"].as_str().unwrap().contains("metadata"),
         "{refused}"
@@ -913,9 +914,12 @@ async fn scenes_are_resources_and_a_file_request_names_one() {
         }
     };
     // An unknown or malformed scene is refused before any job.
-    for q in ["basis=ttree&k=5&scene=999", "basis=ttree&k=5&scene=atrium"] {
+    for (q, want) in [
+        ("basis=ttree&k=5&scene=999", 404),
+        ("basis=ttree&k=5&scene=atrium", 400),
+    ] {
         let (s, text) = fetch(q.into()).await.unwrap_err();
-        assert!(s == 400 && text.contains("scene"), "{q}: {s} {text}");
+        assert!(s == want && text.contains("scene"), "{q}: {s} {text}");
     }
     let (_, full_tree) = fetch("basis=ttree&k=5".into()).await.unwrap();
     let (tree_id, scene_tree) = fetch(format!("basis=ttree&k=5&scene={scene_id}"))
@@ -995,6 +999,6 @@ async fn scenes_are_resources_and_a_file_request_names_one() {
     let (s, text) = fetch(format!("basis=ttree&k=4&scene={}", back["id"]))
         .await
         .unwrap_err();
-    assert!(s == 422 && text.contains("tb, rb"), "{s} {text}");
+    assert!(s == 409 && text.contains("tb, rb"), "{s} {text}");
     svc.stop().await;
 }

@@ -359,7 +359,7 @@ async fn a_meter_log_is_stored_and_exported_as_csv() {
         .unwrap();
     assert_eq!(
         (status.as_u16(), p["errors"][0]["pointer"].as_str()),
-        (422, Some("/plan"))
+        (409, Some("/plan"))
     );
     svc.stop().await;
 }
@@ -415,7 +415,7 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
         .unwrap();
     assert_eq!(
         (status.as_u16(), p["errors"][0]["pointer"].as_str()),
-        (422, Some("/plan/calibration/standard")),
+        (409, Some("/plan/calibration/standard")),
         "{p}"
     );
     // The operator mounts a white standard and calibrates.
@@ -465,7 +465,7 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
         .unwrap();
     assert_eq!(
         (status.as_u16(), p["errors"][0]["pointer"].as_str()),
-        (422, Some("/calibration_scan_id")),
+        (404, Some("/calibration_scan_id")),
         "{p}"
     );
     // Now a BSDF scan is accepted, takes the newest calibration, and its values are the

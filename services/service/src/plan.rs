@@ -18,6 +18,9 @@ pub const MAX_PLAN_POINTS: usize = 1_000_000;
 pub const MAX_INCIDENT: usize = 500;
 /// The finest first-pass step (finer is what refinement is for).
 pub const MIN_STEP_DEG: f64 = 0.5;
+/// The finest refinement step: a peak's patch stays countable (30 degrees' radius at this step
+/// is 1.4 million points).
+pub const MIN_REFINEMENT_STEP_DEG: f64 = 0.05;
 /// The most readings one meter log may take.
 pub const MAX_METER_READINGS: u64 = 1_000_000;
 
@@ -117,7 +120,7 @@ impl CalibrationPlan {
                     format!("{} is outside (0, 1]", s.reflectance),
                 ));
             }
-            if s.name.trim().is_empty() || s.name.len() > 200 {
+            if !is_name(&s.name) {
                 errors.push(FieldError::new(
                     format!("{at}/standard/name"),
                     "the standard's name and serial, 1 to 200 characters",
@@ -210,6 +213,20 @@ pub struct FieldError {
     pub pointer: String,
     pub detail: String,
 }
+
+/// The longest name or label a request may give, in characters.
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// A name: 1 to MAX_NAME_CHARS characters, none of them a control character (U+0000 to U+001F,
+/// U+007F: PostgreSQL's text holds no NUL, and a name is one line), not only spaces. The
+/// schema says the same (`NAME_PATTERN`), in ranges every regex dialect reads alike.
+pub fn is_name(s: &str) -> bool {
+    let control = |c: char| c <= '\u{1f}' || c == '\u{7f}';
+    s.chars().count() <= MAX_NAME_CHARS && !s.chars().any(control) && s.chars().any(|c| c != ' ')
+}
+
+/// `is_name` as a JSON Schema pattern (with `maxLength` = MAX_NAME_CHARS).
+pub const NAME_PATTERN: &str = "^[^\\x00-\\x1f\\x7f]*[^\\x00-\\x20\\x7f][^\\x00-\\x1f\\x7f]*$";
 
 impl FieldError {
     pub fn new(pointer: impl Into<String>, detail: impl Into<String>) -> Self {
@@ -323,10 +340,13 @@ impl BsdfPlan {
             ));
         }
         if let Some(r) = &self.refinement {
-            if !(r.step_deg.is_finite() && r.step_deg > 0.0 && r.step_deg <= 10.0) {
+            if !(r.step_deg.is_finite() && (MIN_REFINEMENT_STEP_DEG..=10.0).contains(&r.step_deg)) {
                 errors.push(FieldError::new(
                     format!("{at}/refinement/step_deg"),
-                    format!("{} is outside (0, 10] degrees", r.step_deg),
+                    format!(
+                        "{} is outside {MIN_REFINEMENT_STEP_DEG}..=10 degrees",
+                        r.step_deg
+                    ),
                 ));
             }
             if !(r.radius_deg.is_finite() && r.radius_deg > 0.0 && r.radius_deg <= 30.0) {
@@ -361,14 +381,16 @@ impl BsdfPlan {
                 format!("{} is outside 1..=4096", self.chunk_points),
             ));
         }
-        if step_ok && errors.is_empty() {
-            let total = self.first_pass_len() * self.incident.len() + self.refinement_points_max();
-            if total > MAX_PLAN_POINTS {
-                errors.push(FieldError::new(
-                    format!("{at}/step_deg"),
-                    format!("the plan asks for {total} points; at most {MAX_PLAN_POINTS}: use a coarser step or fewer incident directions"),
-                ));
-            }
+    }
+
+    /// The service's limit across fields (checked once every field is valid).
+    fn limits(&self, at: &str, errors: &mut Vec<FieldError>) {
+        let total = self.first_pass_len() * self.incident.len() + self.refinement_points_max();
+        if total > MAX_PLAN_POINTS {
+            errors.push(FieldError::new(
+                format!("{at}/step_deg"),
+                format!("the plan asks for {total} points; at most {MAX_PLAN_POINTS}: use a coarser step or fewer incident directions"),
+            ));
         }
     }
 
@@ -388,7 +410,8 @@ impl MeterLogPlan {
         if self.interval_ms == 0 {
             return 0;
         }
-        ((self.duration_s * 1000.0) / self.interval_ms as f64).floor() as u64 + 1
+        // Saturating: a duration of centuries is refused by the limit, not wrapped past it.
+        (((self.duration_s * 1000.0) / self.interval_ms as f64).floor() as u64).saturating_add(1)
     }
 
     fn validate(&self, at: &str, errors: &mut Vec<FieldError>) {
@@ -403,11 +426,6 @@ impl MeterLogPlan {
                 format!("{at}/duration_s"),
                 format!("{} must be a positive number of seconds", self.duration_s),
             ));
-        } else if self.interval_ms > 0 && self.readings() > MAX_METER_READINGS {
-            errors.push(FieldError::new(
-                format!("{at}/duration_s"),
-                format!("{} readings; at most {MAX_METER_READINGS}", self.readings()),
-            ));
         }
         if !(1..=4096).contains(&self.chunk_points) {
             errors.push(FieldError::new(
@@ -418,7 +436,30 @@ impl MeterLogPlan {
     }
 }
 
+impl MeterLogPlan {
+    fn limits(&self, at: &str, errors: &mut Vec<FieldError>) {
+        if self.readings() > MAX_METER_READINGS {
+            errors.push(FieldError::new(
+                format!("{at}/duration_s"),
+                format!("{} readings; at most {MAX_METER_READINGS}", self.readings()),
+            ));
+        }
+    }
+}
+
 impl PlanSpec {
+    /// The service's limits across fields of a plan whose every field is valid (`validate`
+    /// found nothing): what a schema cannot say.
+    pub fn limits(&self, at: &str) -> Vec<FieldError> {
+        let mut errors = Vec::new();
+        match self {
+            PlanSpec::Bsdf(p) => p.limits(&format!("{at}/bsdf"), &mut errors),
+            PlanSpec::Calibration(_) => {}
+            PlanSpec::MeterLog(p) => p.limits(&format!("{at}/meter_log"), &mut errors),
+        }
+        errors
+    }
+
     /// Every refused field, by pointer below `at` (e.g. "/plan").
     pub fn validate(&self, at: &str) -> Vec<FieldError> {
         let mut errors = Vec::new();
@@ -544,7 +585,9 @@ mod tests {
                 400
             ];
         }
-        let errors = p.validate("/plan");
+        // Each field is valid: the size is a limit across fields, not the schema's.
+        assert!(p.validate("/plan").is_empty());
+        let errors = p.limits("/plan");
         assert_eq!(errors.len(), 1, "{errors:?}");
         assert_eq!(errors[0].pointer, "/plan/bsdf/step_deg");
     }

@@ -19,7 +19,8 @@ pub struct ModelRecord {
     pub state: String,
     pub reason: Option<String>,
     pub gmod_sha256: Option<String>,
-    #[cfg_attr(feature = "openapi", schema(value_type = Option<Object>))]
+    /// One report per fitted component and band (`gonio fit --report`).
+    #[cfg_attr(feature = "openapi", schema(value_type = Option<Vec<Object>>))]
     pub fit_report: Option<serde_json::Value>,
     #[cfg_attr(feature = "openapi", schema(value_type = Option<Object>))]
     pub metadata: Option<serde_json::Value>,

@@ -124,6 +124,8 @@ pub struct BsdfRequest {
 pub struct RequestError {
     pub parameter: &'static str,
     pub detail: String,
+    /// The parameter is valid alone but contradicts another one.
+    pub across: bool,
 }
 
 impl BsdfRequest {
@@ -138,6 +140,11 @@ impl BsdfRequest {
         let err = |parameter, detail: &str| RequestError {
             parameter,
             detail: detail.into(),
+            across: false,
+        };
+        let across = |parameter, detail: &str| RequestError {
+            across: true,
+            ..err(parameter, detail)
         };
         let basis = basis.unwrap_or("klems-full");
         let basis = Basis::parse(basis).ok_or_else(|| {
@@ -159,13 +166,13 @@ impl BsdfRequest {
             })
             .transpose()?;
         if scene.is_some() && profile == Some(Profile::Window) {
-            return Err(err(
+            return Err(across(
                 "scene",
                 "a WINDOW file holds every component on every incidence; omit scene",
             ));
         }
         if profile == Some(Profile::Window) && basis != Basis::KlemsFull {
-            return Err(err(
+            return Err(across(
                 "profile",
                 "WINDOW reads LBNL/Klems Full only: profile=window needs basis=klems-full",
             ));
@@ -194,7 +201,7 @@ impl BsdfRequest {
             });
         }
         if k.is_some() || cull.is_some() {
-            return Err(err("basis", "k and cull apply to basis=ttree only"));
+            return Err(across("basis", "k and cull apply to basis=ttree only"));
         }
         Ok(BsdfRequest {
             basis,

@@ -2,9 +2,10 @@
 //! direction and component, as gonio-core writes them), and CSV for meter logs. Exports of a
 //! final scan are immutable and carry a strong ETag, the SHA-256 of the body.
 
+use super::Path;
 use super::{ApiError, App, Caller};
 use crate::auth::Scope;
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -102,7 +103,8 @@ async fn export(
 }
 
 /// An immutable artifact by its SHA-256.
-#[utoipa::path(get, path = "/v1/artifacts/{sha256}",
+#[utoipa::path(get, path = "/v1/artifacts/{sha256}", operation_id = "getArtifact", tag = "data",
+    security(("bearer" = ["read"])),
     responses((status = 200, description = "the bytes, with ETag = the SHA-256"), (status = 304), (status = 404, body = super::Problem)))]
 pub async fn artifact(
     State(app): State<App>,
@@ -142,7 +144,8 @@ pub async fn artifact(
     Ok(r)
 }
 
-#[utoipa::path(get, path = "/v1/scans/{id}/data", responses((status = 200, body = ScanData)))]
+#[utoipa::path(get, path = "/v1/scans/{id}/data", operation_id = "getScanData", tag = "data",
+    security(("bearer" = ["read"])), responses((status = 200, body = ScanData)))]
 pub async fn json(
     State(app): State<App>,
     caller: Caller,
@@ -163,7 +166,8 @@ fn file_name(incident: u32, c: Component) -> String {
     format!("incident{incident:03}-{}.dat", c.radiance_name())
 }
 
-#[utoipa::path(get, path = "/v1/scans/{id}/data/pabopto", responses((status = 200, body = Vec<PaboptoEntry>)))]
+#[utoipa::path(get, path = "/v1/scans/{id}/data/pabopto", operation_id = "listScanPaboptoFiles", tag = "data",
+    security(("bearer" = ["read"])), responses((status = 200, body = Vec<PaboptoEntry>)))]
 pub async fn pabopto_list(
     State(app): State<App>,
     caller: Caller,
@@ -190,7 +194,8 @@ pub async fn pabopto_list(
     ))
 }
 
-#[utoipa::path(get, path = "/v1/scans/{id}/data/pabopto/{name}",
+#[utoipa::path(get, path = "/v1/scans/{id}/data/pabopto/{name}", operation_id = "getScanPaboptoFile", tag = "data",
+    security(("bearer" = ["read"])),
     responses((status = 200, content_type = "text/plain", description = "a pab-opto file (BSDF values)")))]
 pub async fn pabopto_file(
     State(app): State<App>,
@@ -237,7 +242,8 @@ pub async fn pabopto_file(
     export(&app, &scan, "text/plain; charset=utf-8", body, &headers).await
 }
 
-#[utoipa::path(get, path = "/v1/scans/{id}/data/csv",
+#[utoipa::path(get, path = "/v1/scans/{id}/data/csv", operation_id = "getScanCsv", tag = "data",
+    security(("bearer" = ["read"])),
     responses((status = 200, content_type = "text/csv", description = "meter readings: t_ms,value")))]
 pub async fn csv(
     State(app): State<App>,

@@ -1,9 +1,10 @@
 //! Instruments: what is configured, its state, and homing.
 
+use super::Path;
 use super::{ApiError, App, Caller};
 use crate::auth::Scope;
 use crate::instruments::LabError;
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::routing::{get, post};
 use axum::{Json, Router};
@@ -16,7 +17,8 @@ pub fn routes() -> Router<App> {
         .route("/instruments/{id}/home", post(home))
 }
 
-#[utoipa::path(get, path = "/v1/instruments", responses((status = 200, body = Vec<InstrumentRecord>)))]
+#[utoipa::path(get, path = "/v1/instruments", operation_id = "listInstruments", tag = "instruments",
+    security(("bearer" = ["read"])), responses((status = 200, body = Vec<InstrumentRecord>)))]
 pub async fn list(
     State(app): State<App>,
     caller: Caller,
@@ -25,7 +27,8 @@ pub async fn list(
     Ok(Json(app.store.list_instruments().await?))
 }
 
-#[utoipa::path(get, path = "/v1/instruments/{id}", responses((status = 200, body = InstrumentRecord), (status = 404, body = super::Problem)))]
+#[utoipa::path(get, path = "/v1/instruments/{id}", operation_id = "getInstrument", tag = "instruments",
+    security(("bearer" = ["read"])), responses((status = 200, body = InstrumentRecord), (status = 404, body = super::Problem)))]
 pub async fn get_one(
     State(app): State<App>,
     caller: Caller,
@@ -43,7 +46,8 @@ pub async fn get_one(
 }
 
 /// Homes every axis of an idle instrument (a meter has none: it is a no-op there).
-#[utoipa::path(post, path = "/v1/instruments/{id}/home",
+#[utoipa::path(post, path = "/v1/instruments/{id}/home", operation_id = "homeInstrument", tag = "instruments",
+    security(("bearer" = ["operate"])),
     responses((status = 200, body = InstrumentRecord), (status = 409, body = super::Problem)))]
 pub async fn home(
     State(app): State<App>,

@@ -1,7 +1,9 @@
 //! The HTTP API under `/v1`, with its OpenAPI document at `/openapi.json`. A router per resource,
 //! merged here; handlers extract, check the scope, call the store or the lab, and map the result.
 
+pub mod contract;
 mod data;
+mod extract;
 mod instruments;
 pub mod models;
 mod plans;
@@ -18,9 +20,9 @@ use axum::Router;
 use axum::extract::{FromRef, FromRequestParts};
 use axum::http::request::Parts;
 use axum::routing::get;
+pub use extract::{Path, Query};
 use gonio_store::Store;
 pub use problem::{ApiError, ApiJson, Problem};
-use utoipa::OpenApi;
 
 /// What every handler can reach.
 #[derive(Debug, Clone)]
@@ -83,7 +85,7 @@ where
     }
 }
 
-#[derive(Debug, OpenApi)]
+#[derive(Debug, utoipa::OpenApi)]
 #[openapi(
     info(title = "gonio scan service", description = "Schedule, run and store goniophotometer scans."),
     paths(
@@ -137,8 +139,10 @@ impl utoipa::Modify for BearerAuth {
     }
 }
 
-async fn openapi_json() -> axum::Json<utoipa::openapi::OpenApi> {
-    axum::Json(ApiDoc::openapi())
+async fn openapi_json(
+    axum::extract::State(app): axum::extract::State<App>,
+) -> axum::Json<serde_json::Value> {
+    axum::Json(contract::document(&app.lab.ids()))
 }
 
 async fn healthz() -> &'static str {
@@ -151,6 +155,9 @@ async fn fallback() -> ApiError {
         id: "(this path)".into(),
     }
 }
+
+/// The largest request body (a scene profile's own limit is lower).
+pub const MAX_BODY_BYTES: usize = 4 * 1024 * 1024;
 
 /// The header a request id travels in, both ways.
 pub const REQUEST_ID: &str = "x-request-id";
@@ -242,17 +249,21 @@ pub fn router(app: App, request_timeout: std::time::Duration) -> Router {
             bound_request,
         ))
         .route_layer(axum::middleware::from_fn(trace_request))
-        .layer(axum::extract::DefaultBodyLimit::max(4 * 1024 * 1024))
+        .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
         .with_state(app)
 }
+
+/// What an `Idempotency-Key` may be: 1 to 200 visible ASCII characters.
+pub const IDEMPOTENCY_KEY_PATTERN: &str = "^[!-~]{1,200}$";
 
 /// The `Idempotency-Key` of a create, if it carries one.
 pub(crate) fn idempotency_key(headers: &axum::http::HeaderMap) -> Result<Option<String>, ApiError> {
     let Some(v) = headers.get("idempotency-key") else {
         return Ok(None);
     };
-    let key = v.to_str().ok().map(str::trim).unwrap_or("");
-    if key.is_empty() || key.len() > 200 {
+    let key = v.to_str().unwrap_or("");
+    // The schema's pattern, IDEMPOTENCY_KEY_PATTERN.
+    if !(1..=200).contains(&key.len()) || !key.bytes().all(|b| b.is_ascii_graphic()) {
         return Err(ApiError::BadParameter(crate::plan::FieldError::new(
             "Idempotency-Key",
             "1 to 200 visible characters",
@@ -294,6 +305,9 @@ pub(crate) fn same_request(
     }
 }
 
+/// What `page_token` may be (empty: the first page).
+pub const PAGE_TOKEN_PATTERN: &str = "^(s[0-9a-f]{1,15})?$";
+
 /// `page_size` and `page_token` of a list request: the token is opaque to clients.
 pub(crate) fn page(
     page_size: Option<i64>,
@@ -308,8 +322,13 @@ pub(crate) fn page(
     }
     let cursor = match page_token {
         None | Some("") => None,
+        // PAGE_TOKEN_PATTERN: `s` and 1 to 15 lower-case hex digits.
         Some(t) => Some(
             t.strip_prefix("s")
+                .filter(|h| {
+                    (1..=15).contains(&h.len())
+                        && h.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f'))
+                })
                 .and_then(|h| i64::from_str_radix(h, 16).ok())
                 .ok_or_else(|| {
                     ApiError::BadParameter(crate::plan::FieldError::new(

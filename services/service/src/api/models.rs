@@ -7,8 +7,9 @@
 //! `/v1/files/{id}`; a reviewer signs a file whose gate passed at `/v1/files/{id}/certificate`.
 
 use super::{ApiError, ApiJson, App, Caller};
+use super::{Path, Query};
 use crate::auth::Scope;
-use axum::extract::{Path, Query, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -69,6 +70,7 @@ pub struct JobAccepted {
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct BsdfQuery {
     /// klems-full (default), klems-half, klems-quarter or ttree.
     pub basis: Option<String>,
@@ -78,16 +80,31 @@ pub struct BsdfQuery {
     pub cull: Option<f64>,
     /// A stored scene's id (`POST /v1/scenes`): a tree refined only where the scene's light
     /// falls, and trees and Klems files (Radiance's profile) of the scene's components only.
-    pub scene: Option<String>,
+    pub scene: Option<i64>,
     /// Klems: `radiance` (default) or `window` (WINDOW's engine and the shading databases:
     /// Visible and Solar, all four components, Klems Full, the Material fields it reads).
     pub profile: Option<String>,
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct JobsQuery {
+    /// One of JOB_STATES.
     pub state: Option<String>,
 }
+
+/// The symmetries a fit may be told, by the names the document lists (the CLI's aliases, such
+/// as `iso`, are the CLI's).
+pub const SYMMETRIES: [&str; 5] = [
+    "isotropic",
+    "quadrilateral",
+    "bilateral",
+    "bilateral-x",
+    "anisotropic",
+];
+
+/// The states a job is in.
+pub const JOB_STATES: [&str; 4] = ["queued", "running", "done", "failed"];
 
 fn not_found(what: &'static str, id: i64) -> ApiError {
     ApiError::NotFound {
@@ -96,7 +113,8 @@ fn not_found(what: &'static str, id: i64) -> ApiError {
     }
 }
 
-#[utoipa::path(post, path = "/v1/models", request_body = ModelRequest,
+#[utoipa::path(post, path = "/v1/models", operation_id = "createModel", tag = "models",
+    security(("bearer" = ["operate"])), request_body = ModelRequest,
     responses((status = 202, body = ModelCreated), (status = 422, body = super::Problem)))]
 pub async fn create(
     State(app): State<App>,
@@ -109,7 +127,7 @@ pub async fn create(
         return Err(ApiError::invalid("/scan_ids", "1 to 100 scan ids"));
     }
     if let Some(s) = &req.symmetry
-        && gonio_core::fit::symmetry::Symmetry::parse(s).is_none()
+        && !SYMMETRIES.contains(&s.as_str())
     {
         return Err(ApiError::invalid(
             "/symmetry",
@@ -120,13 +138,13 @@ pub async fn create(
     for (i, &id) in req.scan_ids.iter().enumerate() {
         let pointer = format!("/scan_ids/{i}");
         let Some(scan) = app.store.get_scan(id).await? else {
-            return Err(ApiError::invalid(
+            return Err(ApiError::missing(
                 pointer,
                 format!("scan {id} does not exist"),
             ));
         };
         if scan.kind != "bsdf" || scan.state != ScanState::Completed {
-            return Err(ApiError::invalid(
+            return Err(ApiError::unsatisfiable(
                 pointer,
                 format!(
                     "scan {id} is a {} scan, {}: only completed BSDF scans are fitted",
@@ -135,7 +153,7 @@ pub async fn create(
             ));
         }
         if i > 0 && scan.sample_id != sample {
-            return Err(ApiError::invalid(
+            return Err(ApiError::unsatisfiable(
                 pointer,
                 "the scans are of different samples",
             ));
@@ -159,7 +177,8 @@ pub async fn create(
     Ok(r)
 }
 
-#[utoipa::path(get, path = "/v1/models", responses((status = 200, body = Vec<ModelRecord>)))]
+#[utoipa::path(get, path = "/v1/models", operation_id = "listModels", tag = "models",
+    security(("bearer" = ["read"])), responses((status = 200, body = Vec<ModelRecord>)))]
 pub async fn list(
     State(app): State<App>,
     caller: Caller,
@@ -168,7 +187,8 @@ pub async fn list(
     Ok(Json(app.store.list_models(Page::ALL).await?))
 }
 
-#[utoipa::path(get, path = "/v1/models/{id}", responses((status = 200, body = ModelView)))]
+#[utoipa::path(get, path = "/v1/models/{id}", operation_id = "getModel", tag = "models",
+    security(("bearer" = ["read"])), responses((status = 200, body = ModelView)))]
 pub async fn get_one(
     State(app): State<App>,
     caller: Caller,
@@ -192,7 +212,8 @@ pub async fn get_one(
     Ok(Json(ModelView { model, files }))
 }
 
-#[utoipa::path(get, path = "/v1/models/{id}/model.gmod",
+#[utoipa::path(get, path = "/v1/models/{id}/model.gmod", operation_id = "getModelGmod", tag = "models",
+    security(("bearer" = ["read"])),
     responses((status = 200, content_type = "application/octet-stream", description = "the fitted model file")))]
 pub async fn gmod(
     State(app): State<App>,
@@ -319,10 +340,10 @@ async fn serve_file(
     Ok(r)
 }
 
-#[utoipa::path(get, path = "/v1/models/{id}/bsdf", params(BsdfQuery),
+#[utoipa::path(get, path = "/v1/models/{id}/bsdf", operation_id = "getModelBsdf", tag = "models",
+    security(("bearer" = ["read"])), params(BsdfQuery),
     responses((status = 200, content_type = "application/xml", description = "the file; ETag = its SHA-256"),
-              (status = 202, body = JobAccepted), (status = 304), (status = 409, body = super::Problem),
-              (status = 422, body = super::Problem)))]
+              (status = 202, body = JobAccepted), (status = 304), (status = 409, body = super::Problem)))]
 pub async fn bsdf(
     State(app): State<App>,
     caller: Caller,
@@ -335,10 +356,17 @@ pub async fn bsdf(
         q.basis.as_deref(),
         q.k,
         q.cull,
-        q.scene,
+        q.scene.map(|s| s.to_string()),
         q.profile.as_deref(),
     )
-    .map_err(|e| ApiError::BadParameter(crate::plan::FieldError::new(e.parameter, e.detail)))?;
+    .map_err(|e| {
+        let reason = crate::plan::FieldError::new(e.parameter, e.detail);
+        if e.across {
+            ApiError::Unsatisfiable(vec![reason])
+        } else {
+            ApiError::BadParameter(reason)
+        }
+    })?;
     let model = app
         .store
         .get_model(id)
@@ -347,10 +375,10 @@ pub async fn bsdf(
     if let Some(sid) = request.scene
         && app.store.get_scene(sid).await?.is_none()
     {
-        return Err(ApiError::BadParameter(crate::plan::FieldError::new(
+        return Err(ApiError::missing(
             "scene",
             format!("scene {sid} does not exist (POST /v1/scenes stores one)"),
-        )));
+        ));
     }
     let key = request.key();
     if let Some(f) = app.store.bsdf_file(id, &key).await? {
@@ -365,7 +393,7 @@ pub async fn bsdf(
             &sample.sample,
         ));
         if !missing.is_empty() {
-            return Err(ApiError::Invalid(
+            return Err(ApiError::Unsatisfiable(
                 missing
                     .iter()
                     .map(|(f, why)| {
@@ -421,13 +449,22 @@ pub async fn bsdf(
     }
 }
 
-#[utoipa::path(get, path = "/v1/jobs", params(JobsQuery), responses((status = 200, body = Vec<JobRecord>)))]
+#[utoipa::path(get, path = "/v1/jobs", operation_id = "listJobs", tag = "jobs",
+    security(("bearer" = ["read"])), params(JobsQuery), responses((status = 200, body = Vec<JobRecord>)))]
 pub async fn jobs(
     State(app): State<App>,
     caller: Caller,
     Query(q): Query<JobsQuery>,
 ) -> Result<Json<Vec<JobRecord>>, ApiError> {
     caller.require(Scope::Read)?;
+    if let Some(s) = &q.state
+        && !JOB_STATES.contains(&s.as_str())
+    {
+        return Err(ApiError::BadParameter(crate::plan::FieldError::new(
+            "state",
+            format!("{s:?} is not one of {}", JOB_STATES.join(", ")),
+        )));
+    }
     Ok(Json(
         app.store
             .list_jobs(q.state.as_deref(), Page::newest(None, 500))
@@ -435,7 +472,8 @@ pub async fn jobs(
     ))
 }
 
-#[utoipa::path(get, path = "/v1/jobs/{id}", responses((status = 200, body = JobRecord)))]
+#[utoipa::path(get, path = "/v1/jobs/{id}", operation_id = "getJob", tag = "jobs",
+    security(("bearer" = ["read"])), responses((status = 200, body = JobRecord)))]
 pub async fn job(
     State(app): State<App>,
     caller: Caller,
@@ -450,7 +488,8 @@ pub async fn job(
 /// Queues a failed fit or generate job again (operate scope): the same job, so the model and the
 /// canonical request (and the file's unique key) stay; its attempts go on. 409 when the job has
 /// not failed.
-#[utoipa::path(post, path = "/v1/jobs/{id}/retry", params(("id" = i64, Path, description = "the job's id")),
+#[utoipa::path(post, path = "/v1/jobs/{id}/retry", operation_id = "retryJob", tag = "jobs",
+    security(("bearer" = ["operate"])), params(("id" = i64, Path, description = "the job's id")),
     responses((status = 202, body = JobRecord), (status = 403, body = super::Problem),
         (status = 404, body = super::Problem), (status = 409, body = super::Problem)))]
 pub async fn retry(
@@ -472,7 +511,8 @@ pub async fn retry(
     }
 }
 
-#[utoipa::path(get, path = "/v1/files/{id}", responses((status = 200, body = FileView)))]
+#[utoipa::path(get, path = "/v1/files/{id}", operation_id = "getFile", tag = "files",
+    security(("bearer" = ["read"])), responses((status = 200, body = FileView)))]
 pub async fn file(
     State(app): State<App>,
     caller: Caller,
@@ -492,7 +532,8 @@ pub async fn file(
     }))
 }
 
-#[utoipa::path(get, path = "/v1/files/{id}/xml",
+#[utoipa::path(get, path = "/v1/files/{id}/xml", operation_id = "getFileXml", tag = "files",
+    security(("bearer" = ["read"])),
     responses((status = 200, content_type = "application/xml", description = "the file; ETag = its SHA-256"), (status = 304)))]
 pub async fn file_xml(
     State(app): State<App>,
@@ -600,9 +641,10 @@ async fn provenance(app: &App, f: &BsdfFileRecord) -> Result<serde_json::Value, 
     }))
 }
 
-#[utoipa::path(post, path = "/v1/files/{id}/certificate",
+#[utoipa::path(post, path = "/v1/files/{id}/certificate", operation_id = "certifyFile", tag = "files",
+    security(("bearer" = ["certify"])),
     responses((status = 201, body = CertificateFile), (status = 409, body = super::Problem),
-              (status = 422, body = super::Problem), (status = 503, body = super::Problem)))]
+              (status = 503, body = super::Problem)))]
 pub async fn certify(
     State(app): State<App>,
     caller: Caller,
@@ -675,7 +717,8 @@ pub async fn certify(
     Ok((StatusCode::CREATED, Json(signed)).into_response())
 }
 
-#[utoipa::path(get, path = "/v1/files/{id}/certificate", responses((status = 200, body = CertificateFile)))]
+#[utoipa::path(get, path = "/v1/files/{id}/certificate", operation_id = "getFileCertificate", tag = "files",
+    security(("bearer" = ["read"])), responses((status = 200, body = CertificateFile)))]
 pub async fn certificate(
     State(app): State<App>,
     caller: Caller,
@@ -701,7 +744,8 @@ pub struct CertifiedEntry {
     pub certificate_href: String,
 }
 
-#[utoipa::path(get, path = "/v1/certificates", responses((status = 200, body = Vec<CertifiedEntry>)))]
+#[utoipa::path(get, path = "/v1/certificates", operation_id = "listCertificates", tag = "files",
+    security(("bearer" = ["read"])), responses((status = 200, body = Vec<CertifiedEntry>)))]
 pub async fn certificates(
     State(app): State<App>,
     caller: Caller,

@@ -1,9 +1,10 @@
 //! Scan plans: stored, validated, and dry-run (point count, time estimate, limit check).
 
+use super::Path;
 use super::{ApiError, ApiJson, App, Caller};
 use crate::auth::Scope;
 use crate::plan::{DryRun, PlanRequest};
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::routing::{get, post};
 use axum::{Json, Router};
@@ -16,71 +17,77 @@ pub fn routes() -> Router<App> {
         .route("/plans/{id}", get(get_one))
 }
 
-/// Validates a plan and runs it dry; a refused plan is an error naming its fields.
+/// Validates a plan and runs it dry. What the schema states is refused with 422, what it cannot
+/// (limits across fields, the instrument's kind, band and reach) with 409; both name the fields.
 pub(crate) async fn check(app: &App, req: &PlanRequest) -> Result<DryRun, ApiError> {
     let mut errors = req.plan.validate("/plan");
-    if req.name.trim().is_empty() {
-        errors.push(crate::plan::FieldError::new("/name", "a plan needs a name"));
+    if !crate::plan::is_name(&req.name) {
+        errors.push(crate::plan::FieldError::new(
+            "/name",
+            "a plan needs a name: 1 to 200 characters, not only spaces, no control characters",
+        ));
     }
+    if !errors.is_empty() {
+        return Err(ApiError::Invalid(errors));
+    }
+    let mut conflicts = req.plan.limits("/plan");
     let (kinematics, spp) = match &req.instrument {
         None => (
             Default::default(),
             crate::instruments::DEFAULT_SECONDS_PER_POINT,
         ),
-        Some(id) => match app.lab.instrument(id) {
-            None => {
-                errors.push(crate::plan::FieldError::new(
+        Some(id) => {
+            let Some(cfg) = app.lab.instrument(id) else {
+                return Err(ApiError::missing(
                     "/instrument",
                     format!("unknown instrument {id:?}"),
                 ));
-                (Default::default(), 0.0)
+            };
+            if !req.plan.runs_on(cfg.kind.as_str()) {
+                conflicts.push(crate::plan::FieldError::new(
+                    "/plan",
+                    format!(
+                        "a {} plan cannot run on {id} ({})",
+                        req.plan.kind(),
+                        cfg.kind.as_str()
+                    ),
+                ));
             }
-            Some(cfg) => {
-                if !req.plan.runs_on(cfg.kind.as_str()) {
-                    errors.push(crate::plan::FieldError::new(
-                        "/plan",
-                        format!(
-                            "a {} plan cannot run on {id} ({})",
-                            req.plan.kind(),
-                            cfg.kind.as_str()
-                        ),
-                    ));
-                }
-                if let Some(band) = req.plan.band()
-                    && cfg.kind.as_str() == "goniophotometer"
-                    && !cfg.reads_band(band)
-                {
-                    errors.push(crate::plan::FieldError::new(
-                        format!("/plan/{}/band", req.plan.kind()),
-                        format!(
-                            "{id}'s detector reads {} (detector_band in gonio.toml): fit the {} head \
-                             and set detector_band = \"{}\", or plan a {} scan",
-                            cfg.settings.detector_band,
-                            if band == gonio_core::band::SpectralBand::Solar {
-                                "radiometric"
-                            } else {
-                                "photopic"
-                            },
-                            band,
-                            cfg.settings.detector_band
-                        ),
-                    ));
-                }
-                (cfg.kinematics(), cfg.seconds_per_point())
+            if let Some(band) = req.plan.band()
+                && cfg.kind.as_str() == "goniophotometer"
+                && !cfg.reads_band(band)
+            {
+                conflicts.push(crate::plan::FieldError::new(
+                    format!("/plan/{}/band", req.plan.kind()),
+                    format!(
+                        "{id}'s detector reads {} (detector_band in gonio.toml): fit the {} head \
+                         and set detector_band = \"{}\", or plan a {} scan",
+                        cfg.settings.detector_band,
+                        if band == gonio_core::band::SpectralBand::Solar {
+                            "radiometric"
+                        } else {
+                            "photopic"
+                        },
+                        band,
+                        cfg.settings.detector_band
+                    ),
+                ));
             }
-        },
+            (cfg.kinematics(), cfg.seconds_per_point())
+        }
     };
-    if !errors.is_empty() {
-        return Err(ApiError::Invalid(errors));
+    if !conflicts.is_empty() {
+        return Err(ApiError::Unsatisfiable(conflicts));
     }
     let dry = req.plan.dry_run("/plan", &kinematics, spp);
     if !dry.violations.is_empty() {
-        return Err(ApiError::Invalid(dry.violations));
+        return Err(ApiError::Unsatisfiable(dry.violations));
     }
     Ok(dry)
 }
 
-#[utoipa::path(post, path = "/v1/plans/dry-run", request_body = PlanRequest,
+#[utoipa::path(post, path = "/v1/plans/dry-run", operation_id = "dryRunPlan", tag = "plans",
+    security(("bearer" = ["read"])), request_body = PlanRequest,
     responses((status = 200, body = DryRun), (status = 422, body = super::Problem)))]
 pub async fn dry_run(
     State(app): State<App>,
@@ -91,7 +98,8 @@ pub async fn dry_run(
     Ok(Json(check(&app, &body.value).await?))
 }
 
-#[utoipa::path(post, path = "/v1/plans", request_body = PlanRequest,
+#[utoipa::path(post, path = "/v1/plans", operation_id = "createPlan", tag = "plans",
+    security(("bearer" = ["operate"])), request_body = PlanRequest,
     responses((status = 201, body = PlanRecord), (status = 422, body = super::Problem)))]
 pub async fn create(
     State(app): State<App>,
@@ -130,7 +138,8 @@ pub async fn create(
     }
 }
 
-#[utoipa::path(get, path = "/v1/plans", responses((status = 200, body = Vec<PlanRecord>)))]
+#[utoipa::path(get, path = "/v1/plans", operation_id = "listPlans", tag = "plans",
+    security(("bearer" = ["read"])), responses((status = 200, body = Vec<PlanRecord>)))]
 pub async fn list(
     State(app): State<App>,
     caller: Caller,
@@ -139,7 +148,8 @@ pub async fn list(
     Ok(Json(app.store.list_plans(Page::ALL).await?))
 }
 
-#[utoipa::path(get, path = "/v1/plans/{id}", responses((status = 200, body = PlanRecord), (status = 404, body = super::Problem)))]
+#[utoipa::path(get, path = "/v1/plans/{id}", operation_id = "getPlan", tag = "plans",
+    security(("bearer" = ["read"])), responses((status = 200, body = PlanRecord), (status = 404, body = super::Problem)))]
 pub async fn get_one(
     State(app): State<App>,
     caller: Caller,

@@ -30,6 +30,14 @@ pub enum ApiError {
     Invalid(Vec<FieldError>),
     #[error("{what} {id} does not exist")]
     NotFound { what: &'static str, id: String },
+    /// A body field that names a resource which does not exist.
+    #[error("{}: {}", .0.pointer, .0.detail)]
+    ReferenceNotFound(FieldError),
+    /// A body the schema allows but this lab cannot carry out: rules across fields (a plan's
+    /// total points), the instrument's limits and configuration, the referenced resources'
+    /// states. Each reason names its field.
+    #[error("the request cannot be carried out")]
+    Unsatisfiable(Vec<FieldError>),
     #[error("{0}")]
     Conflict(String),
     #[error("no bearer token, or not a live one")]
@@ -42,6 +50,9 @@ pub enum ApiError {
     BadParameter(FieldError),
     #[error("expected Content-Type: application/json")]
     UnsupportedMediaType,
+    /// A body over the operation's limit, in bytes.
+    #[error("the body is larger than {0} bytes")]
+    TooLarge(usize),
     /// A certification the file's QA gate does not allow; each failed check in words.
     #[error("the file may not be certified: {}", .0.join("; "))]
     CertificationRefused(Vec<String>),
@@ -81,6 +92,16 @@ impl ApiError {
                 "Invalid request",
             ),
             ApiError::NotFound { .. } => (StatusCode::NOT_FOUND, "not-found", "Not found"),
+            ApiError::ReferenceNotFound(_) => (
+                StatusCode::NOT_FOUND,
+                "reference-not-found",
+                "Referenced resource not found",
+            ),
+            ApiError::Unsatisfiable(_) => (
+                StatusCode::CONFLICT,
+                "unsatisfiable",
+                "Request cannot be carried out",
+            ),
             ApiError::Conflict(_) => (StatusCode::CONFLICT, "conflict", "Conflict"),
             ApiError::Unauthenticated => (
                 StatusCode::UNAUTHORIZED,
@@ -92,27 +113,32 @@ impl ApiError {
                 "insufficient-scope",
                 "Insufficient scope",
             ),
+            // The key's first request is stored state this one contradicts.
             ApiError::IdempotencyKeyReused(_) => (
-                StatusCode::UNPROCESSABLE_ENTITY,
+                StatusCode::CONFLICT,
                 "idempotency-key-reused",
                 "Idempotency-Key reused",
             ),
             ApiError::BadParameter(_) => {
                 (StatusCode::BAD_REQUEST, "bad-parameter", "Bad parameter")
             }
+            ApiError::TooLarge(_) => (
+                StatusCode::PAYLOAD_TOO_LARGE,
+                "payload-too-large",
+                "Payload too large",
+            ),
             ApiError::UnsupportedMediaType => (
                 StatusCode::UNSUPPORTED_MEDIA_TYPE,
                 "unsupported-media-type",
                 "Unsupported media type",
             ),
+            // Both answer for the state of a resource, not for the request's shape.
             ApiError::CertificationRefused(_) => (
-                StatusCode::UNPROCESSABLE_ENTITY,
+                StatusCode::CONFLICT,
                 "certification-refused",
                 "Certification refused",
             ),
-            ApiError::JobFailed { .. } => {
-                (StatusCode::UNPROCESSABLE_ENTITY, "job-failed", "Job failed")
-            }
+            ApiError::JobFailed { .. } => (StatusCode::CONFLICT, "job-failed", "Job failed"),
             ApiError::NotConfigured(_) => (
                 StatusCode::SERVICE_UNAVAILABLE,
                 "not-configured",
@@ -134,7 +160,8 @@ impl ApiError {
     pub fn problem(&self) -> Problem {
         let (status, slug, title) = self.parts();
         let errors = match self {
-            ApiError::Invalid(e) => e.clone(),
+            ApiError::Invalid(e) | ApiError::Unsatisfiable(e) => e.clone(),
+            ApiError::ReferenceNotFound(e) => vec![e.clone()],
             ApiError::MalformedJson { detail, pointer } => {
                 vec![FieldError::new(pointer.clone(), detail.clone())]
             }
@@ -145,7 +172,9 @@ impl ApiError {
             ApiError::Store(_) | ApiError::Internal(_) => {
                 "the service failed; the error is in its log".to_string()
             }
-            ApiError::Invalid(e) if e.len() == 1 => format!("{}: {}", e[0].pointer, e[0].detail),
+            ApiError::Invalid(e) | ApiError::Unsatisfiable(e) if e.len() == 1 => {
+                format!("{}: {}", e[0].pointer, e[0].detail)
+            }
             other => other.to_string(),
         };
         Problem {
@@ -159,6 +188,14 @@ impl ApiError {
 
     pub fn invalid(pointer: impl Into<String>, detail: impl Into<String>) -> ApiError {
         ApiError::Invalid(vec![FieldError::new(pointer, detail)])
+    }
+
+    pub fn unsatisfiable(pointer: impl Into<String>, detail: impl Into<String>) -> ApiError {
+        ApiError::Unsatisfiable(vec![FieldError::new(pointer, detail)])
+    }
+
+    pub fn missing(pointer: impl Into<String>, detail: impl Into<String>) -> ApiError {
+        ApiError::ReferenceNotFound(FieldError::new(pointer, detail))
     }
 }
 
@@ -222,39 +259,55 @@ where
         }
         let raw = axum::body::Bytes::from_request(req, state)
             .await
-            .map_err(|e| ApiError::MalformedJson {
-                detail: e.to_string(),
-                pointer: String::new(),
+            .map_err(|e| {
+                if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                    ApiError::TooLarge(super::MAX_BODY_BYTES)
+                } else {
+                    ApiError::MalformedJson {
+                        detail: e.to_string(),
+                        pointer: String::new(),
+                    }
+                }
             })?;
         let value = parse_json(&raw)?;
         Ok(ApiJson { value, raw })
     }
 }
 
-/// Parses with the path of the failing field kept, as a JSON pointer.
+/// Parses with the path of the failing field kept, as a JSON pointer. A number with no
+/// fraction is an integer, as JSON Schema counts it (`2.0` is the integer 2).
 pub fn parse_json<T: serde::de::DeserializeOwned>(raw: &[u8]) -> Result<T, ApiError> {
-    let mut de = serde_json::Deserializer::from_slice(raw);
-    let parsed: Result<T, _> = serde_path_to_error::deserialize(&mut de);
-    if parsed.is_ok()
-        && let Err(e) = de.end()
-    {
-        return Err(ApiError::MalformedJson {
+    let mut value: serde_json::Value =
+        serde_json::from_slice(raw).map_err(|e| ApiError::MalformedJson {
             detail: e.to_string(),
             pointer: String::new(),
-        });
-    }
-    parsed.map_err(|e| {
+        })?;
+    integral_as_integer(&mut value);
+    serde_path_to_error::deserialize(value).map_err(|e| {
         let pointer = pointer_of(e.path());
-        let inner = e.into_inner();
-        if inner.is_syntax() || inner.is_eof() {
-            ApiError::MalformedJson {
-                detail: inner.to_string(),
-                pointer,
-            }
-        } else {
-            ApiError::Invalid(vec![FieldError::new(pointer, inner.to_string())])
-        }
+        ApiError::Invalid(vec![FieldError::new(pointer, e.into_inner().to_string())])
     })
+}
+
+/// Rewrites every float with no fraction that an i64 or u64 holds as that integer.
+fn integral_as_integer(v: &mut serde_json::Value) {
+    use serde_json::Value;
+    match v {
+        Value::Number(n) => {
+            if let Some(f) = n.as_f64().filter(|_| n.is_f64())
+                && f.fract() == 0.0
+            {
+                if (-9.223_372_036_854_776e18..9.223_372_036_854_776e18).contains(&f) {
+                    *v = Value::from(f as i64);
+                } else if (0.0..1.844_674_407_370_955_2e19).contains(&f) {
+                    *v = Value::from(f as u64);
+                }
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(integral_as_integer),
+        Value::Object(map) => map.values_mut().for_each(integral_as_integer),
+        _ => {}
+    }
 }
 
 fn pointer_of(path: &serde_path_to_error::Path) -> String {

@@ -1,8 +1,9 @@
 //! Samples: the material metadata a BSDF XML file carries.
 
+use super::Path;
 use super::{ApiError, ApiJson, App, Caller};
 use crate::auth::Scope;
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};
@@ -22,10 +23,10 @@ fn validate(s: &NewSample) -> Result<(), ApiError> {
         ("product", &s.product),
         ("device_type", &s.device_type),
     ] {
-        if v.trim().is_empty() || v.len() > 200 {
+        if !crate::plan::is_name(v) {
             errors.push(crate::plan::FieldError::new(
                 format!("/{field}"),
-                "1 to 200 characters",
+                "1 to 200 characters, not only spaces, no control characters",
             ));
         }
     }
@@ -81,13 +82,15 @@ fn validate(s: &NewSample) -> Result<(), ApiError> {
     }
 }
 
-#[utoipa::path(get, path = "/v1/samples", responses((status = 200, body = Vec<Sample>)))]
+#[utoipa::path(get, path = "/v1/samples", operation_id = "listSamples", tag = "samples",
+    security(("bearer" = ["read"])), responses((status = 200, body = Vec<Sample>)))]
 pub async fn list(State(app): State<App>, caller: Caller) -> Result<Json<Vec<Sample>>, ApiError> {
     caller.require(Scope::Read)?;
     Ok(Json(app.store.list_samples(Page::ALL).await?))
 }
 
-#[utoipa::path(post, path = "/v1/samples", request_body = NewSample,
+#[utoipa::path(post, path = "/v1/samples", operation_id = "createSample", tag = "samples",
+    security(("bearer" = ["operate"])), request_body = NewSample,
     responses((status = 201, body = Sample), (status = 422, body = super::Problem)))]
 pub async fn create(
     State(app): State<App>,
@@ -115,7 +118,8 @@ pub async fn create(
     }
 }
 
-#[utoipa::path(get, path = "/v1/samples/{id}", responses((status = 200, body = Sample), (status = 404, body = super::Problem)))]
+#[utoipa::path(get, path = "/v1/samples/{id}", operation_id = "getSample", tag = "samples",
+    security(("bearer" = ["read"])), responses((status = 200, body = Sample), (status = 404, body = super::Problem)))]
 pub async fn get_one(
     State(app): State<App>,
     caller: Caller,

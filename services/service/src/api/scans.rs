@@ -2,9 +2,10 @@
 //! the queue and its history, and progress as Server-Sent Events replayed from the event log.
 
 use super::{ApiError, ApiJson, App, Caller, page, page_token};
+use super::{Path, Query};
 use crate::auth::Scope;
 use crate::plan::{FieldError, PlanRequest, PlanSpec, ScanRequest};
-use axum::extract::{Path, Query, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
@@ -66,7 +67,8 @@ fn accepted(op: Operation) -> Response {
     r
 }
 
-#[utoipa::path(post, path = "/v1/scans", request_body = ScanRequest,
+#[utoipa::path(post, path = "/v1/scans", operation_id = "createScan", tag = "scans",
+    security(("bearer" = ["operate"])), request_body = ScanRequest,
     params(("Idempotency-Key" = Option<String>, Header, description = "replays the first answer for a retried create")),
     responses((status = 202, body = Operation), (status = 422, body = super::Problem)))]
 pub async fn create(
@@ -89,7 +91,7 @@ pub async fn create(
         (Some(p), None) => p.clone(),
         (None, Some(id)) => {
             let stored = app.store.get_plan(id).await?.ok_or_else(|| {
-                ApiError::invalid("/plan_id", format!("plan {id} does not exist"))
+                ApiError::missing("/plan_id", format!("plan {id} does not exist"))
             })?;
             serde_json::from_value(stored.body).map_err(|e| ApiError::Internal(e.to_string()))?
         }
@@ -109,7 +111,7 @@ pub async fn create(
     if let Some(id) = req.sample_id
         && app.store.get_sample(id).await?.is_none()
     {
-        return Err(ApiError::invalid(
+        return Err(ApiError::missing(
             "/sample_id",
             format!("sample {id} does not exist"),
         ));
@@ -126,7 +128,10 @@ pub async fn create(
                 .await?
                 {
                     return Err(match pointer {
-                        Some(p) => ApiError::invalid(p, detail),
+                        Some(p) if detail.ends_with("does not exist") => {
+                            ApiError::missing(p, detail)
+                        }
+                        Some(p) => ApiError::unsatisfiable(p, detail),
                         None => ApiError::Conflict(detail),
                     });
                 }
@@ -136,7 +141,7 @@ pub async fn create(
                     && crate::calibration::stated(&cfg, c.band, None).is_none()
                     && !cfg.is_simulated() =>
             {
-                return Err(ApiError::invalid(
+                return Err(ApiError::unsatisfiable(
                     "/plan/calibration/standard",
                     format!(
                         "{} states no detector solid angle (settings.detector_solid_angle_sr in \
@@ -147,7 +152,7 @@ pub async fn create(
                 ));
             }
             _ if req.calibration_scan_id.is_some() => {
-                return Err(ApiError::invalid(
+                return Err(ApiError::unsatisfiable(
                     "/calibration_scan_id",
                     format!("a {} scan is not calibrated by another", plan.kind()),
                 ));
@@ -222,6 +227,7 @@ async fn replay(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 #[serde(deny_unknown_fields)]
 pub struct ListQuery {
     pub state: Option<String>,
@@ -236,21 +242,14 @@ pub struct ScanPage {
     pub next_page_token: String,
 }
 
-fn parse_query<T: serde::de::DeserializeOwned>(
-    q: Result<Query<T>, axum::extract::rejection::QueryRejection>,
-) -> Result<T, ApiError> {
-    q.map(|Query(v)| v)
-        .map_err(|e| ApiError::BadParameter(FieldError::new("query", e.body_text())))
-}
-
-#[utoipa::path(get, path = "/v1/scans", params(ListQuery), responses((status = 200, body = ScanPage)))]
+#[utoipa::path(get, path = "/v1/scans", operation_id = "listScans", tag = "scans",
+    security(("bearer" = ["read"])), params(ListQuery), responses((status = 200, body = ScanPage)))]
 pub async fn list(
     State(app): State<App>,
     caller: Caller,
-    q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
+    Query(q): Query<ListQuery>,
 ) -> Result<Json<ScanPage>, ApiError> {
     caller.require(Scope::Read)?;
-    let q = parse_query(q)?;
     let (size, cursor) = page(q.page_size, q.page_token.as_deref())?;
     let state = match q.state.as_deref() {
         None => None,
@@ -284,7 +283,8 @@ async fn scan_or_404(app: &App, id: i64) -> Result<ScanRecord, ApiError> {
     })
 }
 
-#[utoipa::path(get, path = "/v1/scans/{id}", responses((status = 200, body = ScanRecord), (status = 404, body = super::Problem)))]
+#[utoipa::path(get, path = "/v1/scans/{id}", operation_id = "getScan", tag = "scans",
+    security(("bearer" = ["read"])), responses((status = 200, body = ScanRecord), (status = 404, body = super::Problem)))]
 pub async fn get_one(
     State(app): State<App>,
     caller: Caller,
@@ -303,7 +303,8 @@ async fn control(app: App, caller: Caller, id: i64, c: Control) -> Result<Respon
 }
 
 /// Pauses at the next checkpoint (a waiting scan at once); the axes are parked.
-#[utoipa::path(post, path = "/v1/scans/{id}/pause", responses((status = 202, body = Operation), (status = 409, body = super::Problem)))]
+#[utoipa::path(post, path = "/v1/scans/{id}/pause", operation_id = "pauseScan", tag = "scans",
+    security(("bearer" = ["operate"])), responses((status = 202, body = Operation), (status = 409, body = super::Problem)))]
 pub async fn pause(
     State(app): State<App>,
     caller: Caller,
@@ -313,7 +314,8 @@ pub async fn pause(
 }
 
 /// Ends the scan at the next checkpoint as `stopped`; its data is kept.
-#[utoipa::path(post, path = "/v1/scans/{id}/stop", responses((status = 202, body = Operation), (status = 409, body = super::Problem)))]
+#[utoipa::path(post, path = "/v1/scans/{id}/stop", operation_id = "stopScan", tag = "scans",
+    security(("bearer" = ["operate"])), responses((status = 202, body = Operation), (status = 409, body = super::Problem)))]
 pub async fn stop(
     State(app): State<App>,
     caller: Caller,
@@ -323,7 +325,8 @@ pub async fn stop(
 }
 
 /// Ends the scan at the next checkpoint as `aborted`; its data is kept.
-#[utoipa::path(post, path = "/v1/scans/{id}/abort", responses((status = 202, body = Operation), (status = 409, body = super::Problem)))]
+#[utoipa::path(post, path = "/v1/scans/{id}/abort", operation_id = "abortScan", tag = "scans",
+    security(("bearer" = ["operate"])), responses((status = 202, body = Operation), (status = 409, body = super::Problem)))]
 pub async fn abort(
     State(app): State<App>,
     caller: Caller,
@@ -333,7 +336,8 @@ pub async fn abort(
 }
 
 /// A paused scan goes back to its place in the queue and continues from its last checkpoint.
-#[utoipa::path(post, path = "/v1/scans/{id}/resume", responses((status = 202, body = Operation), (status = 409, body = super::Problem)))]
+#[utoipa::path(post, path = "/v1/scans/{id}/resume", operation_id = "resumeScan", tag = "scans",
+    security(("bearer" = ["operate"])), responses((status = 202, body = Operation), (status = 409, body = super::Problem)))]
 pub async fn resume(
     State(app): State<App>,
     caller: Caller,
@@ -346,7 +350,8 @@ pub async fn resume(
     Ok(accepted(Operation::of(scan)))
 }
 
-#[utoipa::path(get, path = "/v1/scans/{id}/runs", responses((status = 200, body = Vec<RunRecord>)))]
+#[utoipa::path(get, path = "/v1/scans/{id}/runs", operation_id = "listScanRuns", tag = "scans",
+    security(("bearer" = ["read"])), responses((status = 200, body = Vec<RunRecord>)))]
 pub async fn runs(
     State(app): State<App>,
     caller: Caller,
@@ -358,6 +363,7 @@ pub async fn runs(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct EventsQuery {
     /// Replay from after this event (the same as the Last-Event-ID header).
     pub after: Option<i64>,
@@ -368,17 +374,17 @@ pub struct EventsQuery {
 
 /// The scan's event log as SSE: every event after Last-Event-ID (or `after`), then live events
 /// until the scan is final. Each event's `id` is its sequence number.
-#[utoipa::path(get, path = "/v1/scans/{id}/events", params(EventsQuery),
+#[utoipa::path(get, path = "/v1/scans/{id}/events", operation_id = "streamScanEvents", tag = "scans",
+    security(("bearer" = ["read"])), params(EventsQuery),
     responses((status = 200, content_type = "text/event-stream", description = "state, control and progress events")))]
 pub async fn events(
     State(app): State<App>,
     caller: Caller,
     Path(id): Path<i64>,
     headers: HeaderMap,
-    q: Result<Query<EventsQuery>, axum::extract::rejection::QueryRejection>,
+    Query(q): Query<EventsQuery>,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
     let token_id = caller.require(Scope::Read)?.token_id;
-    let q = parse_query(q)?;
     scan_or_404(&app, id).await?;
     let last = match headers.get("last-event-id") {
         Some(v) => v
@@ -478,7 +484,8 @@ fn event_stream(
     })
 }
 
-#[utoipa::path(get, path = "/v1/queue", responses((status = 200, body = Vec<ScanRecord>)))]
+#[utoipa::path(get, path = "/v1/queue", operation_id = "getQueue", tag = "scans",
+    security(("bearer" = ["read"])), responses((status = 200, body = Vec<ScanRecord>)))]
 pub async fn queue(
     State(app): State<App>,
     caller: Caller,
@@ -492,10 +499,11 @@ pub async fn queue(
 pub struct MoveRequest {
     pub scan_id: i64,
     /// 0 = next among the waiting scans.
-    pub position: usize,
+    pub position: u32,
 }
 
-#[utoipa::path(post, path = "/v1/queue/move", request_body = MoveRequest,
+#[utoipa::path(post, path = "/v1/queue/move", operation_id = "moveInQueue", tag = "scans",
+    security(("bearer" = ["operate"])), request_body = MoveRequest,
     responses((status = 200, body = Vec<ScanRecord>), (status = 409, body = super::Problem)))]
 pub async fn move_in_queue(
     State(app): State<App>,
@@ -505,10 +513,10 @@ pub async fn move_in_queue(
     caller.require(Scope::Operate)?;
     let q = app
         .store
-        .move_in_queue(body.value.scan_id, body.value.position)
+        .move_in_queue(body.value.scan_id, body.value.position as usize)
         .await
         .map_err(|e| match e {
-            gonio_store::StoreError::NotFound { .. } => ApiError::invalid(
+            gonio_store::StoreError::NotFound { .. } => ApiError::missing(
                 "/scan_id",
                 format!("scan {} does not exist", body.value.scan_id),
             ),
@@ -519,20 +527,21 @@ pub async fn move_in_queue(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 #[serde(deny_unknown_fields)]
 pub struct HistoryQuery {
     pub page_size: Option<i64>,
     pub page_token: Option<String>,
 }
 
-#[utoipa::path(get, path = "/v1/history", params(HistoryQuery), responses((status = 200, body = ScanPage)))]
+#[utoipa::path(get, path = "/v1/history", operation_id = "getHistory", tag = "scans",
+    security(("bearer" = ["read"])), params(HistoryQuery), responses((status = 200, body = ScanPage)))]
 pub async fn history(
     State(app): State<App>,
     caller: Caller,
-    q: Result<Query<HistoryQuery>, axum::extract::rejection::QueryRejection>,
+    Query(q): Query<HistoryQuery>,
 ) -> Result<Json<ScanPage>, ApiError> {
     caller.require(Scope::Read)?;
-    let q = parse_query(q)?;
     let (size, cursor) = page(q.page_size, q.page_token.as_deref())?;
     Ok(Json(page_of(app.store.history(cursor, size).await?, size)))
 }

@@ -4,14 +4,15 @@
 //! (`application/toml`), or as the same keys in JSON; either is checked by parsing it as the
 //! CLI does, and kept as TOML.
 
+use super::Path;
 use super::{ApiError, App, Caller};
 use crate::auth::Scope;
 use crate::plan::FieldError;
-use axum::extract::{Path, Request, State};
+use axum::extract::{Request, State};
 use axum::http::{StatusCode, header};
 use axum::routing::get;
 use axum::{Json, Router};
-use gonio_core::scene::Scene;
+use gonio_core::scene::{Scene, SceneErrorKind};
 use gonio_store::{Page, SceneRecord};
 use serde::{Deserialize, Serialize};
 
@@ -92,7 +93,7 @@ fn profile_text(content_type: &str, raw: &[u8]) -> Result<String, ApiError> {
     Err(ApiError::UnsupportedMediaType)
 }
 
-#[utoipa::path(post, path = "/v1/scenes",
+#[utoipa::path(post, path = "/v1/scenes", operation_id = "createScene", tag = "scenes",
     request_body(description = "a scene profile: gonio's scene TOML, or the same keys as JSON",
                  content((String = "application/toml"), (Object = "application/json"))),
     responses((status = 201, body = SceneView), (status = 401, body = super::Problem),
@@ -113,12 +114,7 @@ pub async fn create(
         .to_string();
     let raw = axum::body::to_bytes(req.into_body(), MAX_PROFILE_BYTES)
         .await
-        .map_err(|_| {
-            ApiError::Invalid(vec![FieldError::new(
-                "",
-                format!("a scene profile of at most {MAX_PROFILE_BYTES} bytes"),
-            )])
-        })?;
+        .map_err(|_| ApiError::TooLarge(MAX_PROFILE_BYTES))?;
     let text = profile_text(&content_type, &raw)?;
     let scene = Scene::from_toml_str(&text).map_err(|e| {
         let at = if e.line > 0 {
@@ -126,8 +122,21 @@ pub async fn create(
         } else {
             String::new()
         };
-        ApiError::Invalid(vec![FieldError::new("", format!("{at}{}", e.kind))])
+        let reason = vec![FieldError::new("", format!("{at}{}", e.kind))];
+        // Rules across keys, which the profile's schema cannot state.
+        match e.kind {
+            SceneErrorKind::HoursReversed { .. } | SceneErrorKind::NeverSunlit => {
+                ApiError::Unsatisfiable(reason)
+            }
+            _ => ApiError::Invalid(reason),
+        }
     })?;
+    if !crate::plan::is_name(&scene.name) {
+        return Err(ApiError::invalid(
+            "/name",
+            "1 to 200 characters, not only spaces, no control characters",
+        ));
+    }
     let key = super::idempotency_key(&headers)?;
     let write = super::idempotency_write(&p, key, "/v1/scenes", &raw, 201);
     let record = match app
@@ -151,7 +160,7 @@ pub async fn create(
     Ok((StatusCode::CREATED, Json(view(record)?)))
 }
 
-#[utoipa::path(get, path = "/v1/scenes",
+#[utoipa::path(get, path = "/v1/scenes", operation_id = "listScenes", tag = "scenes",
     responses((status = 200, body = Vec<SceneView>), (status = 401, body = super::Problem),
               (status = 403, body = super::Problem)),
     security(("bearer" = ["read"])))]
@@ -166,7 +175,7 @@ pub async fn list(
     ))
 }
 
-#[utoipa::path(get, path = "/v1/scenes/{id}",
+#[utoipa::path(get, path = "/v1/scenes/{id}", operation_id = "getScene", tag = "scenes",
     params(("id" = i64, Path, description = "the scene's id")),
     responses((status = 200, body = SceneView), (status = 401, body = super::Problem),
               (status = 403, body = super::Problem), (status = 404, body = super::Problem)),

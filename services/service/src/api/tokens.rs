@@ -2,9 +2,10 @@
 //! and never again; a revoked or expired token is refused at its next request, and an event
 //! stream opened with it ends.
 
+use super::Path;
 use super::{ApiError, ApiJson, App, Caller};
 use crate::auth::{self, Scope};
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::routing::{delete, post};
 use axum::{Json, Router};
@@ -80,7 +81,8 @@ impl TokenView {
     }
 }
 
-#[utoipa::path(post, path = "/v1/tokens", request_body = TokenRequest,
+#[utoipa::path(post, path = "/v1/tokens", operation_id = "createToken", tag = "tokens",
+    security(("bearer" = ["admin"])), request_body = TokenRequest,
     responses((status = 201, body = TokenCreated), (status = 403, body = super::Problem),
         (status = 422, body = super::Problem)))]
 pub async fn create(
@@ -94,6 +96,12 @@ pub async fn create(
         scopes,
         expires_in_s,
     } = body.value;
+    if !crate::plan::is_name(&name) {
+        return Err(ApiError::invalid(
+            "/name",
+            "1 to 200 characters, not only spaces, no control characters",
+        ));
+    }
     if scopes.is_empty() {
         return Err(ApiError::invalid("/scopes", "at least one scope"));
     }
@@ -122,7 +130,8 @@ pub async fn create(
     ))
 }
 
-#[utoipa::path(get, path = "/v1/tokens",
+#[utoipa::path(get, path = "/v1/tokens", operation_id = "listTokens", tag = "tokens",
+    security(("bearer" = ["admin"])),
     responses((status = 200, body = Vec<TokenView>), (status = 403, body = super::Problem)))]
 pub async fn list(
     State(app): State<App>,
@@ -142,7 +151,8 @@ pub async fn list(
 
 /// Revokes a token at once: its next request is refused, and event streams opened with it end.
 /// Revoking a revoked token changes nothing.
-#[utoipa::path(delete, path = "/v1/tokens/{id}", params(("id" = i64, Path, description = "the token's id")),
+#[utoipa::path(delete, path = "/v1/tokens/{id}", operation_id = "revokeToken", tag = "tokens",
+    security(("bearer" = ["admin"])), params(("id" = i64, Path, description = "the token's id")),
     responses((status = 204, description = "revoked"), (status = 403, body = super::Problem),
         (status = 404, body = super::Problem)))]
 pub async fn revoke(
@@ -150,7 +160,14 @@ pub async fn revoke(
     caller: Caller,
     Path(id): Path<i64>,
 ) -> Result<StatusCode, ApiError> {
-    caller.require(Scope::Admin)?;
+    let me = caller.require(Scope::Admin)?;
+    if me.token_id == id {
+        // The console and scripts would lock themselves out mid-task; another admin token
+        // (or `gonio token revoke` with one) can.
+        return Err(ApiError::Conflict(format!(
+            "token {id} is the one this request is made with; revoke it with another admin token"
+        )));
+    }
     if app.store.get_token(id).await?.is_none() {
         return Err(ApiError::NotFound {
             what: "token",
