@@ -2,7 +2,8 @@
 # Installs the external oracles the interoperability tests and benchmarks compare against:
 # Radiance's BSDF tools (checkBSDF, pabopto2bsdf, bsdf2klems, bsdf2ttree, rtrace) from the
 # `pyradiance` wheel, WINDOW's calculation engine from the `pywincalc` wheel, and xmllint
-# (Debian's libxml2-utils) to validate files against the LBNL schema. Nothing of them is kept in
+# (Debian's libxml2-utils) to validate files against the LBNL schema, and schemathesis, which
+# judges the service's OpenAPI document against the running service. Nothing of them is kept in
 # the repository.
 set -euo pipefail
 PYTHON=${GONIO_PYTHON:-python3}
@@ -15,6 +16,9 @@ if ! "$PYTHON" -c "import pyradiance" 2>/dev/null; then
 fi
 if ! "$PYTHON" -c "import pywincalc" 2>/dev/null; then
     pip_install "pywincalc==3.3.1"
+fi
+if ! command -v schemathesis >/dev/null; then
+    pip_install "schemathesis==4.32.5"
 fi
 if ! command -v xmllint >/dev/null; then
     if command -v apt-get >/dev/null; then
@@ -29,3 +33,4 @@ fi
 echo "Radiance oracle ready: $("$PYTHON" -c 'import pyradiance, os; print(os.path.dirname(pyradiance.__file__))')"
 echo "WINDOW oracle ready: pywincalc $("$PYTHON" -c 'import importlib.metadata as m; print(m.version("pywincalc"))')"
 echo "Schema validator ready: $(xmllint --version 2>&1 | head -n1)"
+echo "API tester ready: $(schemathesis --version 2>&1 | head -n1)"
