@@ -31,15 +31,33 @@ pub struct SseEvent {
 }
 
 impl Client {
+    /// A client of `base` (http:// or https://, the public web's roots trusted).
     pub fn new(base: &str, token: &str) -> Client {
-        Client {
-            http: reqwest::Client::builder()
-                .pool_max_idle_per_host(64)
-                .build()
-                .unwrap_or_default(),
+        Client::build(base, token, None).unwrap_or_else(|_| Client {
+            http: reqwest::Client::default(),
             base: base.trim_end_matches('/').to_string(),
             token: token.to_string(),
+        })
+    }
+
+    /// A client that also trusts the CA certificates of a PEM file: a lab's own CA, or the
+    /// service's self-signed certificate.
+    pub fn with_ca(base: &str, token: &str, ca_pem: &[u8]) -> Result<Client, ClientError> {
+        Client::build(base, token, Some(ca_pem))
+    }
+
+    fn build(base: &str, token: &str, ca_pem: Option<&[u8]>) -> Result<Client, ClientError> {
+        let mut http = reqwest::Client::builder().pool_max_idle_per_host(64);
+        if let Some(pem) = ca_pem {
+            for cert in reqwest::Certificate::from_pem_bundle(pem)? {
+                http = http.add_root_certificate(cert);
+            }
         }
+        Ok(Client {
+            http: http.build()?,
+            base: base.trim_end_matches('/').to_string(),
+            token: token.to_string(),
+        })
     }
 
     pub fn base(&self) -> &str {

@@ -11,6 +11,10 @@
 //! request_timeout_ms = 60000           # a request (its body read and answer; not event streams)
 //! shutdown_grace_ms = 30000            # on stop: running scans commit their chunk, connections end
 //!
+//! [tls]                                # optional: serve https (PEM files)
+//! certificate = "/etc/gonio/tls/fullchain.pem"
+//! key = "/etc/gonio/tls/key.pem"
+//!
 //! [[instrument]]
 //! id = "gonio-1"
 //! kind = "goniophotometer"
@@ -50,6 +54,10 @@ pub struct Settings {
     /// connections to finish.
     #[serde(default = "default_shutdown_grace_ms")]
     pub shutdown_grace_ms: u64,
+    /// Serve https with this certificate and key; none: plain http (behind a proxy that
+    /// terminates TLS, or on loopback).
+    #[serde(default)]
+    pub tls: Option<crate::tls::TlsSettings>,
 }
 
 fn default_header_read_timeout_ms() -> u64 {
@@ -89,6 +97,7 @@ impl std::fmt::Debug for Settings {
             .field("header_read_timeout_ms", &self.header_read_timeout_ms)
             .field("request_timeout_ms", &self.request_timeout_ms)
             .field("shutdown_grace_ms", &self.shutdown_grace_ms)
+            .field("tls", &self.tls)
             .finish()
     }
 }
@@ -127,6 +136,7 @@ impl Default for Settings {
             header_read_timeout_ms: default_header_read_timeout_ms(),
             request_timeout_ms: default_request_timeout_ms(),
             shutdown_grace_ms: default_shutdown_grace_ms(),
+            tls: None,
         }
     }
 }

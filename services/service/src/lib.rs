@@ -20,3 +20,4 @@ pub mod instruments;
 pub mod plan;
 pub mod scheduler;
 pub mod serve;
+pub mod tls;

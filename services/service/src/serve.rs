@@ -20,6 +20,8 @@ pub enum ServeError {
     Store(#[from] StoreError),
     #[error("signing key: {0}")]
     Key(#[from] gonio_workers::certify::CertError),
+    #[error("tls: {0}")]
+    Tls(#[from] crate::tls::TlsError),
     #[error("listening on {addr}: {source}")]
     Listen {
         addr: String,
@@ -36,6 +38,8 @@ pub struct Service {
     /// In-process fit and generate workers, started by [`Service::run`].
     pub workers: Vec<Worker>,
     pub limits: Limits,
+    /// TLS on every connection, when gonio.toml has `[tls]`.
+    pub tls: Option<crate::tls::Tls>,
 }
 
 /// What bounds a connection, a request and the shutdown.
@@ -65,6 +69,11 @@ impl Service {
             )?)),
             None => None,
         };
+        let tls = settings
+            .tls
+            .as_ref()
+            .map(crate::tls::acceptor)
+            .transpose()?;
         let workers = (0..settings.workers)
             .map(|i| {
                 let mut options = WorkerOptions::new(&format!("serve-{i}"));
@@ -93,6 +102,7 @@ impl Service {
             },
             listener,
             workers,
+            tls,
             limits: Limits {
                 header_read_timeout: Duration::from_millis(settings.header_read_timeout_ms.max(1)),
                 request_timeout: Duration::from_millis(settings.request_timeout_ms.max(1)),
@@ -103,6 +113,12 @@ impl Service {
 
     pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
         self.listener.local_addr()
+    }
+
+    /// Where clients reach it: `https://` when it serves TLS.
+    pub fn base_url(&self) -> std::io::Result<String> {
+        let scheme = if self.tls.is_some() { "https" } else { "http" };
+        Ok(format!("{scheme}://{}", self.local_addr()?))
     }
 
     pub async fn run(
@@ -132,7 +148,8 @@ impl Service {
             hub.close();
         };
         let router = api::router(self.app, self.limits.request_timeout);
-        let served = serve_connections(self.listener, router, self.limits, shutdown).await;
+        let served =
+            serve_connections(self.listener, self.tls, router, self.limits, shutdown).await;
         // Running scans end at their next commit; the next start resumes them from it.
         let idle = lab.stop(self.limits.shutdown_grace).await;
         if !idle {
@@ -151,6 +168,7 @@ impl Service {
 /// waits, at most the grace, for the open ones to finish (an event stream ends with it).
 async fn serve_connections(
     listener: tokio::net::TcpListener,
+    tls: Option<crate::tls::Tls>,
     router: axum::Router,
     limits: Limits,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
@@ -180,12 +198,40 @@ async fn serve_connections(
         let service = hyper_util::service::TowerToHyperService::new(router.clone().map_request(
             |req: axum::http::Request<hyper::body::Incoming>| req.map(axum::body::Body::new),
         ));
-        let conn = builder
-            .serve_connection_with_upgrades(TokioIo::new(stream), service)
-            .into_owned();
-        let watched = graceful.watch(conn);
+        let builder = builder.clone();
+        let watcher = graceful.watcher();
+        let tls = tls.clone();
         tokio::spawn(async move {
-            if let Err(e) = watched.await {
+            let served = match tls {
+                None => {
+                    let conn =
+                        builder.serve_connection_with_upgrades(TokioIo::new(stream), service);
+                    watcher.watch(conn.into_owned()).await
+                }
+                Some(crate::tls::Tls(acceptor)) => {
+                    // The handshake is bounded like the headers that follow it.
+                    let stream = match tokio::time::timeout(
+                        limits.header_read_timeout,
+                        acceptor.accept(stream),
+                    )
+                    .await
+                    {
+                        Ok(Ok(s)) => s,
+                        Ok(Err(e)) => {
+                            tracing::debug!(%peer, error = %e, "TLS handshake failed");
+                            return;
+                        }
+                        Err(_) => {
+                            tracing::debug!(%peer, "TLS handshake timed out");
+                            return;
+                        }
+                    };
+                    let conn =
+                        builder.serve_connection_with_upgrades(TokioIo::new(stream), service);
+                    watcher.watch(conn.into_owned()).await
+                }
+            };
+            if let Err(e) = served {
                 tracing::debug!(%peer, error = %e, "connection ended");
             }
         });

@@ -124,7 +124,7 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         i.settings.sim_speed = a.sim_speed;
     }
     let service = Service::start(&settings).await?;
-    let base = format!("http://{}", service.local_addr()?);
+    let base = service.base_url()?;
     let store = service.app.store.clone();
     let (_, operator) = create_token(&store, "demo operator", &[Scope::Operate], None).await?;
     let (_, reviewer) = create_token(&store, "demo reviewer", &[Scope::Certify], None).await?;

@@ -137,7 +137,7 @@ async fn get_file(
 }
 
 pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
-    let client = a.service.client();
+    let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {

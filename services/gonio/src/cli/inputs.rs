@@ -52,11 +52,23 @@ pub struct ServiceArgs {
         global = true
     )]
     pub token: String,
+    /// A PEM file of CA certificates to trust beside the public web's: the lab's own CA, or
+    /// the service's self-signed certificate (https servers only).
+    #[arg(long, env = "GONIO_CA_CERT", global = true)]
+    pub ca_cert: Option<std::path::PathBuf>,
 }
 
 impl ServiceArgs {
-    pub fn client(&self) -> gonio_client::Client {
-        gonio_client::Client::new(&self.server, &self.token)
+    pub fn client(&self) -> anyhow::Result<gonio_client::Client> {
+        match &self.ca_cert {
+            None => Ok(gonio_client::Client::new(&self.server, &self.token)),
+            Some(path) => {
+                let pem = std::fs::read(path)
+                    .map_err(|e| anyhow::anyhow!("--ca-cert {}: {e}", path.display()))?;
+                gonio_client::Client::with_ca(&self.server, &self.token, &pem)
+                    .map_err(|e| anyhow::anyhow!("--ca-cert {}: {e}", path.display()))
+            }
+        }
     }
 }
 

@@ -34,7 +34,7 @@ enum JobsCommand {
 }
 
 pub fn run(a: JobsArgs) -> anyhow::Result<ExitCode> {
-    let client = a.service.client();
+    let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     match a.command {
         JobsCommand::List { state, json } => {

@@ -75,7 +75,7 @@ fn line(m: &Value) -> String {
 const HEADER: &str = "  id  state    sample  scans        symmetry        points   fit ms  reason";
 
 pub fn run(a: ModelsArgs) -> anyhow::Result<ExitCode> {
-    let client = a.service.client();
+    let client = a.service.client()?;
     let json_out = a.json;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {

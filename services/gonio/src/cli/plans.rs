@@ -64,7 +64,7 @@ fn hms(s: f64) -> String {
 }
 
 pub fn run(a: PlansArgs) -> anyhow::Result<ExitCode> {
-    let client = a.service.client();
+    let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {

@@ -68,7 +68,7 @@ enum SamplesCommand {
 }
 
 pub fn run(a: SamplesArgs) -> anyhow::Result<ExitCode> {
-    let client = a.service.client();
+    let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {

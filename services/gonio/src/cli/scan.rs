@@ -75,7 +75,7 @@ enum ScanCommand {
 }
 
 pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
-    let client = a.service.client();
+    let client = a.service.client()?;
     let json_out = a.json;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {

@@ -65,7 +65,7 @@ const HEADER: &str =
     "  id  name                                 components    front   back  margin";
 
 pub fn run(a: ScenesArgs) -> anyhow::Result<ExitCode> {
-    let client = a.service.client();
+    let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {

@@ -48,7 +48,7 @@ pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
     rt.block_on(async move {
         let service = Service::start(&settings).await?;
         let addr = service.local_addr()?;
-        println!("gonio: listening on http://{addr}");
+        println!("gonio: listening on {}", service.base_url()?);
         use std::io::Write as _;
         let _ = std::io::stdout().flush();
         tracing::info!(%addr, settings = ?settings, "serving");

@@ -70,7 +70,7 @@ fn parse_duration_s(text: &str) -> Result<u64, String> {
 }
 
 /// A time in ms since the epoch as UTC, or "-".
-fn when(v: &Value) -> String {
+pub(crate) fn when(v: &Value) -> String {
     match v.as_i64() {
         None => "-".into(),
         Some(ms) => {
@@ -122,7 +122,7 @@ pub fn run(a: TokenArgs) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         TokenCommand::List { json } => {
-            let client = a.service.client();
+            let client = a.service.client()?;
             let tokens = rt.block_on(client.get("/v1/tokens"))?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&tokens)?);
@@ -154,7 +154,7 @@ pub fn run(a: TokenArgs) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         TokenCommand::Revoke { id } => {
-            let client = a.service.client();
+            let client = a.service.client()?;
             rt.block_on(client.ok(reqwest::Method::DELETE, &format!("/v1/tokens/{id}"), None))?;
             println!("token {id} revoked");
             Ok(ExitCode::SUCCESS)

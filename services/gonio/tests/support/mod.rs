@@ -62,7 +62,7 @@ pub async fn start(database: &str, instruments_toml: &str) -> Running {
     let service = gonio_service::serve::Service::start(&settings)
         .await
         .unwrap();
-    let addr = service.local_addr().unwrap();
+    let base = service.base_url().unwrap();
     let store = service.app.store.clone();
     let mut tokens = std::collections::BTreeMap::new();
     for (name, scope) in [
@@ -85,7 +85,7 @@ pub async fn start(database: &str, instruments_toml: &str) -> Running {
             .await;
     });
     Running {
-        base: format!("http://{addr}"),
+        base,
         store,
         tokens,
         stop: Some(tx),
