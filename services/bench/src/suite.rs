@@ -177,7 +177,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         bin: bin.clone(),
         raypath: format!(".:{}", lib.display()),
     });
-    for name in &args.sets {
+    // One step per set, the stage running in its message; on stderr, drawn only on a terminal.
+    let bar = indicatif::ProgressBar::new(args.sets.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:24} {pos}/{len} sets {elapsed} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    for (i, name) in args.sets.iter().enumerate() {
+        bar.set_position(i as u64);
+        bar.set_message(format!("{name}: scanning"));
         let (sample, plan) = set_of(name, components)?;
         let dir = args.dir.join(name.replace(':', "-step"));
         let _ = std::fs::remove_dir_all(&dir);
@@ -202,11 +211,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             .iter()
             .map(|&c| (c, true_klems(&sample, c, &basis)))
             .collect();
-        eprintln!(
-            "{name}: {} scans, {} readings",
-            set.scans.len(),
-            set.point_count()
-        );
+        bar.suspend(|| {
+            eprintln!(
+                "{name}: {} scans, {} readings",
+                set.scans.len(),
+                set.point_count()
+            )
+        });
+        bar.set_message(format!("{name}: gonio fit and Klems"));
 
         // gonio: fit, then Klems, as two processes.
         let model = dir.join("model.gmod");
@@ -263,6 +275,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             .filter_map(|s| s.incident().ok())
             .collect();
         for &k in &args.ttree {
+            bar.set_message(format!("{name}: gonio tree k = {k}"));
             let out = dir.join(format!("gonio-k{k}.xml"));
             let timing = bench_trees::run_gonio(&gonio, &model, k, args.scene.as_deref(), &out)?;
             let mut row = bench_trees::score(
@@ -295,6 +308,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             let raypath = format!(".:{}", lib.display());
             let mut sirs = Vec::new();
             let (mut t_p, mut m_p) = (0.0, 0.0f64);
+            bar.set_message(format!("{name}: Radiance"));
             for (c, f) in &files {
                 let sir = dir.join(format!("{}.sir", c.radiance_name()));
                 let mut cmd = Command::new(bin.join("pabopto2bsdf"));
@@ -325,7 +339,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 }
             }
             if args.trees_only && !args.ttree.is_empty() {
-                eprintln!("{name}: done");
+                bar.suspend(|| eprintln!("{name}: done"));
                 continue;
             }
             let rxml = dir.join("radiance.xml");
@@ -345,8 +359,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 scores,
             });
         }
-        eprintln!("{name}: done");
+        bar.suspend(|| eprintln!("{name}: done"));
     }
+    bar.finish_and_clear();
 
     let mut md = String::new();
     let _ = writeln!(

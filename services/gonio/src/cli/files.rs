@@ -1,4 +1,4 @@
-//! `gonio files get|certify`: a BSDF file of a model from the service (requested, waited for
+//! `gonio files get|certify|certificate|certificates`: a BSDF file of a model from the service (requested, waited for
 //! while its generate job runs, a failed job reported with how to retry it, downloaded with its ETag and Content-Digest checked against the
 //! bytes), and the reviewer's certificate of one.
 
@@ -17,6 +17,9 @@ use std::time::Duration;
 pub struct FilesArgs {
     #[command(flatten)]
     service: ServiceArgs,
+    /// What the command did as JSON on stdout, for scripts.
+    #[arg(long, global = true)]
+    json: bool,
     #[command(subcommand)]
     command: FilesCommand,
 }
@@ -57,6 +60,14 @@ enum FilesCommand {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Downloads the certificate a file was given.
+    Certificate {
+        file: i64,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Lists the certified files: file, SHA-256, key, who signed, when.
+    Certificates,
 }
 
 /// The file's bytes are what its headers say: the ETag is the quoted SHA-256, the
@@ -183,11 +194,17 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                     .get("gonio-qa")
                     .and_then(|v| v.to_str().ok())
                     .unwrap_or("?");
-                println!(
-                    "file {id} -> {} ({} bytes, SHA-256 {sha}, checked against its ETag and Content-Digest); QA {qa}",
-                    output.display(),
-                    bytes.len()
-                );
+                if a.json {
+                    let out = serde_json::json!({"file_id": id.parse::<i64>().ok(),
+                        "path": output, "bytes": bytes.len(), "sha256": sha, "qa": qa});
+                    println!("{}", serde_json::to_string_pretty(&out)?);
+                } else {
+                    println!(
+                        "file {id} -> {} ({} bytes, SHA-256 {sha}, checked against its ETag and Content-Digest); QA {qa}",
+                        output.display(),
+                        bytes.len()
+                    );
+                }
                 Ok(ExitCode::from(if qa == "passed" {
                     EXIT_OK
                 } else {
@@ -209,11 +226,50 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                 }
                 std::fs::write(&output, serde_json::to_string_pretty(&cert)?)
                     .with_context(|| format!("{}: cannot write", output.display()))?;
-                println!(
-                    "file {file} certified -> {} (check it offline: gonio verify FILE.xml {} --public-key LAB.pub)",
-                    output.display(),
-                    output.display()
-                );
+                if a.json {
+                    println!("{}", serde_json::to_string_pretty(&cert)?);
+                } else {
+                    println!(
+                        "file {file} certified -> {} (check it offline: gonio verify FILE.xml {} --public-key LAB.pub)",
+                        output.display(),
+                        output.display()
+                    );
+                }
+                Ok(ExitCode::SUCCESS)
+            }
+            FilesCommand::Certificate { file, output } => {
+                let cert = client
+                    .get(&format!("/v1/files/{file}/certificate"))
+                    .await?;
+                std::fs::write(&output, serde_json::to_string_pretty(&cert)?)
+                    .with_context(|| format!("{}: cannot write", output.display()))?;
+                if a.json {
+                    println!("{}", serde_json::to_string_pretty(&cert)?);
+                } else {
+                    println!("file {file}'s certificate -> {}", output.display());
+                }
+                Ok(ExitCode::SUCCESS)
+            }
+            FilesCommand::Certificates => {
+                let list = client.get("/v1/certificates").await?;
+                if a.json {
+                    println!("{}", serde_json::to_string_pretty(&list)?);
+                    return Ok(ExitCode::SUCCESS);
+                }
+                let rows = list.as_array().cloned().unwrap_or_default();
+                if rows.is_empty() {
+                    println!("no certified files");
+                }
+                for c in rows {
+                    println!(
+                        "file {:>5}  {}  key {}  by {}  at {}",
+                        c["file_id"],
+                        c["file_sha256"].as_str().unwrap_or("?"),
+                        c["key_id"].as_str().unwrap_or("?"),
+                        c["certified_by"].as_str().unwrap_or("?"),
+                        super::token::when(&c["created_ms"]),
+                    );
+                }
                 Ok(ExitCode::SUCCESS)
             }
         }

@@ -53,25 +53,17 @@ enum ScanCommand {
         limit: i64,
     },
     /// Follows a scan's events until it ends or pauses. Exit 0 if it completed.
-    Watch {
-        id: i64,
-    },
+    Watch { id: i64 },
     /// One scan: its state, points, plan and the calibration it was normalised with.
-    Show {
-        id: i64,
-    },
-    Pause {
-        id: i64,
-    },
-    Resume {
-        id: i64,
-    },
-    Stop {
-        id: i64,
-    },
-    Abort {
-        id: i64,
-    },
+    Show { id: i64 },
+    /// Pauses a scan at its next checkpoint (operate scope); resume continues from there.
+    Pause { id: i64 },
+    /// Resumes a paused scan from its checkpoint (after a device fault: once it is cleared).
+    Resume { id: i64 },
+    /// Ends a scan at its next checkpoint as stopped; the points so far stay in the store.
+    Stop { id: i64 },
+    /// Ends a scan at its next checkpoint as aborted.
+    Abort { id: i64 },
 }
 
 pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
