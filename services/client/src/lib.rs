@@ -33,11 +33,9 @@ pub struct SseEvent {
 impl Client {
     /// A client of `base` (http:// or https://, the public web's roots trusted).
     pub fn new(base: &str, token: &str) -> Client {
-        Client::build(base, token, None).unwrap_or_else(|_| Client {
-            http: reqwest::Client::default(),
-            base: base.trim_end_matches('/').to_string(),
-            token: token.to_string(),
-        })
+        // Without a CA file only the TLS backend's start can fail, and reqwest::Client::new
+        // panics on that as well.
+        Client::build(base, token, None).expect("the TLS backend starts")
     }
 
     /// A client that also trusts the CA certificates of a PEM file: a lab's own CA, or the

@@ -10,9 +10,7 @@
 
 mod support;
 
-use gonio_service::auth::{Scope, create_token};
 use gonio_service::config::Settings;
-use gonio_service::serve::Service;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use support::*;
@@ -83,20 +81,8 @@ async fn judge(st: &Path, database: &str, dir: &Path, label: &str) {
     for i in &mut settings.instruments {
         i.settings.sim_speed = 2000.0;
     }
-    let service = Service::start(&settings).await.unwrap();
-    let base = format!("http://{}", service.local_addr().unwrap());
-    let store = service.app.store.clone();
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(async move {
-        let _ = service
-            .run(async {
-                let _ = rx.await;
-            })
-            .await;
-    });
-    let (_, admin) = create_token(&store, "schemathesis", &[Scope::Admin], None)
-        .await
-        .unwrap();
+    let running = start_with(&settings).await;
+    let (base, admin) = (running.base.clone(), running.tokens["admin"].clone());
     seed(&gonio_client::Client::new(&base, &admin)).await;
 
     let report = Path::new(env!("CARGO_TARGET_TMPDIR"))
@@ -124,8 +110,7 @@ async fn judge(st: &Path, database: &str, dir: &Path, label: &str) {
         .output()
         .await
         .unwrap();
-    let _ = tx.send(());
-    let _ = tokio::time::timeout(std::time::Duration::from_secs(20), task).await;
+    running.stop().await;
     let stdout = String::from_utf8_lossy(&out.stdout);
     let summary = stdout
         .rfind("SUMMARY")

@@ -252,23 +252,31 @@ pub fn usable(scan: &ScanRecord, instrument: &str, band: SpectralBand) -> Result
     Ok(())
 }
 
+/// Why a BSDF scan's submission is refused for its calibration.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CalibrationRefusal {
+    /// The calibration scan the request names does not exist.
+    Missing(String),
+    /// The calibration scan the request names cannot calibrate this plan.
+    Unusable(String),
+    /// Nothing calibrates the plan: no usable calibration scan, and no stated numbers.
+    Uncalibrated(String),
+}
+
 /// At submission: a BSDF scan names a usable calibration scan, or one is (or will be) there, or
-/// the instrument states its numbers. `Err((pointer, detail))` refuses it.
+/// the instrument states its numbers.
 pub async fn check_submission(
     store: &Store,
     cfg: &InstrumentConfig,
     plan: &BsdfPlan,
     named: Option<i64>,
-) -> Result<Result<(), (Option<&'static str>, String)>, gonio_store::StoreError> {
+) -> Result<Result<(), CalibrationRefusal>, gonio_store::StoreError> {
     if let Some(id) = named {
         return Ok(match store.get_scan(id).await? {
-            None => Err((
-                Some("/calibration_scan_id"),
-                format!("scan {id} does not exist"),
-            )),
-            Some(s) => {
-                usable(&s, &cfg.id, plan.band).map_err(|e| (Some("/calibration_scan_id"), e))
-            }
+            None => Err(CalibrationRefusal::Missing(format!(
+                "scan {id} does not exist"
+            ))),
+            Some(s) => usable(&s, &cfg.id, plan.band).map_err(CalibrationRefusal::Unusable),
         });
     }
     if cfg.is_simulated() || stated(cfg, plan.band, None).is_some() {
@@ -282,7 +290,7 @@ pub async fn check_submission(
     Ok(if any {
         Ok(())
     } else {
-        Err((None, what_to_do(cfg, plan.band)))
+        Err(CalibrationRefusal::Uncalibrated(what_to_do(cfg, plan.band)))
     })
 }
 

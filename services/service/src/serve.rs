@@ -164,6 +164,10 @@ impl Service {
     }
 }
 
+/// A client's byte stream, plain TCP or TLS over it.
+trait Connection: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send {}
+impl<T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send> Connection for T {}
+
 /// Accepts connections until `shutdown`, each served by hyper with a header read timeout; then
 /// waits, at most the grace, for the open ones to finish (an event stream ends with it).
 async fn serve_connections(
@@ -202,21 +206,14 @@ async fn serve_connections(
         let watcher = graceful.watcher();
         let tls = tls.clone();
         tokio::spawn(async move {
-            let served = match tls {
-                None => {
-                    let conn =
-                        builder.serve_connection_with_upgrades(TokioIo::new(stream), service);
-                    watcher.watch(conn.into_owned()).await
-                }
+            let stream: Box<dyn Connection> = match tls {
+                None => Box::new(stream),
                 Some(crate::tls::Tls(acceptor)) => {
                     // The handshake is bounded like the headers that follow it.
-                    let stream = match tokio::time::timeout(
-                        limits.header_read_timeout,
-                        acceptor.accept(stream),
-                    )
-                    .await
+                    match tokio::time::timeout(limits.header_read_timeout, acceptor.accept(stream))
+                        .await
                     {
-                        Ok(Ok(s)) => s,
+                        Ok(Ok(s)) => Box::new(s),
                         Ok(Err(e)) => {
                             tracing::debug!(%peer, error = %e, "TLS handshake failed");
                             return;
@@ -225,12 +222,11 @@ async fn serve_connections(
                             tracing::debug!(%peer, "TLS handshake timed out");
                             return;
                         }
-                    };
-                    let conn =
-                        builder.serve_connection_with_upgrades(TokioIo::new(stream), service);
-                    watcher.watch(conn.into_owned()).await
+                    }
                 }
             };
+            let conn = builder.serve_connection_with_upgrades(TokioIo::new(stream), service);
+            let served = watcher.watch(conn.into_owned()).await;
             if let Err(e) = served {
                 tracing::debug!(%peer, error = %e, "connection ended");
             }

@@ -56,10 +56,14 @@ pub fn gonio_instrument(id: &str, extra: &str) -> String {
 }
 
 pub async fn start(database: &str, instruments_toml: &str) -> Running {
-    use gonio_service::auth::{Scope, create_token};
     let toml = format!("listen = \"127.0.0.1:0\"\ndatabase = \"{database}\"\n{instruments_toml}");
-    let settings = gonio_service::config::Settings::from_toml(&toml, "test.toml").unwrap();
-    let service = gonio_service::serve::Service::start(&settings)
+    start_with(&gonio_service::config::Settings::from_toml(&toml, "test.toml").unwrap()).await
+}
+
+/// The service of `settings`, as [`start`] runs it.
+pub async fn start_with(settings: &gonio_service::config::Settings) -> Running {
+    use gonio_service::auth::{Scope, create_token};
+    let service = gonio_service::serve::Service::start(settings)
         .await
         .unwrap();
     let base = service.base_url().unwrap();

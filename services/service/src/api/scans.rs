@@ -119,7 +119,9 @@ pub async fn create(
     if let Some(cfg) = app.lab.instrument(&req.instrument) {
         match &plan {
             PlanSpec::Bsdf(b) => {
-                if let Err((pointer, detail)) = crate::calibration::check_submission(
+                use crate::calibration::CalibrationRefusal as Refusal;
+                let field = "/calibration_scan_id";
+                if let Err(refusal) = crate::calibration::check_submission(
                     &app.store,
                     &cfg,
                     b,
@@ -127,12 +129,10 @@ pub async fn create(
                 )
                 .await?
                 {
-                    return Err(match pointer {
-                        Some(p) if detail.ends_with("does not exist") => {
-                            ApiError::missing(p, detail)
-                        }
-                        Some(p) => ApiError::unsatisfiable(p, detail),
-                        None => ApiError::Conflict(detail),
+                    return Err(match refusal {
+                        Refusal::Missing(detail) => ApiError::missing(field, detail),
+                        Refusal::Unusable(detail) => ApiError::unsatisfiable(field, detail),
+                        Refusal::Uncalibrated(detail) => ApiError::Conflict(detail),
                     });
                 }
             }
