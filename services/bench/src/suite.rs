@@ -16,6 +16,7 @@ use gonio_core::xml::{ScatteringData, read_bsdf_xml};
 use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
 use gonio_sim::virtual_sample::truth::{KlemsScore, score_klems, true_klems};
 use gonio_sim::virtual_sample::{AnalyticBsdf, RollerShadeFabric, StarSymmetry};
+use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
@@ -148,6 +149,7 @@ fn klems_of(xml: &Path, c: Component) -> anyhow::Result<KlemsMatrix> {
     }
 }
 
+#[derive(Serialize)]
 struct Row {
     set: String,
     tool: &'static str,
@@ -157,7 +159,9 @@ struct Row {
     scores: Vec<(Component, KlemsScore, Option<f64>)>,
 }
 
-pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
+/// With `json`, the tables' rows go to stdout as one JSON document (the tables as Markdown in it)
+/// instead of the tables.
+pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
     let gonio = std::env::current_exe()?;
     let basis = KlemsBasis::full();
     let mut rows: Vec<Row> = Vec::new();
@@ -422,7 +426,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             sweep(args.sets.first().map(String::as_str).unwrap_or("iso6"))?
         );
     }
-    print!("{md}");
+    if json {
+        let doc = serde_json::json!({"klems": rows, "trees": tree_rows, "markdown": md});
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        print!("{md}");
+    }
     if let Some(p) = &args.markdown {
         std::fs::write(p, &md).with_context(|| format!("{}: cannot write", p.display()))?;
     }

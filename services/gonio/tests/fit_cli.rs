@@ -271,3 +271,88 @@ fn klems_for_window_names_every_missing_field_and_derives_only_what_it_is_told()
         );
     }
 }
+
+/// `gonio --json CMD` answers with one JSON document on stdout and nothing else there, for every
+/// offline command; its errors are a JSON line on stderr with the exit status.
+#[test]
+fn every_offline_command_answers_json_alone_on_stdout() {
+    let dir = scratch("json");
+    let files = fabric_files(&dir);
+    let p = |name: &str| dir.join(name).display().to_string();
+    let json = |args: &[&str]| -> serde_json::Value {
+        let mut all = vec!["--json"];
+        all.extend_from_slice(args);
+        let out = gonio(&all);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+            panic!(
+                "{args:?}: stdout is not one JSON document ({e}):\n{}",
+                String::from_utf8_lossy(&out.stdout)
+            )
+        })
+    };
+    let mut fit = vec!["fit"];
+    fit.extend(files.iter().map(String::as_str));
+    let (model, klems, tree) = (p("m.gmod"), p("k.xml"), p("t.xml"));
+    fit.extend(["-o", &model]);
+    let fitted = json(&fit);
+    assert_eq!(
+        fitted["components"].as_array().unwrap().len(),
+        2,
+        "{fitted}"
+    );
+    assert!(fitted["readings"].as_u64().unwrap() > 0, "{fitted}");
+    let k = json(&["klems", &model, "-o", &klems, "--basis", "quarter"]);
+    assert_eq!(k["qa"]["passed"], true, "{k}");
+    assert_eq!(k["klems"].as_array().unwrap().len(), 2, "{k}");
+    let t = json(&["ttree", &model, "-o", &tree, "-k", "4"]);
+    assert!(t["file_bytes"].as_u64().unwrap() > 0, "{t}");
+    assert_eq!(t["cell_totals"].as_array().unwrap().len(), 2, "{t}");
+    let checked = json(&["check", &klems, &tree]);
+    assert_eq!(checked.as_array().unwrap().len(), 2, "{checked}");
+    let peaks = json(&["peaks", &tree, "--model", &model]);
+    assert!(
+        !peaks["incidences"].as_array().unwrap().is_empty(),
+        "{peaks}"
+    );
+    let png = p("totals.png");
+    let plot = json(&["plot", "totals", "--file", &klems, "-o", &png]);
+    assert!(plot["width_px"].as_u64().unwrap() > 0, "{plot}");
+    let key = json(&[
+        "key",
+        "generate",
+        "--secret",
+        &p("lab.key"),
+        "--public",
+        &p("lab.pub"),
+    ]);
+    assert!(!key["key_id"].as_str().unwrap().is_empty(), "{key}");
+    let set = p("set.json");
+    let converted = json(&["convert", &files[0], &files[1], "-o", &set]);
+    assert_eq!(converted["scans"], 2, "{converted}");
+
+    let missing = gonio(&["--json", "check", &p("absent.xml")]);
+    assert_eq!(missing.status.code(), Some(3));
+    let report: serde_json::Value = serde_json::from_slice(&missing.stdout).unwrap();
+    assert!(report[0]["error"].as_str().is_some(), "{report}");
+    let refused = gonio(&["--json", "klems", &p("absent.gmod"), "-o", &p("x.xml")]);
+    assert_eq!(refused.status.code(), Some(3));
+    assert!(refused.stdout.is_empty(), "nothing on stdout when it fails");
+    let error: serde_json::Value = serde_json::from_slice(
+        refused
+            .stderr
+            .split(|b| *b == b'\n')
+            .rfind(|l| !l.is_empty())
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(error["exit_status"], 3, "{error}");
+    assert!(
+        error["error"].as_str().unwrap().contains("absent.gmod"),
+        "{error}"
+    );
+}

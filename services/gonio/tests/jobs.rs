@@ -607,6 +607,7 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
     assert_eq!(code, Some(0), "{signed}");
     let verified = Command::new(env!("CARGO_BIN_EXE_gonio"))
         .args([
+            "--json",
             "verify",
             half.to_str().unwrap(),
             cert.to_str().unwrap(),
@@ -616,6 +617,13 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
         .output()
         .unwrap();
     assert!(verified.status.success(), "{verified:?}");
+    let verdict: serde_json::Value = serde_json::from_slice(&verified.stdout).unwrap();
+    assert_eq!(verdict["ok"], true, "{verdict}");
+    assert_eq!(
+        verdict["file_sha256"],
+        gonio_store::sha256_hex(&half_bytes),
+        "{verdict}"
+    );
     let (code, missing) = cli(
         read,
         &[

@@ -1,8 +1,10 @@
 //! Figures as PNG: BSDF values over the exit hemisphere on a log colour scale (panels side by
 //! side, one scale for all, a colour bar in decades), and line plots of totals against incident
-//! theta. Drawing only: `cli::plot` gathers the values.
+//! theta. [`figures`] composes them from measurements, models and files, for `gonio plot` and
+//! the web console alike.
 
 pub mod canvas;
+pub mod figures;
 
 use canvas::{Align, BLACK, Canvas, GREY, LIGHT_GREY, Rgb, WHITE, viridis};
 use gonio_core::geom::{Direction, Side};

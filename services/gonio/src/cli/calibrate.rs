@@ -2,6 +2,7 @@
 //! serial goniophotometer's export holds) turned into BSDF files with a calibration's numbers.
 
 use super::EXIT_OK;
+use super::output::{Output, say};
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_core::pabopto::{Calibration, ValueFormat, read_pabopto_calibrated, write_pabopto};
@@ -74,7 +75,7 @@ fn from_scan_record(path: &std::path::Path) -> anyhow::Result<Calibration> {
     })
 }
 
-pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: CalibrateArgs, out: Output) -> anyhow::Result<ExitCode> {
     let cal = match &args.from_scan {
         Some(path) => from_scan_record(path)?,
         None => Calibration {
@@ -89,6 +90,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
     }
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("{}: cannot create", args.output.display()))?;
+    let mut written = Vec::new();
     for input in &args.inputs {
         let text = std::fs::read_to_string(input)
             .with_context(|| format!("{}: cannot read", input.display()))?;
@@ -102,10 +104,10 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
         let name = input
             .file_name()
             .with_context(|| format!("{}: not a file", input.display()))?;
-        let out = args.output.join(name);
+        let target = args.output.join(name);
         let mut w = std::io::BufWriter::new(
-            std::fs::File::create(&out)
-                .with_context(|| format!("{}: cannot create", out.display()))?,
+            std::fs::File::create(&target)
+                .with_context(|| format!("{}: cannot create", target.display()))?,
         );
         write_pabopto(
             file.sample_name.as_deref(),
@@ -113,17 +115,26 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
             ValueFormat::Dsf,
             &mut w,
         )
-        .with_context(|| format!("{}: cannot write", out.display()))?;
-        println!(
+        .with_context(|| format!("{}: cannot write", target.display()))?;
+        say!(
+            out,
             "{} -> {}: {} readings, {} ({:.1}, {:.1}), calibration {:?}",
             input.display(),
-            out.display(),
+            target.display(),
             file.scan.points.len(),
             file.scan.component.radiance_name(),
             file.scan.theta_in_deg,
             file.scan.phi_in_deg,
             cal.name
         );
+        written.push(serde_json::json!({
+            "input": input,
+            "output": target,
+            "readings": file.scan.points.len(),
+            "component": file.scan.component,
+            "incidence_deg": [file.scan.theta_in_deg, file.scan.phi_in_deg],
+        }));
     }
+    out.document(&serde_json::json!({"calibration": cal.name, "files": written}))?;
     Ok(ExitCode::from(EXIT_OK))
 }

@@ -1,5 +1,6 @@
 //! `gonio check`: the QA report of BSDF XML files.
 
+use super::output::Output;
 use super::{EXIT_CHECKS_FAILED, EXIT_OK, EXIT_UNREADABLE};
 use anyhow::Context;
 use clap::Args;
@@ -20,9 +21,6 @@ pub struct CheckArgs {
     /// BSDF XML files.
     #[arg(required = true)]
     files: Vec<PathBuf>,
-    /// Print the full report (with the total of every incident direction) as JSON.
-    #[arg(long)]
-    json: bool,
     /// Allowed excess of T + R over 1.
     #[arg(long, default_value_t = 1e-9)]
     energy_tolerance: f64,
@@ -40,7 +38,8 @@ struct FileResult<'a> {
     error: Option<String>,
 }
 
-pub fn run(args: CheckArgs) -> anyhow::Result<ExitCode> {
+/// Under `--json`, the full reports (with the total of every incident direction).
+pub fn run(args: CheckArgs, out: Output) -> anyhow::Result<ExitCode> {
     let settings = QaSettings {
         energy_tolerance: args.energy_tolerance,
         max_reciprocity_avg_pct: args.max_reciprocity_pct,
@@ -64,20 +63,20 @@ pub fn run(args: CheckArgs) -> anyhow::Result<ExitCode> {
             },
         });
     }
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&results)?);
+    if out.is_json() {
+        out.document(&results)?;
     } else {
-        let mut out = String::new();
+        let mut text = String::new();
         for r in &results {
             match (&r.report, &r.error) {
-                (Some(rep), _) => render(&mut out, r.file, rep),
+                (Some(rep), _) => render(&mut text, r.file, rep),
                 (None, Some(e)) => {
-                    let _ = writeln!(out, "{}: could not read: {e}\n", r.file.display());
+                    let _ = writeln!(text, "{}: could not read: {e}\n", r.file.display());
                 }
                 _ => {}
             }
         }
-        print!("{out}");
+        print!("{text}");
     }
     let code = if results.iter().any(|r| r.error.is_some()) {
         EXIT_UNREADABLE

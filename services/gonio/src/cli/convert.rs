@@ -1,6 +1,7 @@
 //! `gonio convert`: between a set of pab-opto files and the JSON dump of a measurement set.
 
 use super::EXIT_OK;
+use super::output::Output;
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_core::measure::MeasurementSet;
@@ -26,7 +27,7 @@ pub struct ConvertArgs {
     dsf: bool,
 }
 
-pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: ConvertArgs, out: Output) -> anyhow::Result<ExitCode> {
     let is_json = |p: &Path| {
         p.extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("json"))
@@ -41,6 +42,7 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("{}: not a measurement set", args.inputs[0].display()))?;
         std::fs::create_dir_all(&args.output)
             .with_context(|| format!("{}: cannot create", args.output.display()))?;
+        let mut written = Vec::new();
         let format = if args.dsf {
             ValueFormat::Dsf
         } else {
@@ -61,6 +63,7 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
             );
             write_pabopto(set.sample_name.as_deref(), scan, format, &mut f)
                 .with_context(|| format!("{}: cannot write", path.display()))?;
+            written.push(path);
         }
         eprintln!(
             "wrote {} pab-opto files ({} points) to {}",
@@ -68,6 +71,7 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
             set.point_count(),
             args.output.display()
         );
+        out.document(&serde_json::json!({"scans": set.scans.len(), "points": set.point_count(), "written": written}))?;
         return Ok(ExitCode::from(EXIT_OK));
     }
     if args.inputs.iter().any(|p| is_json(p)) {
@@ -95,5 +99,6 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
         set.point_count(),
         args.output.display()
     );
+    out.document(&serde_json::json!({"scans": set.scans.len(), "points": set.point_count(), "written": [args.output]}))?;
     Ok(ExitCode::from(EXIT_OK))
 }

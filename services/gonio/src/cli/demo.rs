@@ -4,6 +4,7 @@
 //! the files (Radiance's Klems file and tree, and the WINDOW file), their certificates, and an
 //! offline check of what was downloaded.
 
+use super::output::{Output, say};
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_client::Client;
@@ -84,7 +85,7 @@ struct Stage {
     seconds: f64,
 }
 
-pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: DemoArgs, out: Output) -> anyhow::Result<ExitCode> {
     let dir = match &a.dir {
         Some(d) => d.clone(),
         None => std::env::temp_dir().join(format!("gonio-demo-{}", std::process::id())),
@@ -92,7 +93,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
     let rt = tokio::runtime::Runtime::new()?;
-    let ok = rt.block_on(demo(&a, &dir))?;
+    let ok = rt.block_on(demo(&a, &dir, out))?;
     Ok(ExitCode::from(if ok {
         super::EXIT_OK
     } else {
@@ -100,7 +101,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     }))
 }
 
-async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
+async fn demo(a: &DemoArgs, dir: &Path, out: Output) -> anyhow::Result<bool> {
+    let mut scans_done = Vec::new();
+    let mut files_done = Vec::new();
     let t_all = Instant::now();
     let mut stages: Vec<Stage> = vec![];
     let mut stage = |name: &str, t: Instant| {
@@ -134,7 +137,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
     }));
     let op = Client::new(&base, &operator);
     let rev = Client::new(&base, &reviewer);
-    println!(
+    say!(
+        out,
         "gonio demo: service on {base}, database {}",
         settings.database
     );
@@ -222,7 +226,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         .await?;
         let points = scan["points_done"].as_i64().unwrap_or(0);
         let cal = &scan["calibration"];
-        println!(
+        say!(
+            out,
             "scan {scan_id} ({band}): {points} points at {} incidences on the simulated goniophotometer, \
              calibrated by scan {} (detector {:.4e} sr from the standard, spread {:.2} %; dark {:.2e} A)",
             incident.len(),
@@ -231,8 +236,10 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             100.0 * cal["standard_spread"].as_f64().unwrap_or(f64::NAN),
             cal["dark_current_a"].as_f64().unwrap_or(f64::NAN),
         );
+        scans_done.push(scan);
     }
-    println!(
+    say!(
+        out,
         "instrument time for {} scan(s), as the dry run estimates it: {instrument_hours:.1} h \
          (the simulated lab ran them in {:.0} s)",
         scan_ids.len(),
@@ -258,7 +265,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         }
     })
     .await?;
-    println!(
+    say!(
+        out,
         "model {model_id}: fitted in {} ms",
         model["model"]["fit_ms"].as_i64().unwrap_or(0)
     );
@@ -338,7 +346,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
         let xml_path = dir.join(format!("{name}.xml"));
         let cert_path = dir.join(format!("{name}.cert.json"));
         std::fs::write(&xml_path, &bytes)?;
-        println!(
+        say!(
+            out,
             "{query}: first request HTTP {first_status}, then 200 ({} bytes, ETag {}, {} the body's SHA-256; \
              Content-Digest {digest}); If-None-Match: HTTP {again}",
             bytes.len(),
@@ -354,7 +363,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             .cloned()
             .unwrap_or_default()
         {
-            println!(
+            say!(
+                out,
                 "  gate {:8} {}  {}",
                 c["name"].as_str().unwrap_or(""),
                 if c["passed"] == true { "pass" } else { "FAIL" },
@@ -362,9 +372,16 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             );
         }
         // Errors against the truth of the virtual fabric, at each measured incidence.
-        println!(
+        say!(
+            out,
             "  {:>7} {:>4} {:>6} {:>10} {:>10} {:>10} {:>10}",
-            "", "", "theta", "truth", "readings", "file", "file-truth"
+            "",
+            "",
+            "theta",
+            "truth",
+            "readings",
+            "file",
+            "file-truth"
         );
         let mut worst = 0.0f64;
         for e in report["file"]["errors"]["totals"]
@@ -387,7 +404,8 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             };
             let file_total = e["file_total"].as_f64().unwrap_or(f64::NAN);
             worst = worst.max((file_total - true_total).abs());
-            println!(
+            say!(
+                out,
                 "  {:>7} {:>4} {:6.1} {:10.4} {:10.4} {:10.4} {:+10.4}",
                 band.name(),
                 comp,
@@ -398,14 +416,23 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
                 file_total - true_total
             );
         }
-        println!("  largest |file - truth| of a hemispherical total: {worst:.4}");
+        say!(
+            out,
+            "  largest |file - truth| of a hemispherical total: {worst:.4}"
+        );
         if status.as_u16() != 201 {
-            println!(
+            say!(
+                out,
                 "  certification refused: HTTP {status}: {}",
                 cert["detail"].as_str().unwrap_or("")
             );
             all_ok = false;
             stage(&format!("certify {query}"), t);
+            files_done.push(json!({
+                "request": query, "file_id": file_id, "bytes": bytes.len(), "etag": etag,
+                "xml": xml_path, "gate": report["file"]["qa"]["gate"],
+                "largest_total_error": worst, "certified": false, "refusal": cert,
+            }));
             continue;
         }
         std::fs::write(&cert_path, serde_json::to_string_pretty(&cert)?)?;
@@ -421,28 +448,49 @@ async fn demo(a: &DemoArgs, dir: &Path) -> anyhow::Result<bool> {
             *b = if *b == b'9' { b'8' } else { *b + 1 };
         }
         let vt = verify(&tampered, &cert, &lab);
-        println!(
+        say!(
+            out,
             "  certified and verified offline: {} ({}); a one-digit change fails: {}",
             if v.ok() { "OK" } else { "FAILED" },
             xml_path.display(),
             if vt.ok() { "NO" } else { "yes" }
         );
         all_ok &= v.ok() && !vt.ok() && etag == format!("\"{sha}\"") && again == 304;
+        files_done.push(json!({
+            "request": query, "file_id": file_id, "bytes": bytes.len(), "etag": etag,
+            "etag_is_sha256": etag == format!("\"{sha}\""), "if_none_match_status": again,
+            "xml": xml_path, "certificate": cert_path, "gate": report["file"]["qa"]["gate"],
+            "largest_total_error": worst, "certified": true, "verified": v.ok(),
+            "tampering_detected": !vt.ok(),
+        }));
         stage(&format!("verify {query}"), t);
     }
-    let _ = tx.send(());
-    let _ = tokio::time::timeout(Duration::from_secs(10), server).await;
-    store.close().await;
-    println!("\nstage                          seconds");
+    say!(out, "\nstage                          seconds");
     for s in &stages {
-        println!("{:30} {:8.3}", s.name, s.seconds);
+        say!(out, "{:30} {:8.3}", s.name, s.seconds);
     }
-    println!("{:30} {:8.3}", "total", t_all.elapsed().as_secs_f64());
-    println!(
+    say!(out, "{:30} {:8.3}", "total", t_all.elapsed().as_secs_f64());
+    say!(
+        out,
         "\nfiles in {} (verify again: gonio verify FILE.xml FILE.cert.json --public-key {})",
         dir.display(),
         public.display()
     );
-    println!("demo {}", if all_ok { "passed" } else { "FAILED" });
+    say!(out, "demo {}", if all_ok { "passed" } else { "FAILED" });
+    out.document(&json!({
+        "service": base,
+        "database": settings.database,
+        "scans": scans_done,
+        "model": model["model"],
+        "files": files_done,
+        "stages": stages.iter().map(|s| json!({"stage": s.name, "seconds": s.seconds})).collect::<Vec<_>>(),
+        "total_s": t_all.elapsed().as_secs_f64(),
+        "directory": dir,
+        "public_key": public,
+        "passed": all_ok,
+    }))?;
+    let _ = tx.send(());
+    let _ = tokio::time::timeout(Duration::from_secs(10), server).await;
+    store.close().await;
     Ok(all_ok)
 }

@@ -3,6 +3,7 @@
 //! bytes), and the reviewer's certificate of one.
 
 use super::inputs::ServiceArgs;
+use super::output::Output;
 use super::scan::problem_text;
 use super::{EXIT_CHECKS_FAILED, EXIT_OK};
 use anyhow::{Context, bail};
@@ -17,9 +18,6 @@ use std::time::Duration;
 pub struct FilesArgs {
     #[command(flatten)]
     service: ServiceArgs,
-    /// What the command did as JSON on stdout, for scripts.
-    #[arg(long, global = true)]
-    json: bool,
     #[command(subcommand)]
     command: FilesCommand,
 }
@@ -147,7 +145,7 @@ async fn get_file(
     }
 }
 
-pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: FilesArgs, out: Output) -> anyhow::Result<ExitCode> {
     let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
@@ -194,7 +192,7 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                     .get("gonio-qa")
                     .and_then(|v| v.to_str().ok())
                     .unwrap_or("?");
-                if a.json {
+                if out.is_json() {
                     let out = serde_json::json!({"file_id": id.parse::<i64>().ok(),
                         "path": output, "bytes": bytes.len(), "sha256": sha, "qa": qa});
                     println!("{}", serde_json::to_string_pretty(&out)?);
@@ -226,7 +224,7 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                 }
                 std::fs::write(&output, serde_json::to_string_pretty(&cert)?)
                     .with_context(|| format!("{}: cannot write", output.display()))?;
-                if a.json {
+                if out.is_json() {
                     println!("{}", serde_json::to_string_pretty(&cert)?);
                 } else {
                     println!(
@@ -243,7 +241,7 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
                     .await?;
                 std::fs::write(&output, serde_json::to_string_pretty(&cert)?)
                     .with_context(|| format!("{}: cannot write", output.display()))?;
-                if a.json {
+                if out.is_json() {
                     println!("{}", serde_json::to_string_pretty(&cert)?);
                 } else {
                     println!("file {file}'s certificate -> {}", output.display());
@@ -252,7 +250,7 @@ pub fn run(a: FilesArgs) -> anyhow::Result<ExitCode> {
             }
             FilesCommand::Certificates => {
                 let list = client.get("/v1/certificates").await?;
-                if a.json {
+                if out.is_json() {
                     println!("{}", serde_json::to_string_pretty(&list)?);
                     return Ok(ExitCode::SUCCESS);
                 }

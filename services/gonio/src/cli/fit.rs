@@ -1,6 +1,7 @@
 //! `gonio fit`: measured scans to a fitted model (`.gmod`).
 
 use super::EXIT_OK;
+use super::output::{Output, say};
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_core::fit::symmetry::Symmetry;
@@ -75,7 +76,7 @@ pub fn read_scans(paths: &[PathBuf]) -> anyhow::Result<MeasurementSet> {
     Ok(set)
 }
 
-pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
     let t0 = Instant::now();
     let set = read_scans(&args.scans)?;
     let read_s = t0.elapsed().as_secs_f64();
@@ -102,7 +103,8 @@ pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
     );
     write_model(&model, &mut f)
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
-    println!(
+    say!(
+        out,
         "{} scans, {} readings; read {:.3} s, fit {:.3} s -> {}",
         set.scans.len(),
         set.point_count(),
@@ -112,7 +114,8 @@ pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
     );
     for r in &reports {
         let s = &r.symmetry;
-        println!(
+        say!(
+            out,
             "{}: symmetry {:?}{} (detected {:?}; deviation under rotation {}, mirror x {}, mirror y {}, noise {:.1} %){}",
             r.component,
             s.used,
@@ -131,21 +134,34 @@ pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
                 .unwrap_or_default()
         );
         if let Some(h) = r.holdout {
-            println!(
+            say!(
+                out,
                 "  held-out readings: {} points, median error {:.2} %, 95th percentile {:.2} %",
-                h.points, h.median_pct, h.p95_pct
+                h.points,
+                h.median_pct,
+                h.p95_pct
             );
         }
-        println!(
+        say!(
+            out,
             "  noise floor {:.3e} 1/sr; {} negative readings kept",
-            r.floor_per_sr, r.negative_readings
+            r.floor_per_sr,
+            r.negative_readings
         );
-        println!(
+        say!(
+            out,
             "  {:>7} {:>7} {:>7} {:>10} {:>9} {:>10} {:>10}",
-            "theta", "phi", "points", "direct", "FWHM deg", "model T/R", "readings"
+            "theta",
+            "phi",
+            "points",
+            "direct",
+            "FWHM deg",
+            "model T/R",
+            "readings"
         );
         for sc in &r.scans {
-            println!(
+            say!(
+                out,
                 "  {:7.2} {:7.2} {:7} {:>10} {:>9} {:10.5} {:10.5}",
                 sc.theta_in_deg,
                 sc.phi_in_deg,
@@ -161,5 +177,13 @@ pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
         std::fs::write(p, serde_json::to_string_pretty(&reports)?)
             .with_context(|| format!("{}: cannot write", p.display()))?;
     }
+    out.document(&serde_json::json!({
+        "model": args.output,
+        "scans": set.scans.len(),
+        "readings": set.point_count(),
+        "read_s": read_s,
+        "fit_s": fit_s,
+        "components": reports,
+    }))?;
     Ok(ExitCode::from(EXIT_OK))
 }

@@ -2,6 +2,7 @@
 //! failed one (the same job under the same canonical request, its attempts counted on).
 
 use super::inputs::ServiceArgs;
+use super::output::Output;
 use clap::{Args, Subcommand};
 use serde_json::Value;
 use std::process::ExitCode;
@@ -21,29 +22,22 @@ enum JobsCommand {
         /// queued, running, done or failed.
         #[arg(long)]
         state: Option<String>,
-        /// The service's JSON instead of the table.
-        #[arg(long)]
-        json: bool,
     },
     /// Queues a failed job again.
-    Retry {
-        id: i64,
-        #[arg(long)]
-        json: bool,
-    },
+    Retry { id: i64 },
 }
 
-pub fn run(a: JobsArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: JobsArgs, out: Output) -> anyhow::Result<ExitCode> {
     let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     match a.command {
-        JobsCommand::List { state, json } => {
+        JobsCommand::List { state } => {
             let path = match state {
                 Some(s) => format!("/v1/jobs?state={s}"),
                 None => "/v1/jobs".into(),
             };
             let jobs = rt.block_on(client.get(&path))?;
-            if json {
+            if out.is_json() {
                 println!("{}", serde_json::to_string_pretty(&jobs)?);
                 return Ok(ExitCode::SUCCESS);
             }
@@ -66,13 +60,13 @@ pub fn run(a: JobsArgs) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        JobsCommand::Retry { id, json } => {
+        JobsCommand::Retry { id } => {
             let job: Value = rt.block_on(client.ok(
                 reqwest::Method::POST,
                 &format!("/v1/jobs/{id}/retry"),
                 None,
             ))?;
-            if json {
+            if out.is_json() {
                 println!("{}", serde_json::to_string_pretty(&job)?);
             } else {
                 println!(

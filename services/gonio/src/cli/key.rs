@@ -1,5 +1,6 @@
 //! `gonio key generate`: the lab's Ed25519 key pair for certificates.
 
+use super::output::{Output, say};
 use clap::{Args, Subcommand};
 use gonio_workers::certify::{LabKey, key_id};
 use std::path::PathBuf;
@@ -23,17 +24,19 @@ enum KeyCommand {
     },
 }
 
-pub fn run(a: KeyArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: KeyArgs, out: Output) -> anyhow::Result<ExitCode> {
     match a.command {
         KeyCommand::Generate { secret, public } => {
             let key = LabKey::generate()?;
             key.write(&secret, &public)?;
-            println!(
-                "key {}: secret {}, public {}",
-                key_id(&key.verifying()),
+            let id = key_id(&key.verifying());
+            say!(
+                out,
+                "key {id}: secret {}, public {}",
                 secret.display(),
                 public.display()
             );
+            out.document(&serde_json::json!({"key_id": id, "secret": secret, "public": public}))?;
         }
     }
     Ok(ExitCode::SUCCESS)

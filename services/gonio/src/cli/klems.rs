@@ -1,6 +1,7 @@
 //! `gonio klems`: a Klems BSDF file from a fitted model.
 
 use super::inputs::{MaterialArgs, load_model};
+use super::output::{Output, say};
 use super::{EXIT_CHECKS_FAILED, EXIT_OK, print_qa};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
@@ -64,7 +65,7 @@ pub struct KlemsArgs {
     report: Option<PathBuf>,
 }
 
-pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: KlemsArgs, out: Output) -> anyhow::Result<ExitCode> {
     let t0 = Instant::now();
     let model = load_model(&args.model)?;
     if model.interpolants.is_empty() {
@@ -96,7 +97,8 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
     }
     for t in &tables {
         let s = &t.stats;
-        println!(
+        say!(
+            out,
             "{} {}: {} in {:.3} s; largest flux change at the last level {:.1e}; {} unconverged, {} extrapolated incident patches",
             t.band,
             t.component,
@@ -113,7 +115,8 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
             .expect("tabulated from it");
         for sc in &it.scans {
             let p = basis.incident_patch(&sc.incident);
-            println!(
+            say!(
+                out,
                 "  incidence ({:5.1}, {:5.1}): readings {:.4}, table {:.4} (patch {})",
                 sc.incident.theta_deg(),
                 sc.incident.phi_deg(),
@@ -150,7 +153,7 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
         Err(e) => return Err(e.into()),
     };
     for d in &derived {
-        println!("{}", d.describe());
+        say!(out, "{}", d.describe());
     }
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(&args.output)
@@ -159,23 +162,26 @@ pub fn run(args: KlemsArgs) -> anyhow::Result<ExitCode> {
     write_bsdf_xml(&doc, &mut f)
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
     let qa = check_document(&doc, &QaSettings::default());
-    print_qa(&qa);
-    println!(
+    print_qa(out, &qa);
+    say!(
+        out,
         "wrote {} in {:.3} s: QA {}",
         args.output.display(),
         t0.elapsed().as_secs_f64(),
         if qa.passed { "passed" } else { "FAILED" }
     );
+    let report = serde_json::json!({
+        "file": args.output,
+        "profile": profile,
+        "klems": stats.iter().map(|(b, c, s)| serde_json::json!({"band": b, "component": c, "stats": s})).collect::<Vec<_>>(),
+        "derived": derived,
+        "qa": qa,
+    });
     if let Some(p) = &args.report {
-        let json = serde_json::json!({
-            "profile": profile,
-            "klems": stats.iter().map(|(b, c, s)| serde_json::json!({"band": b, "component": c, "stats": s})).collect::<Vec<_>>(),
-            "derived": derived,
-            "qa": qa,
-        });
-        std::fs::write(p, serde_json::to_string_pretty(&json)?)
+        std::fs::write(p, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("{}: cannot write", p.display()))?;
     }
+    out.document(&report)?;
     Ok(ExitCode::from(if qa.passed {
         EXIT_OK
     } else {

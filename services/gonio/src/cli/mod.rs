@@ -12,6 +12,7 @@ mod jobs;
 mod key;
 mod klems;
 mod models;
+mod output;
 mod peaks;
 mod plans;
 mod plot;
@@ -27,6 +28,7 @@ mod verify;
 mod worker;
 
 use clap::{Parser, Subcommand};
+use output::{Output, say};
 use std::process::ExitCode;
 
 /// Every check passed.
@@ -77,6 +79,9 @@ pub fn exit_code_of(e: &anyhow::Error) -> u8 {
     after_help = EXIT_HELP
 )]
 pub struct Cli {
+    /// Answer with one JSON document on stdout instead of text (logs as JSON lines on stderr).
+    #[arg(long, global = true)]
+    pub json: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -125,46 +130,50 @@ enum Command {
 }
 
 /// The per-component totals and the defects of a QA report, as `klems` and `ttree` print them.
-fn print_qa(qa: &gonio_core::qa::QaReport) {
+fn print_qa(out: Output, qa: &gonio_core::qa::QaReport) {
     for c in &qa.components {
         if let (Some(max), Some(min)) = (c.max_total, c.min_total) {
-            println!(
+            say!(
+                out,
                 "  {}: totals {:.4} .. {:.4}",
-                c.component, min.value, max.value
+                c.component,
+                min.value,
+                max.value
             );
         }
     }
     for d in &qa.defects {
-        println!("  defect: {d}");
+        say!(out, "  defect: {d}");
     }
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let out = Output::new(cli.json);
     match cli.command {
-        Command::Check(a) => check::run(a),
-        Command::Convert(a) => convert::run(a),
-        Command::Calibrate(a) => calibrate::run(a),
-        Command::Fit(a) => fit::run(a),
-        Command::Klems(a) => klems::run(a),
-        Command::Ttree(a) => ttree::run(a),
-        Command::Peaks(a) => peaks::run(a),
+        Command::Check(a) => check::run(a, out),
+        Command::Convert(a) => convert::run(a, out),
+        Command::Calibrate(a) => calibrate::run(a, out),
+        Command::Fit(a) => fit::run(a, out),
+        Command::Klems(a) => klems::run(a, out),
+        Command::Ttree(a) => ttree::run(a, out),
+        Command::Peaks(a) => peaks::run(a, out),
         #[cfg(feature = "sim")]
-        Command::Bench(a) => gonio_bench::run(a),
-        Command::Plot(a) => plot::run(a),
-        Command::Scene(a) => scene::run(a),
-        Command::Serve(a) => serve::run(a),
-        Command::Token(a) => token::run(a),
-        Command::Scan(a) => scan::run(a),
-        Command::Worker(a) => worker::run(a),
-        Command::Jobs(a) => jobs::run(a),
-        Command::Samples(a) => samples::run(a),
-        Command::Plans(a) => plans::run(a),
-        Command::Scenes(a) => scenes::run(a),
-        Command::Models(a) => models::run(a),
-        Command::Files(a) => files::run(a),
-        Command::Key(a) => key::run(a),
-        Command::Verify(a) => verify::run(a),
+        Command::Bench(a) => gonio_bench::run(a, out.is_json()),
+        Command::Plot(a) => plot::run(a, out),
+        Command::Scene(a) => scene::run(a, out),
+        Command::Serve(a) => serve::run(a, out),
+        Command::Token(a) => token::run(a, out),
+        Command::Scan(a) => scan::run(a, out),
+        Command::Worker(a) => worker::run(a, out),
+        Command::Jobs(a) => jobs::run(a, out),
+        Command::Samples(a) => samples::run(a, out),
+        Command::Plans(a) => plans::run(a, out),
+        Command::Scenes(a) => scenes::run(a, out),
+        Command::Models(a) => models::run(a, out),
+        Command::Files(a) => files::run(a, out),
+        Command::Key(a) => key::run(a, out),
+        Command::Verify(a) => verify::run(a, out),
         #[cfg(feature = "sim")]
-        Command::Demo(a) => demo::run(a),
+        Command::Demo(a) => demo::run(a, out),
     }
 }

@@ -3,6 +3,7 @@
 //! `gonio klems` and `gonio ttree` read.
 
 use super::inputs::ServiceArgs;
+use super::output::Output;
 use super::scan::problem_text;
 use anyhow::Context;
 use clap::{Args, Subcommand};
@@ -15,9 +16,6 @@ use std::time::{Duration, Instant};
 pub struct ModelsArgs {
     #[command(flatten)]
     service: ServiceArgs,
-    /// Print the service's records as JSON instead of lines for people.
-    #[arg(long, global = true)]
-    json: bool,
     #[command(subcommand)]
     command: ModelsCommand,
 }
@@ -74,9 +72,9 @@ fn line(m: &Value) -> String {
 
 const HEADER: &str = "  id  state    sample  scans        symmetry        points   fit ms  reason";
 
-pub fn run(a: ModelsArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: ModelsArgs, out: Output) -> anyhow::Result<ExitCode> {
     let client = a.service.client()?;
-    let json_out = a.json;
+    let json_out = out.is_json();
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {

@@ -2,6 +2,7 @@
 //! BSDF file, per incidence, beside the model's direct-direct fraction.
 
 use super::inputs::load_model;
+use super::output::{Output, say};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use gonio_core::component::Component;
@@ -38,7 +39,7 @@ pub struct PeaksArgs {
     report: Option<PathBuf>,
 }
 
-pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: PeaksArgs, out: Output) -> anyhow::Result<ExitCode> {
     let text = std::fs::read_to_string(&args.file)
         .with_context(|| format!("{}: cannot read", args.file.display()))?;
     let doc = read_bsdf_xml(&text).with_context(|| format!("{}", args.file.display()))?;
@@ -67,7 +68,8 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
             .filter_map(|(t, p)| Direction::from_angles_deg(t, p).ok().map(onto))
             .collect(),
     };
-    println!(
+    say!(
+        out,
         "{}: {} ({}), smallest projected solid angle {:.3e} sr, Lambertian part {:.4}",
         args.file.display(),
         component,
@@ -75,7 +77,8 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
         view.min_proj_sa(),
         view.lambertian()
     );
-    println!(
+    say!(
+        out,
         " theta    phi   extracted   peak flux  cells  surround/sr   model d-d  at the cell   note"
     );
     let mut rows = Vec::new();
@@ -89,7 +92,8 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
             expected += 1;
             got += usize::from(r.through.is_some());
         }
-        println!(
+        say!(
+            out,
             "{:6.1} {:6.1}  {:>10}  {:10.5}  {:5}  {:11.4}  {:>10}  {:>11}   {}",
             inc.theta_deg(),
             inc.phi_deg(),
@@ -104,7 +108,8 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
         rows.push(serde_json::json!({"analysis": r, "model_direct_direct": model_dd, "model_direct_direct_at_cell": cell_dd}));
     }
     if interp.is_some() {
-        println!(
+        say!(
+            out,
             "extracted at {got} of the {expected} incidences where the model has a through component >= 0.0005"
         );
     }
@@ -127,7 +132,8 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
             PurposeChoice::AnnualIlluminance => Purpose::AnnualIlluminance,
         };
         let r = recommend(purpose, fraction, sigma);
-        println!(
+        say!(
+            out,
             "recommended: {}: {}",
             r.log2_res
                 .map_or("Klems Full".into(), |k| format!("tensor tree k = {k}")),
@@ -135,10 +141,11 @@ pub fn run(args: PeaksArgs) -> anyhow::Result<ExitCode> {
         );
         advice = Some(r);
     }
+    let report = serde_json::json!({"file": args.file, "component": component, "incidences": rows, "recommendation": advice});
     if let Some(p) = &args.report {
-        let json = serde_json::json!({"component": component, "incidences": rows, "recommendation": advice});
-        std::fs::write(p, serde_json::to_string_pretty(&json)?)
+        std::fs::write(p, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("{}: cannot write", p.display()))?;
     }
+    out.document(&report)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -2,6 +2,7 @@
 //! (point count, time estimate, what the instrument cannot reach, limits) before any scan.
 
 use super::inputs::ServiceArgs;
+use super::output::Output;
 use super::samples::print_created;
 use super::scan::problem_text;
 use super::{EXIT_CHECKS_FAILED, EXIT_OK};
@@ -22,10 +23,7 @@ pub struct PlansArgs {
 #[derive(Debug, Subcommand)]
 enum PlansCommand {
     /// Lists the stored plans: id, name, points.
-    List {
-        #[arg(long)]
-        json: bool,
-    },
+    List,
     /// Stores a plan (operate scope) after the same checks as the dry run.
     Create {
         #[arg(long)]
@@ -36,8 +34,6 @@ enum PlansCommand {
         /// Check the limits and timing against this instrument.
         #[arg(long)]
         instrument: Option<String>,
-        #[arg(long)]
-        json: bool,
     },
     /// What a plan would take on an instrument: points, time, unreachable points, violations.
     /// Exit 1 when the instrument cannot run it.
@@ -46,8 +42,6 @@ enum PlansCommand {
         plan: PathBuf,
         #[arg(long)]
         instrument: Option<String>,
-        #[arg(long)]
-        json: bool,
     },
 }
 
@@ -63,14 +57,14 @@ fn hms(s: f64) -> String {
     format!("{}:{:02}:{:02}", s / 3600, (s % 3600) / 60, s % 60)
 }
 
-pub fn run(a: PlansArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: PlansArgs, out: Output) -> anyhow::Result<ExitCode> {
     let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {
-            PlansCommand::List { json } => {
+            PlansCommand::List => {
                 let plans = client.get("/v1/plans").await?;
-                if json {
+                if out.is_json() {
                     println!("{}", serde_json::to_string_pretty(&plans)?);
                     return Ok(ExitCode::SUCCESS);
                 }
@@ -93,7 +87,6 @@ pub fn run(a: PlansArgs) -> anyhow::Result<ExitCode> {
                 name,
                 plan,
                 instrument,
-                json,
             } => {
                 let body = json!({"name": name, "plan": read_plan(&plan)?, "instrument": instrument});
                 let (status, record) = client
@@ -103,13 +96,12 @@ pub fn run(a: PlansArgs) -> anyhow::Result<ExitCode> {
                     eprintln!("gonio: refused ({status}): {}", problem_text(&record));
                     return Ok(ExitCode::from(EXIT_CHECKS_FAILED));
                 }
-                print_created(&record, "plan", json)?;
+                print_created(&record, "plan", out)?;
                 Ok(ExitCode::SUCCESS)
             }
             PlansCommand::DryRun {
                 plan,
                 instrument,
-                json,
             } => {
                 let name = plan.display().to_string();
                 let body = json!({"name": name, "plan": read_plan(&plan)?, "instrument": instrument});
@@ -121,7 +113,7 @@ pub fn run(a: PlansArgs) -> anyhow::Result<ExitCode> {
                     return Ok(ExitCode::from(EXIT_CHECKS_FAILED));
                 }
                 let violations = dry["violations"].as_array().cloned().unwrap_or_default();
-                if json {
+                if out.is_json() {
                     println!("{}", serde_json::to_string_pretty(&dry)?);
                 } else {
                     println!(

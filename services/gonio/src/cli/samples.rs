@@ -2,6 +2,7 @@
 //! fields are made from).
 
 use super::inputs::ServiceArgs;
+use super::output::Output;
 use super::scan::problem_text;
 use clap::{Args, Subcommand};
 use serde_json::{Value, json};
@@ -20,10 +21,7 @@ pub struct SamplesArgs {
 #[allow(clippy::large_enum_variant)]
 enum SamplesCommand {
     /// Lists the samples: id, name, maker, product, thickness, openness, device type.
-    List {
-        #[arg(long)]
-        json: bool,
-    },
+    List,
     /// Records a sample (operate scope).
     Create {
         #[arg(long)]
@@ -62,19 +60,17 @@ enum SamplesCommand {
         /// Sent as Idempotency-Key: a retried create never records twice.
         #[arg(long)]
         idempotency_key: Option<String>,
-        #[arg(long)]
-        json: bool,
     },
 }
 
-pub fn run(a: SamplesArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: SamplesArgs, out: Output) -> anyhow::Result<ExitCode> {
     let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {
-            SamplesCommand::List { json } => {
+            SamplesCommand::List => {
                 let samples = client.get("/v1/samples").await?;
-                if json {
+                if out.is_json() {
                     println!("{}", serde_json::to_string_pretty(&samples)?);
                     return Ok(ExitCode::SUCCESS);
                 }
@@ -110,7 +106,6 @@ pub fn run(a: SamplesArgs) -> anyhow::Result<ExitCode> {
                 permeability,
                 same_both_sides,
                 idempotency_key,
-                json,
             } => {
                 let body = json!({"name": name, "manufacturer": manufacturer, "product": product,
                     "thickness_mm": thickness_mm, "openness": openness, "device_type": device_type,
@@ -128,7 +123,7 @@ pub fn run(a: SamplesArgs) -> anyhow::Result<ExitCode> {
                     eprintln!("gonio: refused ({status}): {}", problem_text(&sample));
                     return Ok(ExitCode::from(1));
                 }
-                print_created(&sample, "sample", json)?;
+                print_created(&sample, "sample", out)?;
                 Ok(ExitCode::SUCCESS)
             }
         }
@@ -136,8 +131,8 @@ pub fn run(a: SamplesArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// `<what> N created`, or the record as JSON.
-pub(super) fn print_created(record: &Value, what: &str, json: bool) -> anyhow::Result<()> {
-    if json {
+pub(super) fn print_created(record: &Value, what: &str, out: Output) -> anyhow::Result<()> {
+    if out.is_json() {
         println!("{}", serde_json::to_string_pretty(record)?);
     } else {
         println!("{what} {} created", record["id"]);

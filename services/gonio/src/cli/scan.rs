@@ -2,6 +2,7 @@
 //! progress bar fed by the scan's event stream.
 
 use super::inputs::ServiceArgs;
+use super::output::Output;
 use clap::{Args, Subcommand};
 use futures::StreamExt;
 use gonio_client::Client;
@@ -14,9 +15,6 @@ use std::process::ExitCode;
 pub struct ScanArgs {
     #[command(flatten)]
     service: ServiceArgs,
-    /// Print the service's records as JSON instead of lines for people.
-    #[arg(long, global = true)]
-    json: bool,
     #[command(subcommand)]
     command: ScanCommand,
 }
@@ -66,9 +64,9 @@ enum ScanCommand {
     Abort { id: i64 },
 }
 
-pub fn run(a: ScanArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: ScanArgs, out: Output) -> anyhow::Result<ExitCode> {
     let client = a.service.client()?;
-    let json_out = a.json;
+    let json_out = out.is_json();
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {

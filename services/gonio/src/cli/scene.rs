@@ -1,6 +1,7 @@
 //! `gonio scene`: a scene profile's incident directions, and the scan plan the scene needs.
 
 use super::inputs::load_model;
+use super::output::{Output, say};
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_core::component::Component;
@@ -89,16 +90,18 @@ fn bsdf_plan(incident: &[(f64, f64)], exit_step_deg: f64) -> BsdfPlan {
     }
 }
 
-pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: SceneArgs, out: Output) -> anyhow::Result<ExitCode> {
     let scene = Scene::load(&a.scene)?;
-    println!("scene: {}", scene.name);
+    say!(out, "scene: {}", scene.name);
+    let mut sides = Vec::new();
     match &scene.source {
         SceneSource::Site {
             site,
             facade,
             hours,
         } => {
-            println!(
+            say!(
+                out,
                 "site latitude {:.3}, longitude {:.3} (east positive), UTC{:+} h; facade azimuth {} deg, tilt {} deg; {}-{} h, {} days a week, every {} min, year {}",
                 site.latitude_deg,
                 site.longitude_deg,
@@ -111,17 +114,19 @@ pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
                 hours.step_minutes,
                 hours.year
             );
-            println!(
+            say!(
+                out,
                 "sun on the facade: {} positions ({:.0} h of use)",
                 scene.sample_count,
                 scene.sunlit_hours().unwrap_or(0.0)
             );
         }
         SceneSource::Directions => {
-            println!("{} given incident directions", scene.sample_count)
+            say!(out, "{} given incident directions", scene.sample_count)
         }
     }
-    println!(
+    say!(
+        out,
         "components: {}; bands: {}; margin {} deg",
         scene
             .components
@@ -146,7 +151,8 @@ pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
             bins[((tn / 10.0) as usize).min(8)] += w;
         }
         let total: usize = bins.iter().sum();
-        println!(
+        say!(
+            out,
             "{} side: {} directions (deduplicated to {} deg), {:.1} to {:.1} deg from the normal",
             if side == Side::Back {
                 "exterior (back)"
@@ -170,15 +176,32 @@ pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
                 )
             })
             .collect();
-        println!(
+        say!(
+            out,
             "  share of samples by theta from the normal: {}",
             hist.join(", ")
         );
+        sides.push(serde_json::json!({
+            "side": side,
+            "directions": dirs.len(),
+            "theta_from_normal_deg": [lo, hi],
+            "share_by_10_deg": bins.map(|n| n as f64 / total.max(1) as f64),
+        }));
     }
+    let summary = serde_json::json!({
+        "scene": scene.name,
+        "sample_count": scene.sample_count,
+        "sunlit_hours": scene.sunlit_hours(),
+        "components": scene.components,
+        "bands": scene.bands,
+        "margin_deg": scene.margin_deg,
+        "sides": sides,
+    });
     if !a.propose_plan {
         if a.out.is_some() || a.model.is_some() || a.spacing_deg.is_some() {
             bail!("--out, --model and --spacing-deg go with --propose-plan");
         }
+        out.document(&summary)?;
         return Ok(ExitCode::SUCCESS);
     }
 
@@ -251,7 +274,8 @@ pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
     let dry = plan.dry_run("/plan", &kin, a.seconds_per_point);
     let full_dry = full_plan.dry_run("/plan", &kin, a.seconds_per_point);
     for p in &proposals {
-        println!(
+        say!(
+            out,
             "proposal, {} side, {:?} sample: grid {} deg in theta{}, up to {} deg",
             if p.side == Side::Back {
                 "exterior"
@@ -267,22 +291,27 @@ pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
             },
             a.max_theta_deg
         );
-        println!(
+        say!(
+            out,
             "  {} of {} incident directions of the full plan; every scene direction within {:.1} deg of one",
             p.incident_deg.len(),
             p.full_incident_deg.len(),
             p.max_distance_deg
         );
         if p.beyond_max_theta > 0 {
-            println!(
+            say!(
+                out,
                 "  {} of {} scene directions lie beyond {} deg: extrapolated from the last ring, as with the full plan",
-                p.beyond_max_theta, p.scene_directions, a.max_theta_deg
+                p.beyond_max_theta,
+                p.scene_directions,
+                a.max_theta_deg
             );
         }
         if let (Some(e), Some(w), Some(met)) =
             (p.estimated_error, p.worst_direction_deg, p.error_met)
         {
-            println!(
+            say!(
+                out,
                 "  estimated interpolation error of the total: {e:.5} (at theta {:.1} phi {:.1}); target {} {}",
                 w.0,
                 w.1,
@@ -299,14 +328,15 @@ pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
             .iter()
             .map(|(t, ph)| format!("({t:.1}, {ph:.1})"))
             .collect();
-        println!("  incident (theta, phi): {}", list.join(" "));
+        say!(out, "  incident (theta, phi): {}", list.join(" "));
     }
     let saved_pct = if full_dry.estimate_s > 0.0 {
         100.0 * (1.0 - dry.estimate_s / full_dry.estimate_s)
     } else {
         0.0
     };
-    println!(
+    say!(
+        out,
         "instrument time: {:.1} h for {} incidences against {:.1} h for the full plan's {} ({saved_pct:.0}% saved; {} points, {} s a point)",
         dry.estimate_s / 3600.0,
         incident.len(),
@@ -317,34 +347,43 @@ pub fn run(a: SceneArgs) -> anyhow::Result<ExitCode> {
     );
     if !dry.violations.is_empty() {
         for v in &dry.violations {
-            println!("  the instrument cannot set {}: {}", v.pointer, v.detail);
+            say!(
+                out,
+                "  the instrument cannot set {}: {}",
+                v.pointer,
+                v.detail
+            );
         }
     }
-    if let Some(out) = &a.out {
+    if let Some(request_path) = &a.out {
         let req = PlanRequest {
             name: format!("scene: {}", scene.name),
             plan,
             instrument: None,
         };
-        std::fs::write(out, serde_json::to_string_pretty(&req)? + "\n")
-            .with_context(|| format!("{}: cannot write", out.display()))?;
-        println!("plan request written to {}", out.display());
+        std::fs::write(request_path, serde_json::to_string_pretty(&req)? + "\n")
+            .with_context(|| format!("{}: cannot write", request_path.display()))?;
+        say!(out, "plan request written to {}", request_path.display());
     }
+    let reports: Vec<ProposalReport> = proposals
+        .iter()
+        .map(|p| ProposalReport {
+            scene: &scene.name,
+            proposal: p,
+            incidences: incident.len(),
+            full_incidences: full.len(),
+            estimate_s: dry.estimate_s,
+            full_estimate_s: full_dry.estimate_s,
+            saved_pct,
+        })
+        .collect();
     if let Some(path) = &a.report {
-        let reports: Vec<ProposalReport> = proposals
-            .iter()
-            .map(|p| ProposalReport {
-                scene: &scene.name,
-                proposal: p,
-                incidences: incident.len(),
-                full_incidences: full.len(),
-                estimate_s: dry.estimate_s,
-                full_estimate_s: full_dry.estimate_s,
-                saved_pct,
-            })
-            .collect();
         std::fs::write(path, serde_json::to_string_pretty(&reports)? + "\n")
             .with_context(|| format!("{}: cannot write", path.display()))?;
     }
+    let mut document = summary;
+    document["proposals"] = serde_json::to_value(&reports)?;
+    document["plan_request"] = serde_json::to_value(&a.out)?;
+    out.document(&document)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -3,6 +3,7 @@
 //! scene's light falls. `gonio scene FILE` reads a profile locally instead.
 
 use super::inputs::ServiceArgs;
+use super::output::Output;
 use super::samples::print_created;
 use super::scan::problem_text;
 use anyhow::Context;
@@ -22,25 +23,16 @@ pub struct ScenesArgs {
 #[derive(Debug, Subcommand)]
 enum ScenesCommand {
     /// Lists the stored scenes: id, name, components, incident directions per side.
-    List {
-        #[arg(long)]
-        json: bool,
-    },
+    List,
     /// Stores a scene profile (the TOML `gonio scene` reads; operate scope).
     Create {
         profile: PathBuf,
         /// Sent as Idempotency-Key: a retried create never stores twice.
         #[arg(long)]
         idempotency_key: Option<String>,
-        #[arg(long)]
-        json: bool,
     },
     /// One stored scene, with its profile.
-    Show {
-        id: i64,
-        #[arg(long)]
-        json: bool,
-    },
+    Show { id: i64 },
 }
 
 fn print_scene(s: &Value) {
@@ -64,14 +56,14 @@ fn print_scene(s: &Value) {
 const HEADER: &str =
     "  id  name                                 components    front   back  margin";
 
-pub fn run(a: ScenesArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: ScenesArgs, out: Output) -> anyhow::Result<ExitCode> {
     let client = a.service.client()?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         match a.command {
-            ScenesCommand::List { json } => {
+            ScenesCommand::List => {
                 let scenes = client.get("/v1/scenes").await?;
-                if json {
+                if out.is_json() {
                     println!("{}", serde_json::to_string_pretty(&scenes)?);
                     return Ok(ExitCode::SUCCESS);
                 }
@@ -84,7 +76,6 @@ pub fn run(a: ScenesArgs) -> anyhow::Result<ExitCode> {
             ScenesCommand::Create {
                 profile,
                 idempotency_key,
-                json,
             } => {
                 let text = std::fs::read_to_string(&profile)
                     .with_context(|| format!("{}: cannot read", profile.display()))?;
@@ -103,12 +94,12 @@ pub fn run(a: ScenesArgs) -> anyhow::Result<ExitCode> {
                     );
                     return Ok(ExitCode::from(1));
                 }
-                print_created(&scene, "scene", json)?;
+                print_created(&scene, "scene", out)?;
                 Ok(ExitCode::SUCCESS)
             }
-            ScenesCommand::Show { id, json } => {
+            ScenesCommand::Show { id } => {
                 let s = client.get(&format!("/v1/scenes/{id}")).await?;
-                if json {
+                if out.is_json() {
                     println!("{}", serde_json::to_string_pretty(&s)?);
                     return Ok(ExitCode::SUCCESS);
                 }

@@ -1,5 +1,6 @@
 //! `gonio serve`: the scan service.
 
+use super::output::Output;
 use clap::Args;
 use gonio_service::config::Settings;
 use gonio_service::serve::Service;
@@ -42,15 +43,20 @@ pub fn settings(
     Ok(s)
 }
 
-pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: ServeArgs, out: Output) -> anyhow::Result<ExitCode> {
     let settings = settings(a.config.as_ref(), a.listen, a.database)?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         let service = Service::start(&settings).await?;
         let addr = service.local_addr()?;
-        println!("gonio: listening on {}", service.base_url()?);
-        use std::io::Write as _;
-        let _ = std::io::stdout().flush();
+        let url = service.base_url()?;
+        if out.is_json() {
+            out.event(&serde_json::json!({"event": "listening", "url": url}));
+        } else {
+            println!("gonio: listening on {url}");
+            use std::io::Write as _;
+            let _ = std::io::stdout().flush();
+        }
         tracing::info!(%addr, settings = ?settings, "serving");
         // Ctrl-C or SIGTERM (systemd's stop): running scans commit their chunk first.
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;

@@ -3,6 +3,7 @@
 //! service, with an admin token.
 
 use super::inputs::ServiceArgs;
+use super::output::{Output, say};
 use clap::{Args, Subcommand};
 use gonio_service::auth;
 use gonio_store::{Store, StoreOptions, now_ms};
@@ -37,11 +38,7 @@ enum TokenCommand {
         database: Option<String>,
     },
     /// Lists the service's tokens: name, scopes, created, last used, expiry, state.
-    List {
-        /// The service's JSON instead of the table.
-        #[arg(long)]
-        json: bool,
-    },
+    List,
     /// Revokes a token at once; event streams opened with it end.
     Revoke { id: i64 },
 }
@@ -99,7 +96,7 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     (yoe + era * 400 + i64::from(m <= 2), m, d)
 }
 
-pub fn run(a: TokenArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: TokenArgs, out: Output) -> anyhow::Result<ExitCode> {
     let rt = tokio::runtime::Runtime::new()?;
     match a.command {
         TokenCommand::Create {
@@ -112,20 +109,27 @@ pub fn run(a: TokenArgs) -> anyhow::Result<ExitCode> {
             let scopes = auth::parse_scopes(&scopes)?;
             let settings = super::serve::settings(config.as_ref(), None, database)?;
             let expires_ms = expires_in.map(|s| now_ms() + 1000 * s as i64);
-            let secret = rt.block_on(async {
+            let (id, secret) = rt.block_on(async {
                 let store = Store::connect(&settings.database, &StoreOptions::default()).await?;
-                let (_, secret) = auth::create_token(&store, &name, &scopes, expires_ms).await?;
+                let created = auth::create_token(&store, &name, &scopes, expires_ms).await?;
                 store.close().await;
-                Ok::<_, anyhow::Error>(secret)
+                Ok::<_, anyhow::Error>(created)
             })?;
-            println!("{secret}");
+            if out.is_json() {
+                out.document(&serde_json::json!({
+                    "id": id, "name": name, "scopes": scopes, "expires_ms": expires_ms,
+                    "secret": secret,
+                }))?;
+            } else {
+                println!("{secret}");
+            }
             Ok(ExitCode::SUCCESS)
         }
-        TokenCommand::List { json } => {
+        TokenCommand::List => {
             let client = a.service.client()?;
             let tokens = rt.block_on(client.get("/v1/tokens"))?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&tokens)?);
+            if out.is_json() {
+                out.document(&tokens)?;
                 return Ok(ExitCode::SUCCESS);
             }
             println!(
@@ -156,7 +160,8 @@ pub fn run(a: TokenArgs) -> anyhow::Result<ExitCode> {
         TokenCommand::Revoke { id } => {
             let client = a.service.client()?;
             rt.block_on(client.ok(reqwest::Method::DELETE, &format!("/v1/tokens/{id}"), None))?;
-            println!("token {id} revoked");
+            say!(out, "token {id} revoked");
+            out.document(&serde_json::json!({"id": id, "state": "revoked"}))?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -1,6 +1,7 @@
 //! `gonio ttree`: a Radiance tensor-tree BSDF file from a fitted model.
 
 use super::inputs::{MaterialArgs, load_model};
+use super::output::{Output, say};
 use super::{EXIT_CHECKS_FAILED, EXIT_OK, print_qa};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
@@ -74,7 +75,7 @@ pub struct TtreeArgs {
     report: Option<PathBuf>,
 }
 
-pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: TtreeArgs, out: Output) -> anyhow::Result<ExitCode> {
     let t0 = Instant::now();
     if !(MIN_LOG2_RES..=MAX_LOG2_RES).contains(&args.k) {
         bail!(
@@ -181,7 +182,8 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             let d = compare_trees(a, b, &sample);
             let max_total = d.iter().map(|x| (x.0 - x.1).abs()).fold(0.0, f64::max);
             let max_l1 = d.iter().map(|x| x.2).fold(0.0, f64::max);
-            println!(
+            say!(
+                out,
                 "  scene {:?}: {} at {} scene directions against the full tree: largest total difference {:.5}, largest L1 flux difference {:.5}; {} of the finest incident cells reached",
                 sc.name,
                 s.component,
@@ -192,7 +194,8 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             );
             per_component.push(serde_json::json!({"component": s.component, "directions": sample.len(), "max_total_difference": max_total, "max_l1_flux_difference": max_l1}));
         }
-        println!(
+        say!(
+            out,
             "  scene {:?}: {} values against {} for every component in full ({:.1} % saved), built in {:.2} s against {:.2} s",
             sc.name,
             values,
@@ -229,7 +232,8 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             .fold(0.0, f64::max);
         let max_l1 = e.iter().map(|x| x.l1_flux).fold(0.0, f64::max);
         let mean_l1 = e.iter().map(|x| x.l1_flux).sum::<f64>() / e.len().max(1) as f64;
-        println!(
+        say!(
+            out,
             "{}: TensorTree{} k = {} in {:.2} s: {} leaves, {} values ({:.3} % of the dense {}), {} evaluations",
             s.component,
             s.rank,
@@ -241,7 +245,8 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             s.dense_values,
             s.evaluations,
         );
-        println!(
+        say!(
+            out,
             "  against the model at {} incidences: largest total error {:.5}, exit-distribution L1 flux error mean {:.4}, max {:.4}; {} incident cells carry a peak",
             e.len(),
             max_total,
@@ -250,7 +255,8 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
             s.incident_cells_with_peak
         );
         if let Some(w) = worst_cell {
-            println!(
+            say!(
+                out,
                 "  incident cells (width 2^-{}): largest total error {:.3} % of the model's mean over the cell ({:.5} against {:.5} at theta {:.1}, phi {:.1}; {:.3} % before the final correction, which changed the values private to one cell by {:.1} % at most), over {} cells",
                 s.log2_res,
                 100.0 * w.relative(),
@@ -280,8 +286,9 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
     drop(f);
     let bytes = std::fs::metadata(&args.output)?.len();
     let qa = check_document(&doc, &QaSettings::default());
-    print_qa(&qa);
-    println!(
+    print_qa(out, &qa);
+    say!(
+        out,
         "wrote {} ({:.2} MB) in {:.2} s (built in {:.2} s): QA {}",
         args.output.display(),
         bytes as f64 / 1e6,
@@ -289,18 +296,20 @@ pub fn run(args: TtreeArgs) -> anyhow::Result<ExitCode> {
         built_s,
         if qa.passed { "passed" } else { "FAILED" }
     );
+    let report = serde_json::json!({
+        "file": args.output,
+        "file_bytes": bytes,
+        "trees": stats,
+        "errors": errors.iter().map(|(c, e)| serde_json::json!({"component": c, "incidences": e})).collect::<Vec<_>>(),
+        "cell_totals": cell_errors,
+        "qa": qa,
+        "scene": scene_report,
+    });
     if let Some(p) = &args.report {
-        let json = serde_json::json!({
-            "file_bytes": bytes,
-            "trees": stats,
-            "errors": errors.iter().map(|(c, e)| serde_json::json!({"component": c, "incidences": e})).collect::<Vec<_>>(),
-            "cell_totals": cell_errors,
-            "qa": qa,
-            "scene": scene_report,
-        });
-        std::fs::write(p, serde_json::to_string_pretty(&json)?)
+        std::fs::write(p, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("{}: cannot write", p.display()))?;
     }
+    out.document(&report)?;
     Ok(ExitCode::from(if qa.passed {
         EXIT_OK
     } else {

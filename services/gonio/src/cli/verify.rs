@@ -1,5 +1,6 @@
 //! `gonio verify FILE.xml CERT.json`: checks a file against its certificate, offline.
 
+use super::output::{Output, say};
 use super::{EXIT_CHECKS_FAILED, EXIT_OK};
 use anyhow::Context;
 use clap::Args;
@@ -16,7 +17,7 @@ pub struct VerifyArgs {
     public_key: PathBuf,
 }
 
-pub fn run(a: VerifyArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: VerifyArgs, out: Output) -> anyhow::Result<ExitCode> {
     let file = std::fs::read(&a.file).with_context(|| format!("{}", a.file.display()))?;
     let text = std::fs::read_to_string(&a.certificate)
         .with_context(|| format!("{}", a.certificate.display()))?;
@@ -24,22 +25,28 @@ pub fn run(a: VerifyArgs) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("{}: not a certificate", a.certificate.display()))?;
     let key = read_public_key(&a.public_key)?;
     let v = verify(&file, &cert, &key);
+    let gate_passed = cert.certificate["qa"]["gate"]["passed"] == true;
     for p in &v.problems {
-        println!("FAIL: {p}");
+        say!(out, "FAIL: {p}");
     }
     if v.ok() {
-        println!(
+        say!(
+            out,
             "OK: {} is the certified file (SHA-256 {}), signed by key {}; QA gate {}",
             a.file.display(),
             v.file_sha256,
             cert.signature.key_id,
-            if cert.certificate["qa"]["gate"]["passed"] == true {
-                "passed"
-            } else {
-                "not passed"
-            }
+            if gate_passed { "passed" } else { "not passed" }
         );
     }
+    out.document(&serde_json::json!({
+        "file": a.file,
+        "ok": v.ok(),
+        "file_sha256": v.file_sha256,
+        "key_id": cert.signature.key_id,
+        "qa_gate_passed": gate_passed,
+        "problems": v.problems,
+    }))?;
     Ok(ExitCode::from(if v.ok() {
         EXIT_OK
     } else {
