@@ -99,6 +99,10 @@ impl Service {
                 hub,
                 lab,
                 key,
+                console: crate::console::ConsoleState {
+                    secure_cookies: tls.is_some(),
+                    ..Default::default()
+                },
             },
             listener,
             workers,

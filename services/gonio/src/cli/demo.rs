@@ -53,6 +53,10 @@ pub struct DemoArgs {
     /// Klems bases to make (klems-full, klems-half, klems-quarter).
     #[arg(long, value_delimiter = ',', default_value = "klems-full")]
     klems: Vec<String>,
+    /// Keep the service running afterwards, to look at the results in the web console (its
+    /// address and an admin token are printed); Ctrl-C stops it.
+    #[arg(long)]
+    serve: bool,
 }
 
 /// Polls `f` every 50 ms until it answers, for at most `bound`.
@@ -139,7 +143,7 @@ async fn demo(a: &DemoArgs, dir: &Path, out: Output) -> anyhow::Result<bool> {
     let rev = Client::new(&base, &reviewer);
     say!(
         out,
-        "gonio demo: service on {base}, database {}",
+        "gonio demo: service and web console on {base}, database {}",
         settings.database
     );
     stage("start service", t);
@@ -489,6 +493,15 @@ async fn demo(a: &DemoArgs, dir: &Path, out: Output) -> anyhow::Result<bool> {
         "public_key": public,
         "passed": all_ok,
     }))?;
+    if a.serve {
+        let (_, admin) = create_token(&store, "demo console", &[Scope::Admin], None).await?;
+        if out.is_json() {
+            out.event(&json!({"event": "serving", "console": format!("{base}/"), "token": admin}));
+        } else {
+            println!("\nthe web console: {base}/ (sign in with {admin}); Ctrl-C stops the service");
+        }
+        tokio::signal::ctrl_c().await?;
+    }
     let _ = tx.send(());
     let _ = tokio::time::timeout(Duration::from_secs(10), server).await;
     store.close().await;

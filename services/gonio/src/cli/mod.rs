@@ -100,7 +100,7 @@ enum Command {
     Bench(gonio_bench::BenchArgs),
     Plot(plot::PlotArgs),
     Scene(scene::SceneArgs),
-    /// Runs the scan service (HTTP API, scheduler, instrument actors).
+    /// Runs the scan service (HTTP API, web console, scheduler, instrument actors).
     Serve(serve::ServeArgs),
     /// Bearer tokens.
     Token(token::TokenArgs),

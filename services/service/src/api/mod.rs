@@ -32,10 +32,14 @@ pub struct App {
     pub lab: Lab,
     /// The lab's signing key for certificates; none: certification is refused (503).
     pub key: Option<std::sync::Arc<gonio_workers::certify::LabKey>>,
+    /// The web console's sessions and caches.
+    pub console: crate::console::ConsoleState,
 }
 
 /// The caller, authenticated from `Authorization: Bearer ...` (or, for the event stream, which
-/// browsers' EventSource opens without headers, `?access_token=`).
+/// browsers' EventSource opens without headers, `?access_token=`), or a browser signed in to
+/// the console: its session cookie, and for anything but a read the session's CSRF token in
+/// `X-CSRF-Token`.
 #[derive(Debug, Clone)]
 pub struct Caller(pub Principal);
 
@@ -76,7 +80,26 @@ where
             })
         };
         let Some(secret) = header.or_else(query) else {
-            return Err(ApiError::Unauthenticated);
+            use crate::console::session;
+            let Some(id) = session::cookie(&parts.headers, session::COOKIE) else {
+                return Err(ApiError::Unauthenticated);
+            };
+            let Some(s) = app.console.sessions.signed_in(&app.store, &id).await? else {
+                return Err(ApiError::Unauthenticated);
+            };
+            let reads = matches!(
+                parts.method,
+                axum::http::Method::GET | axum::http::Method::HEAD | axum::http::Method::OPTIONS
+            );
+            let sent = parts
+                .headers
+                .get(session::CSRF_HEADER)
+                .and_then(|v| v.to_str().ok())
+                .unwrap_or("");
+            if !reads && !session::same_secret(sent, &s.csrf) {
+                return Err(ApiError::CsrfRejected);
+            }
+            return Ok(Caller(s.principal));
         };
         match auth::authenticate(&app.store, secret.trim()).await? {
             Some(p) => Ok(Caller(p)),
@@ -241,6 +264,7 @@ pub fn router(app: App, request_timeout: std::time::Duration) -> Router {
         .merge(scenes::routes());
     Router::new()
         .nest("/v1", v1)
+        .merge(crate::console::routes())
         .route("/openapi.json", get(openapi_json))
         .route("/healthz", get(healthz))
         .fallback(fallback)

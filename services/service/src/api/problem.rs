@@ -44,6 +44,9 @@ pub enum ApiError {
     Unauthenticated,
     #[error("this token lacks scope `{0}`")]
     MissingScope(crate::auth::Scope),
+    /// A signed-in browser's state change without its session's CSRF token.
+    #[error("the request does not carry this session's CSRF token (X-CSRF-Token); reload the page")]
+    CsrfRejected,
     #[error("Idempotency-Key {0:?} was used with a different request")]
     IdempotencyKeyReused(String),
     #[error("{}: {}", .0.pointer, .0.detail)]
@@ -112,6 +115,11 @@ impl ApiError {
                 StatusCode::FORBIDDEN,
                 "insufficient-scope",
                 "Insufficient scope",
+            ),
+            ApiError::CsrfRejected => (
+                StatusCode::FORBIDDEN,
+                "csrf-token-mismatch",
+                "CSRF token missing or wrong",
             ),
             // The key's first request is stored state this one contradicts.
             ApiError::IdempotencyKeyReused(_) => (
