@@ -192,6 +192,22 @@ async fn a_lab_day_in_the_browser() {
     assert!(drawn.as_f64().unwrap_or(0.0) > 100.0, "{drawn}");
     b.wait_for("[data-incident]", |t| t.starts_with("theta "))
         .await;
+    // How often the page asked for new points while it was open (for the record; the page
+    // keeps a 500 ms timer beside the event stream).
+    let refresh = b
+        .script(
+            "const r = performance.getEntriesByType('resource')
+               .filter(e => e.name.includes('/points?'));
+             return [r.length, (r[r.length - 1].startTime - r[0].startTime) / 1000];",
+            json!([]),
+        )
+        .await;
+    println!(
+        "scan page: {} point requests over {:.1} s",
+        refresh[0],
+        refresh[1].as_f64().unwrap_or(0.0)
+    );
+    assert_labelled(&b).await;
     b.screenshot(&shots.join("scan.png")).await;
     let scan_id: i64 = scan_url.rsplit('/').next().unwrap().parse().unwrap();
 
@@ -305,6 +321,75 @@ async fn a_lab_day_in_the_browser() {
         )
         .await;
     assert_eq!(uploaded, 2);
+
+    // A rank-4 tree too, from a scan at two incident azimuths fitted quadrilateral (through the
+    // API), in the viewer.
+    let api = svc.client("operate");
+    let plan4 = json!({"bsdf": {
+        "incident": [{"theta_deg": 0, "phi_deg": 0}, {"theta_deg": 45, "phi_deg": 0},
+                     {"theta_deg": 45, "phi_deg": 90}],
+        "coverage": "sphere", "step_deg": 10, "chunk_points": 256,
+        "refinement": {"pattern": "square", "step_deg": 0.25, "radius_deg": 1.5}}});
+    let sample_id = api.get("/v1/samples").await.unwrap()[0]["id"].clone();
+    let op = api
+        .post(
+            "/v1/scans",
+            &json!({"instrument": "gonio-1", "sample_id": sample_id, "plan": plan4}),
+        )
+        .await
+        .unwrap();
+    let scan4 = op["scan"]["id"].as_i64().unwrap();
+    eventually("the second scan", || {
+        let api = api.clone();
+        async move {
+            let s = api.get(&format!("/v1/scans/{scan4}")).await.ok()?;
+            (s["state"] == "completed").then_some(())
+        }
+    })
+    .await;
+    let m4 = api
+        .post(
+            "/v1/models",
+            &json!({"scan_ids": [scan4], "symmetry": "quadrilateral"}),
+        )
+        .await
+        .unwrap();
+    let m4 = m4["model"]["id"].as_i64().unwrap();
+    let operate = svc.tokens["operate"].clone();
+    let tree4 = eventually("the rank-4 tree", || {
+        let (base, operate) = (base.clone(), operate.clone());
+        async move {
+            let r = reqwest::Client::new()
+                .get(format!("{base}/v1/models/{m4}/bsdf?basis=ttree&k=4"))
+                .bearer_auth(&operate)
+                .send()
+                .await
+                .ok()?;
+            (r.status() == 200).then(|| {
+                r.headers()["gonio-file-id"]
+                    .to_str()
+                    .unwrap()
+                    .parse::<i64>()
+                    .unwrap()
+            })
+        }
+    })
+    .await;
+    b.goto(&format!("{base}/viewer?file={tree4}&component=tf"))
+        .await;
+    b.wait_for("section p", |t| t.contains("Anisotropic_Tensor_Tree"))
+        .await;
+    let rank4 = b
+        .script_async(
+            "const done = arguments[arguments.length - 1];
+             const imgs = [...document.querySelectorAll('img')];
+             const check = () => imgs.every(i => i.complete && i.naturalWidth > 0)
+               ? done(imgs.length) : setTimeout(check, 100);
+             check();",
+            json!([]),
+        )
+        .await;
+    assert_eq!(rank4, 2);
 
     // The reviewer certifies; the file and its certificate download through the session.
     sign_out(&b).await;
