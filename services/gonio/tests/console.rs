@@ -56,6 +56,19 @@ async fn assert_labelled(b: &Browser) {
     assert_eq!(unlabelled, json!([]), "on {}", b.url().await);
 }
 
+/// Waits until every image of the page has loaded; each one's width and address.
+async fn figures_loaded(b: &Browser) -> serde_json::Value {
+    b.script_async(
+        "const done = arguments[arguments.length - 1];
+         const imgs = [...document.querySelectorAll('img')];
+         const check = () => imgs.every(i => i.complete && i.naturalWidth > 0)
+           ? done(imgs.map(i => [i.naturalWidth, i.src])) : setTimeout(check, 100);
+         check();",
+        json!([]),
+    )
+    .await
+}
+
 /// Waits until the page at `url`, reloaded, shows `text` in `css`.
 async fn reload_until(b: &Browser, url: &str, css: &str, text: &str) {
     let started = Instant::now();
@@ -277,16 +290,7 @@ async fn a_lab_day_in_the_browser() {
         .await;
     let picker = b.find("#incident-picker").await;
     b.click(&picker).await;
-    let loaded = b
-        .script_async(
-            "const done = arguments[arguments.length - 1];
-             const imgs = [...document.querySelectorAll('img')];
-             const check = () => imgs.every(i => i.complete && i.naturalWidth > 0)
-               ? done(imgs.map(i => [i.naturalWidth, i.src])) : setTimeout(check, 100);
-             check();",
-            json!([]),
-        )
-        .await;
+    let loaded = figures_loaded(&b).await;
     assert_eq!(loaded.as_array().unwrap().len(), 2, "{loaded}");
     assert!(
         loaded[0][1].as_str().unwrap().contains("theta_n="),
@@ -310,17 +314,8 @@ async fn a_lab_day_in_the_browser() {
         "{}",
         b.url().await
     );
-    let uploaded = b
-        .script_async(
-            "const done = arguments[arguments.length - 1];
-             const imgs = [...document.querySelectorAll('img')];
-             const check = () => imgs.every(i => i.complete && i.naturalWidth > 0)
-               ? done(imgs.length) : setTimeout(check, 100);
-             check();",
-            json!([]),
-        )
-        .await;
-    assert_eq!(uploaded, 2);
+    let uploaded = figures_loaded(&b).await;
+    assert_eq!(uploaded.as_array().unwrap().len(), 2, "{uploaded}");
 
     // A rank-4 tree too, from a scan at two incident azimuths fitted quadrilateral (through the
     // API), in the viewer.
@@ -379,17 +374,8 @@ async fn a_lab_day_in_the_browser() {
         .await;
     b.wait_for("section p", |t| t.contains("Anisotropic_Tensor_Tree"))
         .await;
-    let rank4 = b
-        .script_async(
-            "const done = arguments[arguments.length - 1];
-             const imgs = [...document.querySelectorAll('img')];
-             const check = () => imgs.every(i => i.complete && i.naturalWidth > 0)
-               ? done(imgs.length) : setTimeout(check, 100);
-             check();",
-            json!([]),
-        )
-        .await;
-    assert_eq!(rank4, 2);
+    let rank4 = figures_loaded(&b).await;
+    assert_eq!(rank4.as_array().unwrap().len(), 2, "{rank4}");
 
     // The reviewer certifies; the file and its certificate download through the session.
     sign_out(&b).await;

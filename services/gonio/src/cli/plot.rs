@@ -179,12 +179,10 @@ fn hemisphere(a: HemisphereArgs, out: Output) -> anyhow::Result<ExitCode> {
     }
     let model = a.model.as_deref().map(load_model).transpose()?;
     let it = match (&model, &a.model) {
-        (Some(m), Some(path)) => {
-            sample = sample.or(m.sample_name.clone());
-            Some(component_of(m, path, c)?)
-        }
+        (Some(m), Some(path)) => Some(component_of(m, path, c)?),
         _ => None,
     };
+    sample = sample.or(model.as_ref().and_then(|m| m.sample_name.clone()));
     let doc = a.file.as_deref().map(load_document).transpose()?;
     let file = match (&doc, &a.file) {
         (Some(doc), Some(path)) => {
@@ -295,12 +293,10 @@ fn totals(a: TotalsArgs, out: Output) -> anyhow::Result<ExitCode> {
     let mut sample = Some(doc.material.name.clone()).filter(|s| !s.is_empty());
     let model = a.model.as_deref().map(load_model).transpose()?;
     let it = match (&model, &a.model) {
-        (Some(m), Some(path)) => {
-            sample = sample.or(m.sample_name.clone());
-            Some(component_of(m, path, c)?)
-        }
+        (Some(m), Some(path)) => Some(component_of(m, path, c)?),
         _ => None,
     };
+    sample = sample.or(model.as_ref().and_then(|m| m.sample_name.clone()));
     let fig = figures::totals(figures::TotalsInputs {
         component: c,
         file: (

@@ -59,16 +59,11 @@ fn sign_in_page(csrf: &str, next: &str, refused: Option<&str>) -> Markup {
     }
 }
 
-/// The sign-in form, with a CSRF token in a cookie of its own (there is no session yet).
-pub async fn sign_in_form(
-    State(app): State<App>,
-    axum::extract::Query(q): axum::extract::Query<Next>,
-) -> Response {
+/// The sign-in page with a fresh CSRF token, in the form and in a cookie of its own (there is
+/// no session yet).
+fn sign_in_response(app: &App, status: StatusCode, next: &str, refused: Option<&str>) -> Response {
     let csrf = session::random_token();
-    let mut r = html(
-        StatusCode::OK,
-        sign_in_page(&csrf, &local(q.next.as_deref()), None),
-    );
+    let mut r = html(status, sign_in_page(&csrf, next, refused));
     if let Ok(v) = HeaderValue::from_str(&set_cookie(
         SIGN_IN_COOKIE,
         &csrf,
@@ -78,6 +73,13 @@ pub async fn sign_in_form(
         r.headers_mut().insert(header::SET_COOKIE, v);
     }
     r
+}
+
+pub async fn sign_in_form(
+    State(app): State<App>,
+    axum::extract::Query(q): axum::extract::Query<Next>,
+) -> Response {
+    sign_in_response(&app, StatusCode::OK, &local(q.next.as_deref()), None)
 }
 
 #[derive(Debug, Deserialize)]
@@ -95,19 +97,7 @@ pub async fn sign_in(
 ) -> Result<Response, ApiError> {
     let next = local(form.next.as_deref());
     let expected = session::cookie(&headers, SIGN_IN_COOKIE).unwrap_or_default();
-    let again = |status, why: &str| {
-        let csrf = session::random_token();
-        let mut r = html(status, sign_in_page(&csrf, &next, Some(why)));
-        if let Ok(v) = HeaderValue::from_str(&set_cookie(
-            SIGN_IN_COOKIE,
-            &csrf,
-            Some(600),
-            app.console.secure_cookies,
-        )) {
-            r.headers_mut().insert(header::SET_COOKIE, v);
-        }
-        r
-    };
+    let again = |status, why: &str| sign_in_response(&app, status, &next, Some(why));
     if !same_secret(&form.csrf, &expected) {
         return Ok(again(
             StatusCode::FORBIDDEN,

@@ -419,6 +419,16 @@ fn chosen(which: &Which, doc: &BsdfDocument) -> Result<(Component, String), ApiE
     Ok((c, band))
 }
 
+/// The file a figure is asked of, and its component and band, checked.
+async fn figure_of(app: &App, which: &Which) -> Result<(Arc<Loaded>, Component, String), ApiError> {
+    let source = which
+        .source()
+        .ok_or_else(|| bad("file", "give file=ID or upload=ID".into()))?;
+    let loaded = load(app, source).await?;
+    let (c, band) = chosen(which, &loaded.document)?;
+    Ok((loaded, c, band))
+}
+
 /// The measured readings of the model's scans at the incidence nearest `incident`.
 async fn measured(
     app: &App,
@@ -495,12 +505,7 @@ pub async fn hemisphere_png(
     _who: Console,
     Query(which): Query<Which>,
 ) -> Result<Response, ApiError> {
-    let source = which
-        .source()
-        .ok_or_else(|| bad("file", "give file=ID or upload=ID".into()))?;
-    let loaded = load(&app, source).await?;
-    let doc = &loaded.document;
-    let (c, band) = chosen(&which, doc)?;
+    let (loaded, c, band) = figure_of(&app, &which).await?;
     let theta_n = which.theta_n.unwrap_or(0.0);
     let phi = which.phi.unwrap_or(0.0);
     if !(0.0..90.0).contains(&theta_n) || !phi.is_finite() {
@@ -525,6 +530,7 @@ pub async fn hemisphere_png(
         readings = measured(&app, &record, b, c, &incident).await?;
         model_view = Some((m, b));
     }
+    let doc = &loaded.document;
     let label = format!("{} ({})", loaded.label, doc.kind_label());
     let sample = Some(doc.material.name.clone()).filter(|s| !s.is_empty());
     let canvas = blocking(move || {
@@ -554,12 +560,7 @@ pub async fn totals_png(
     _who: Console,
     Query(which): Query<Which>,
 ) -> Result<Response, ApiError> {
-    let source = which
-        .source()
-        .ok_or_else(|| bad("file", "give file=ID or upload=ID".into()))?;
-    let loaded = load(&app, source).await?;
-    let doc = &loaded.document;
-    let (c, band) = chosen(&which, doc)?;
+    let (loaded, c, band) = figure_of(&app, &which).await?;
     let m = match loaded.model_id {
         Some(mid) => model(&app, mid).await?,
         None => None,
