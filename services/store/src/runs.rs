@@ -319,10 +319,17 @@ impl Store {
 
     /// Every chunk of a scan in order, each verified against its checksum.
     pub async fn chunks(&self, scan: i64) -> StoreResult<Vec<StoredChunk>> {
+        self.chunks_from(scan, 0).await
+    }
+
+    /// The chunks of a scan from sequence number `first` on (what a live view has not seen).
+    pub async fn chunks_from(&self, scan: i64, first: i64) -> StoreResult<Vec<StoredChunk>> {
         let rows = sqlx::query(
-            "SELECT chunk_seq, run_id, first_point, sha256, data FROM scan_chunks WHERE scan_id = $1 ORDER BY chunk_seq",
+            "SELECT chunk_seq, run_id, first_point, sha256, data FROM scan_chunks \
+             WHERE scan_id = $1 AND chunk_seq >= $2 ORDER BY chunk_seq",
         )
         .bind(scan)
+        .bind(first)
         .fetch_all(&self.reader)
         .await?;
         rows.iter()

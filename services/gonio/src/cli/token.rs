@@ -70,30 +70,9 @@ fn parse_duration_s(text: &str) -> Result<u64, String> {
 pub(crate) fn when(v: &Value) -> String {
     match v.as_i64() {
         None => "-".into(),
-        Some(ms) => {
-            let s = ms.div_euclid(1000);
-            let (days, rest) = (s.div_euclid(86_400), s.rem_euclid(86_400));
-            let (y, m, d) = civil_from_days(days);
-            format!(
-                "{y:04}-{m:02}-{d:02} {:02}:{:02}",
-                rest / 3600,
-                (rest % 3600) / 60
-            )
-        }
+        // To the minute: the last use is noted to the minute.
+        Some(ms) => gonio_store::utc_text(ms)[..16].to_string(),
     }
-}
-
-/// The proleptic Gregorian date of a day count from 1970-01-01 (Howard Hinnant's algorithm).
-fn civil_from_days(z: i64) -> (i64, u32, u32) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    (yoe + era * 400 + i64::from(m <= 2), m, d)
 }
 
 pub fn run(a: TokenArgs, out: Output) -> anyhow::Result<ExitCode> {

@@ -80,23 +80,15 @@ where
             })
         };
         let Some(secret) = header.or_else(query) else {
-            use crate::console::session;
-            let Some(id) = session::cookie(&parts.headers, session::COOKIE) else {
-                return Err(ApiError::Unauthenticated);
-            };
-            let Some(s) = app.console.sessions.signed_in(&app.store, &id).await? else {
+            let sessions = &app.console.sessions;
+            let Some(s) = sessions.of_request(&app.store, &parts.headers).await? else {
                 return Err(ApiError::Unauthenticated);
             };
             let reads = matches!(
                 parts.method,
                 axum::http::Method::GET | axum::http::Method::HEAD | axum::http::Method::OPTIONS
             );
-            let sent = parts
-                .headers
-                .get(session::CSRF_HEADER)
-                .and_then(|v| v.to_str().ok())
-                .unwrap_or("");
-            if !reads && !session::same_secret(sent, &s.csrf) {
+            if !reads && !s.csrf_sent(&parts.headers) {
                 return Err(ApiError::CsrfRejected);
             }
             return Ok(Caller(s.principal));

@@ -416,10 +416,7 @@ pub async fn scan_points(
     let mut points = Vec::new();
     // Counted from the chunks read, not the record: one may have landed in between.
     let mut chunks_done = after;
-    for c in app.store.chunks(id).await? {
-        if c.seq < after {
-            continue;
-        }
+    for c in app.store.chunks_from(id, after).await? {
         chunks_done = chunks_done.max(c.seq + 1);
         if let ChunkPoints::Bsdf(p) = &c.points {
             points.extend(p.iter().map(|p| {

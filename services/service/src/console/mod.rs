@@ -133,10 +133,12 @@ where
                 NotSignedIn::Data
             }
         };
-        let Some(id) = session::cookie(&parts.headers, session::COOKIE) else {
-            return Err(refuse());
-        };
-        match app.console.sessions.signed_in(&app.store, &id).await {
+        match app
+            .console
+            .sessions
+            .of_request(&app.store, &parts.headers)
+            .await
+        {
             Ok(Some(s)) => Ok(Console(s)),
             Ok(None) => Err(refuse()),
             Err(e) => Err(NotSignedIn::Store(e)),
@@ -147,11 +149,7 @@ where
 impl Console {
     /// A state-changing console route: the `X-CSRF-Token` header must be the session's.
     pub fn check_csrf(&self, headers: &axum::http::HeaderMap) -> Result<(), crate::api::ApiError> {
-        let sent = headers
-            .get(session::CSRF_HEADER)
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or("");
-        if session::same_secret(sent, &self.0.csrf) {
+        if self.0.csrf_sent(headers) {
             Ok(())
         } else {
             Err(crate::api::ApiError::CsrfRejected)

@@ -124,6 +124,31 @@ impl Sessions {
     }
 }
 
+impl SignedIn {
+    /// Whether a request carries this session's CSRF token in `X-CSRF-Token`.
+    pub fn csrf_sent(&self, headers: &axum::http::HeaderMap) -> bool {
+        let sent = headers
+            .get(CSRF_HEADER)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("");
+        same_secret(sent, &self.csrf)
+    }
+}
+
+impl Sessions {
+    /// Who the session cookie of a request signs in, if any.
+    pub async fn of_request(
+        &self,
+        store: &Store,
+        headers: &axum::http::HeaderMap,
+    ) -> Result<Option<SignedIn>, StoreError> {
+        match cookie(headers, COOKIE) {
+            Some(id) => self.signed_in(store, &id).await,
+            None => Ok(None),
+        }
+    }
+}
+
 /// The value of cookie `name` in a request's `Cookie` headers.
 pub fn cookie(headers: &axum::http::HeaderMap, name: &str) -> Option<String> {
     headers
