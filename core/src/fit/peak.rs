@@ -63,6 +63,9 @@ impl Default for PeakSettings {
     }
 }
 
+/// Readings closer than this to the peak's direction are at the direction itself.
+const SAME_DIRECTION_RAD: f64 = 1e-6;
+
 /// Looks for a peak around `s` among (exit direction, BSDF) readings, and fits it.
 /// `floor_per_sr` is the noise floor, which keeps the relative weights finite.
 pub fn fit_peak(
@@ -104,11 +107,17 @@ pub fn fit_peak(
     if top <= settings.min_contrast * surround.max(floor_per_sr).max(1e-300) {
         return None;
     }
-    // First guess of the width: the largest angle that still reads above half the peak.
+    // First guess of the width: the largest angle that still reads above half the peak. A
+    // peak is resolved only when a reading off its direction is above half: the direction
+    // itself read twice (a first pass and a refinement both hold it) gives two readings
+    // above half at angle 0, and a width guess of 0.
     let half = 0.5 * (top + surround);
-    let above: Vec<&(f64, f64)> = near.iter().filter(|p| p.1 > half).collect();
-    let hm = above.iter().map(|p| p.0).fold(0.0, f64::max);
-    let unresolved = above.len() < 2;
+    let hm = near
+        .iter()
+        .filter(|p| p.1 > half)
+        .map(|p| p.0)
+        .fold(0.0, f64::max);
+    let unresolved = hm < SAME_DIRECTION_RAD;
     let guess = if unresolved {
         settings.unresolved_sigma_deg.to_radians()
     } else {
@@ -240,6 +249,31 @@ mod tests {
         let pts = patch(&s, &truth, amp * 1e-6, 0.05, 1.5);
         let p = fit_peak(&s, &pts, amp * 1e-8, &PeakSettings::default()).unwrap();
         assert!((p.fraction / 0.85 - 1.0).abs() < 0.01, "{p:?}");
+    }
+
+    #[test]
+    fn a_peak_read_twice_at_its_direction_keeps_its_width() {
+        // A 5-degree ring grid around the mirror direction, which is read twice (by the first
+        // pass and again by the refinement): only the direction itself is above half the
+        // peak, so the width is the unresolved beam's, not zero.
+        let s = Direction::from_angles_deg(30.0, 0.0).unwrap();
+        let truth = Peak {
+            fraction: 0.05,
+            sigma_rad: 0.85f64.to_radians(),
+            background_per_sr: 0.02,
+            points_used: 0,
+        };
+        let mut pts = patch(&s, &truth, 0.02, 5.0, 15.0);
+        pts.push((s, 0.02 + truth.value_per_sr(&s, 0.0)));
+        assert_eq!(
+            pts.iter()
+                .filter(|(d, _)| d.angle_to_deg(&s) < 1e-9)
+                .count(),
+            2
+        );
+        let p = fit_peak(&s, &pts, 1e-4, &PeakSettings::default()).expect("a peak");
+        assert!((p.sigma_rad / truth.sigma_rad - 1.0).abs() < 1e-9, "{p:?}");
+        assert!((p.fraction / truth.fraction - 1.0).abs() < 0.01, "{p:?}");
     }
 
     #[test]
