@@ -57,6 +57,19 @@ pub fn push_number(out: &mut String, v: f64) {
     }
 }
 
+/// As [`push_number`], for a single-precision value: its shortest text that reads back as the
+/// same f32 (what a tree holds), not the nine or more digits of its f64 widening.
+pub fn push_number_f32(out: &mut String, v: f32) {
+    let a = v.abs();
+    if v == 0.0 {
+        out.push('0');
+    } else if (1e-4..1e15).contains(&a) || !v.is_finite() {
+        let _ = write!(out, "{v}");
+    } else {
+        let _ = write!(out, "{v:e}");
+    }
+}
+
 pub fn format_number(v: f64) -> String {
     let mut s = String::new();
     push_number(&mut s, v);

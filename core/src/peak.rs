@@ -160,7 +160,7 @@ fn live_min(t: &TensorTree) -> f64 {
                     .filter(|(i, _)| {
                         rank == Rank::Four || lo0 + ((i / per_row) as f64) * w / (res as f64) < 0.5
                     })
-                    .map(|(_, v)| *v)
+                    .map(|(_, v)| f64::from(*v))
                     .fold(f64::INFINITY, f64::min)
             }
         }
@@ -420,7 +420,7 @@ mod tests {
             for b in 0..n {
                 for c in 0..n {
                     for d in 0..n {
-                        values.push(f([a, b, c, d]));
+                        values.push(f([a, b, c, d]) as f32);
                     }
                 }
             }
@@ -429,7 +429,7 @@ mod tests {
             Rank::Four,
             Node::Leaf {
                 log2_res: k,
-                values,
+                values: values.into(),
             },
         )
         .unwrap()
@@ -452,12 +452,13 @@ mod tests {
     fn a_peak_in_one_finest_cell_is_extracted_with_its_flux() {
         let t = fabric_tree(5, 0.05);
         let view = ComponentView::Tree(&t);
-        assert!((view.lambertian() - 0.1).abs() < 1e-12);
+        // Values are single precision: a part in 10^7.
+        assert!((view.lambertian() - 0.1).abs() < 1e-7);
         for (theta, phi) in [(0.0, 0.0), (20.0, 30.0), (45.0, 200.0), (60.0, 300.0)] {
             let inc = Direction::from_angles_deg(theta, phi).unwrap();
             let r = analyse_through(&view, &inc);
             let through = r.through.unwrap_or_else(|| panic!("{theta} {phi}: {r:?}"));
-            assert!((through - 0.05).abs() < 1e-9, "{through}");
+            assert!((through - 0.05).abs() < 1e-7, "{through}");
             assert_eq!(r.peak_cells, 1);
             assert!(r.surround_per_sr < 1e-9, "{}", r.surround_per_sr);
         }
@@ -493,7 +494,7 @@ mod tests {
         let mut children: Vec<Node> = (0..16)
             .map(|_| Node::Leaf {
                 log2_res: 0,
-                values: vec![5.0],
+                values: vec![5.0].into(),
             })
             .collect();
         children[15] = fine.root().clone();

@@ -16,13 +16,8 @@ use gonio_sim::virtual_sample::*;
 const TF: Component = Component::InteriorToExterior;
 const RF: Component = Component::InteriorReflection;
 
-/// Per-cell totals within this of the model's (relative), every component, to k = 5...
+/// Per-cell totals within this of the model's (relative), every component, at every k.
 const CELL_TOTAL_TOLERANCE: f64 = 1e-3;
-/// ...and from k = 6. Known limit, measured when this was written: a reflection that is all
-/// Lambertian (the fabric and the narrow star on the 5 degree grid) is one value per coarse
-/// node, shared by cells whose model totals differ by up to 0.24 % (k = 9), and no value is
-/// private to a cell for the correction to put the difference in (0.13 % at k = 6).
-const CELL_TOTAL_TOLERANCE_FINE: f64 = 2.5e-3;
 /// L1 at k + 1 may exceed L1 at k by this much (flux): what the judging incidences' own
 /// rounding moves (a through peak drawn in one cell sits on one side of a comparison box's
 /// edge at every k).
@@ -41,9 +36,15 @@ fn model_of(sample: &RollerShadeFabric, plan: &VirtualScan, symmetry: Option<Sym
     .0
 }
 
-/// Builds every component's tree at each k and checks totals and L1 against the model;
-/// returns the table (component, k, largest cell error, mean L1, values) for the message.
-fn check(name: &str, model: &Model, ks: std::ops::RangeInclusive<u8>, fine_from: u8) {
+/// Builds every component's tree at each k and checks totals and L1 against the model, then
+/// hands each tree to `also`; prints the table (component, k, largest cell error, mean L1,
+/// values, builds).
+fn check(
+    name: &str,
+    model: &Model,
+    ks: std::ops::RangeInclusive<u8>,
+    mut also: impl FnMut(&gonio_core::fit::Interpolant, u8, &gonio_core::ttree::TensorTree),
+) {
     let mut table = Vec::new();
     for interp in &model.interpolants {
         let judged = |t| judging_incidences(interp, t);
@@ -62,19 +63,15 @@ fn check(name: &str, model: &Model, ks: std::ops::RangeInclusive<u8>, fine_from:
             let errors = compare_with_interpolant(&tree, interp, &judged(tree.rank()));
             let l1 = errors.iter().map(|e| e.l1_flux).sum::<f64>() / errors.len() as f64;
             table.push(format!(
-                "{} k={k}: cell total {:.2e} (before correction {:.2e}), L1 {l1:.4}, {} values",
+                "{} k={k}: cell total {:.2e} (before correction {:.2e}), L1 {l1:.4}, {} values, {} builds",
                 interp.component,
                 worst.relative(),
                 stats.cell_total_error_before,
-                stats.values
+                stats.values,
+                stats.builds
             ));
-            let tolerance = if k < fine_from {
-                CELL_TOTAL_TOLERANCE
-            } else {
-                CELL_TOTAL_TOLERANCE_FINE
-            };
             assert!(
-                worst.relative() <= tolerance,
+                worst.relative() <= CELL_TOTAL_TOLERANCE,
                 "{name} {} k = {k}: cell total {worst:?}\n{}",
                 interp.component,
                 table.join("\n")
@@ -88,6 +85,7 @@ fn check(name: &str, model: &Model, ks: std::ops::RangeInclusive<u8>, fine_from:
                 );
             }
             last_l1 = Some((k, l1));
+            also(interp, k, &tree);
         }
     }
     eprintln!("{name}\n{}", table.join("\n"));
@@ -114,33 +112,31 @@ fn isotropic_trees_hold_every_cell_total_and_refine_with_k() {
             let plan =
                 VirtualScan::isotropic6(vec![TF, RF], sample.beam_fwhm_deg).with_step_deg(step);
             let model = model_of(sample, &plan, None);
-            check(&format!("{name} on {step} degrees"), &model, 3..=9, 6);
+            check(
+                &format!("{name} on {step} degrees"),
+                &model,
+                3..=9,
+                |_, _, _| {},
+            );
         }
     }
 }
 
 #[test]
 fn anisotropic_trees_hold_every_cell_total_and_refine_with_k() {
-    // Rank 4: 41 incidences of the anisotropic star. Known limit: to k = 6 only. Rank 4 is
-    // built without the total tolerance (it would multiply the values several times), and
-    // from k = 7 the correction has too few values private to a cell to make up what nodes
-    // merged across incidences take from it (0.6 % at k = 7, measured when this was written);
-    // at k = 4 transmission reaches 0.106 %, so the finer tolerance holds from k = 4 here.
+    // Rank 4: 41 incidences of the anisotropic star, to k = 7 (a full rank-4 tree at k = 8 is
+    // tens of millions of values; scenes build those, on the cells they reach).
     let sample = RollerShadeFabric::with_star(StarSymmetry::Anisotropic);
     let plan = VirtualScan::anisotropic41(vec![TF, RF], sample.beam_fwhm_deg);
     let model = model_of(&sample, &plan, Some(Symmetry::Anisotropic));
-    check("anisotropic star", &model, 3..=6, 4);
     // The correction leaves the peak alone: at k = 6 and 7 (where a cell's own values are
     // fewest), what aBSDF extracts at each measured incidence is the model's direct-direct
     // fraction at the incidence of the cell it reads, within 5 %.
-    let interp = model.interpolant(TF).expect("tf");
-    for k in [6, 7] {
-        let settings = TreeSettings {
-            log2_res: k,
-            ..TreeSettings::default()
-        };
-        let (tree, _) = generate_tree(interp, &settings);
-        let view = ComponentView::Tree(&tree);
+    check("anisotropic star", &model, 3..=7, |interp, k, tree| {
+        if interp.component != TF || k < 6 {
+            return;
+        }
+        let view = ComponentView::Tree(tree);
         // The measured incidences come first among the judging ones.
         let measured = judging_incidences(interp, tree.rank());
         for inc in measured.into_iter().take(interp.scans.len()) {
@@ -154,5 +150,5 @@ fn anisotropic_trees_hold_every_cell_total_and_refine_with_k() {
                 inc.phi_deg()
             );
         }
-    }
+    });
 }

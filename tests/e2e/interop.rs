@@ -158,11 +158,11 @@ fn rank4_tree(rho: f64, peak: f64) -> TensorTree {
                     let k = (idx >> (2 * (3 - d))) & 3; // C order: dimension 0 slowest
                     *p = 0.5 * upper as f64 + (k as f64 + 0.5) / 8.0;
                 }
-                values.push(analytic(&pos, rho, peak));
+                values.push(analytic(&pos, rho, peak) as f32);
             }
             Node::Leaf {
                 log2_res: 2,
-                values,
+                values: values.into(),
             }
         })
         .collect();
@@ -328,17 +328,11 @@ fn radiance_s_renderer_passes_through_what_gonio_s_trees_hold() {
     use gonio_sim::virtual_sample::StarSymmetry;
     let thetas = [0.0, 15.0, 30.0, 45.0, 60.0, 70.0, 75.0];
     // Largest relative error of the rendered through component against the model's
-    // direct-direct fraction, per (rank, k). The 5 % for k >= 6 holds for rank 3; rank 4 at
-    // k = 6, and both ranks at k = 5, are off near grazing (70-75 degrees), where an incident
-    // cell spans several degrees and the fraction falls as cos^2: measured 16 % (rank 3, k = 5),
-    // 40 % (rank 4, k = 5) and 16 % (rank 4, k = 6) at 75 degrees. These bounds keep what is
-    // reached from slipping; the incident quantisation is what the tree builder has to fix.
-    let model_tolerance = |rank: Rank, k: u8| match (rank, k) {
-        (Rank::Three, 6..) => 0.05,
-        (Rank::Three, _) => 0.17,
-        (Rank::Four, 6..) => 0.17,
-        (Rank::Four, _) => 0.41,
-    };
+    // direct-direct fraction at the exact incidence: 5 % from k = 6, 12 % at k = 5. The
+    // renderer reads the peak of the incident cell an incidence falls in, so the peak's cells
+    // are finer than the tree's (see `ttree::generate::build`): near grazing an incident cell
+    // of k = 5 spans 3.5 degrees, over which the fraction falls by a fifth.
+    let model_tolerance = |k: u8| if k >= 6 { 0.05 } else { 0.12 };
     for (star, rank, phis, ks) in [
         (
             StarSymmetry::Isotropic,
@@ -350,7 +344,7 @@ fn radiance_s_renderer_passes_through_what_gonio_s_trees_hold() {
             StarSymmetry::Quadrilateral,
             Rank::Four,
             &[0.0, 30.0][..],
-            &[5u8, 6][..],
+            &[5u8, 6, 7][..],
         ),
     ] {
         let model = fitted_fabric(star);
@@ -385,7 +379,7 @@ fn radiance_s_renderer_passes_through_what_gonio_s_trees_hold() {
                     "{at}: emulated {emulated} against rendered {r}"
                 );
                 assert!(
-                    close(r, dd, model_tolerance(rank, k), 0.0),
+                    close(r, dd, model_tolerance(k), 0.0),
                     "{at}: rendered {r} against the model's {dd}"
                 );
             }

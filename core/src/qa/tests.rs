@@ -212,7 +212,7 @@ fn a_constant_tree_has_its_reflectance_as_total_at_every_cell() {
             Node::Branch(vec![
                 Node::Leaf {
                     log2_res: 1,
-                    values: vec![0.2 / PI; 1 << rank.dims()]
+                    values: vec![(0.2 / PI) as f32; 1 << rank.dims()].into()
                 };
                 rank.children()
             ]),
@@ -225,7 +225,8 @@ fn a_constant_tree_has_its_reflectance_as_total_at_every_cell() {
         assert!(rep.passed, "{:?}", rep.defects);
         let c = &rep.components[0];
         assert_eq!(c.totals.len(), if rank == Rank::Four { 16 } else { 2 });
-        assert!(c.totals.iter().all(|t| (t.value - 0.2).abs() < 1e-12));
+        // The values are single precision.
+        assert!(c.totals.iter().all(|t| (t.value - 0.2).abs() < 1e-7));
         assert!(c.reciprocity.as_ref().unwrap().max_pct < 1e-9);
         assert!((c.resolution_deg - (2.0 * (PI / 16.0 / PI).sqrt()).to_degrees()).abs() < 1e-9);
     }

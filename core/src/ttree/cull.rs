@@ -21,13 +21,11 @@ fn measure(min: f64, max: f64, mean: f64) -> f64 {
 fn stats(n: &Node) -> (f64, f64, f64) {
     match n {
         Node::Leaf { values, .. } => {
-            let min = values.iter().copied().fold(f64::INFINITY, f64::min);
-            let max = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            (
-                min,
-                max,
-                values.iter().sum::<f64>() / values.len().max(1) as f64,
-            )
+            let values = values.iter().map(|&v| f64::from(v));
+            let min = values.clone().fold(f64::INFINITY, f64::min);
+            let max = values.clone().fold(f64::NEG_INFINITY, f64::max);
+            let n = values.len().max(1) as f64;
+            (min, max, values.sum::<f64>() / n)
         }
         Node::Branch(children) => {
             let s: Vec<_> = children.iter().map(stats).collect();
@@ -76,7 +74,7 @@ fn trim(n: &mut Node, threshold: f64, merged: &mut usize) {
             *merged += 1;
             *n = Node::Leaf {
                 log2_res: 0,
-                values: vec![mean],
+                values: smallvec::smallvec![mean as f32],
             };
         }
         return;

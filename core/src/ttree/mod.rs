@@ -50,8 +50,13 @@ pub enum Node {
     /// 2^rank children in bit order (see the module doc).
     Branch(Vec<Node>),
     /// A dense grid of 2^(rank * log2_res) values, C order.
-    Leaf { log2_res: u8, values: Vec<f64> },
+    Leaf { log2_res: u8, values: Values },
 }
+
+/// A leaf's values, in single precision as Radiance holds them (half the memory; a part in
+/// 10^7 is far below any total a tree is held to). One value, what most leaves of a large
+/// tree hold, is kept in the node itself rather than in an allocation of its own.
+pub type Values = smallvec::SmallVec<[f32; 1]>;
 
 /// What [`TensorTree::lookup_cell`] finds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,7 +102,7 @@ impl TensorTree {
             rank,
             root: Node::Leaf {
                 log2_res: 0,
-                values: vec![value_per_sr],
+                values: smallvec::smallvec![value_per_sr as f32],
             },
         }
     }
@@ -152,7 +157,7 @@ impl TensorTree {
                         idx = idx * res + ((x * res as f64) as usize).min(res - 1);
                     }
                     return CellHit {
-                        value: values[idx],
+                        value: f64::from(values[idx]),
                         width: width / res as f64,
                         id: id
                             .wrapping_mul(0x100000001b3)
@@ -198,7 +203,7 @@ impl TensorTree {
         fn go(n: &Node, out: &mut Vec<f64>) {
             match n {
                 Node::Branch(c) => c.iter().for_each(|c| go(c, out)),
-                Node::Leaf { values, .. } => out.extend_from_slice(values),
+                Node::Leaf { values, .. } => out.extend(values.iter().map(|&v| f64::from(v))),
             }
         }
         let mut out = Vec::new();
@@ -309,7 +314,7 @@ fn box_integral(
                     flat = flat * res + ranges[i].0 + idx[i];
                     weight *= ranges[i].1[idx[i]];
                 }
-                sum += weight * values[flat];
+                sum += weight * f64::from(values[flat]);
                 // Odometer over the overlapping indices.
                 let mut i = d;
                 loop {

@@ -4,7 +4,7 @@ use proptest::prelude::*;
 fn leaf(v: f64) -> Node {
     Node::Leaf {
         log2_res: 0,
-        values: vec![v],
+        values: vec![v as f32].into(),
     }
 }
 
@@ -27,7 +27,7 @@ fn leaf_grids_run_the_last_dimension_fastest() {
         Rank::Three,
         Node::Leaf {
             log2_res: 1,
-            values: (0..8).map(f64::from).collect(),
+            values: (0..8).map(|i| i as f32).collect(),
         },
     )
     .unwrap();
@@ -67,7 +67,7 @@ fn box_mean_integrates_partial_cells_exactly() {
         Rank::Three,
         Node::Leaf {
             log2_res: 1,
-            values: (0..8).map(f64::from).collect(),
+            values: (0..8).map(|i| i as f32).collect(),
         },
     )
     .unwrap();
@@ -80,7 +80,9 @@ fn box_mean_integrates_partial_cells_exactly() {
 proptest! {
     #[test]
     fn box_mean_of_the_whole_cube_is_the_volume_weighted_mean(vals in proptest::collection::vec(0.0f64..10.0, 16)) {
-        // Rank 4, root branch of 16 constants: every child has volume 1/16.
+        // Rank 4, root branch of 16 constants: every child has volume 1/16. A tree holds
+        // single precision.
+        let vals: Vec<f64> = vals.iter().map(|&v| f64::from(v as f32)).collect();
         let t = TensorTree::new(Rank::Four, Node::Branch(vals.iter().map(|&v| leaf(v)).collect())).unwrap();
         let mean = vals.iter().sum::<f64>() / 16.0;
         prop_assert!((t.box_mean(&[0.0; 4], &[1.0; 4]) - mean).abs() < 1e-9);
@@ -103,13 +105,13 @@ fn a_constant_tree_totals_its_value_times_pi_at_every_incidence() {
             let d = Direction::from_angles_deg(theta, phi).unwrap();
             let total = t.hemispherical_total(&d);
             assert!(
-                (total - 0.2 * std::f64::consts::PI).abs() < 1e-12,
+                (total - f64::from(0.2f32) * std::f64::consts::PI).abs() < 1e-12,
                 "{rank:?} {theta} {phi}: {total}"
             );
         }
         let n = rank.incident_dims();
         let whole = t.hemispherical_total_over(&[0.0; 2][..n], &[1.0; 2][..n]);
-        assert!((whole - 0.2 * std::f64::consts::PI).abs() < 1e-12);
+        assert!((whole - f64::from(0.2f32) * std::f64::consts::PI).abs() < 1e-12);
     }
 }
 
@@ -149,12 +151,15 @@ fn the_total_is_the_sum_of_value_times_projected_solid_angle_over_the_exit_cells
         Rank::Three,
         Node::Leaf {
             log2_res: 2,
-            values: values.clone(),
+            values: values.iter().map(|&v| v as f32).collect(),
         },
     )
     .unwrap();
     for row in 0..4 {
-        let want: f64 = values[row * 16..(row + 1) * 16].iter().sum::<f64>()
+        let want: f64 = values[row * 16..(row + 1) * 16]
+            .iter()
+            .map(|&v| f64::from(v as f32))
+            .sum::<f64>()
             * cell_projected_solid_angle_sr(0.25);
         let got = t.hemispherical_total_at(&[(row as f64 + 0.5) / 4.0]);
         assert!((got - want).abs() < 1e-12, "row {row}: {got} vs {want}");

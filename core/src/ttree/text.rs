@@ -7,7 +7,7 @@
 //! Numbers are separated by whitespace or commas. Anything after the root is an error.
 
 use super::{Node, Rank, TensorTree};
-use crate::numbers::{is_separator, push_number};
+use crate::numbers::{is_separator, push_number_f32};
 
 /// Where and why a tree text is malformed; `offset` is a byte offset into the text.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -85,7 +85,7 @@ impl Parser<'_> {
                             self.pos += 1;
                         }
                         match self.text[t0..self.pos].parse::<f64>() {
-                            Ok(v) => values.push(v),
+                            Ok(v) => values.push(v as f32),
                             Err(_) => {
                                 let found = self.text[t0..self.pos].to_string();
                                 self.pos = t0;
@@ -99,7 +99,7 @@ impl Parser<'_> {
             match log2_res {
                 Some(l) => Node::Leaf {
                     log2_res: l,
-                    values,
+                    values: values.into(),
                 },
                 None => {
                     self.pos = start;
@@ -159,7 +159,7 @@ impl TensorTree {
                     out.push('{');
                     for v in values {
                         out.push(' ');
-                        push_number(out, *v);
+                        push_number_f32(out, *v);
                     }
                     out.push_str(" }\n");
                 }

@@ -41,7 +41,10 @@ pub(super) struct Builder<'a> {
     pub(super) k: u8,
     pub(super) settings: &'a TreeSettings,
     /// Per depth 0..=k: per incident box, the blend at its centre and its residual factor.
-    pub(super) blends: Vec<Vec<(Blend, f64)>>,
+    /// Boxes finer than k (where the peak's cells are) take their depth-k cell's: the residual
+    /// is normalised per cell of k anyway, and a level of 4^(k + 1) blends would be the
+    /// largest thing a rank-4 build holds.
+    blends: Vec<Vec<(Blend, f64)>>,
     /// Per depth, per incident box: union of the peak boxes of its finest cells.
     pub(super) peak_boxes: Vec<Vec<PeakBox>>,
     /// Per finest incident cell.
@@ -64,6 +67,37 @@ pub(super) struct Builder<'a> {
     exit_rules: Vec<(usize, Vec<(f64, f64)>)>,
     /// The settings' total tolerance for this rank.
     total_tolerance: Option<f64>,
+    /// Per depth 0..=k, per incident box: how many builds found a depth-k cell inside it off
+    /// its total (empty before the first); each such build halves the total tolerance of
+    /// the nodes over it, starting from `strict_start`.
+    strict: Vec<Vec<u8>>,
+    /// The total tolerance of the nodes over a missed cell at its first rebuild.
+    strict_start: f64,
+}
+
+/// The first rebuild holds the nodes over missed cells to this many times the largest
+/// relative error a cell had before the first build's correction: a tolerance of the order of
+/// what the merges moved. A nearly Lambertian reflection whose cells differ by a part in 10^3
+/// starts near 0.01; a transmission whose merges moved a cell by 5 % at the rank's loosest.
+const STRICT_PER_ERROR: f64 = 10.0;
+
+/// The peak's cells of a rank-4 tree are at least this deep (2^-8 wide, under a degree at 75
+/// degrees), so that the through fraction a renderer reads at an incidence is within 5 % of
+/// the model's there at any k.
+const PEAK_INCIDENT_DEPTH: u8 = 8;
+
+/// Builds of one tree at most: the first, and rebuilds with the nodes over the cells it
+/// missed held to ever tighter totals.
+const MAX_BUILDS: usize = 8;
+
+/// The loosest total tolerance of the nodes over a missed cell at its first rebuild, per
+/// rank. Rank 4 may start loose: its merges are not held to totals at all by default, and
+/// ten times the values of a k = 7 tree are what 0.02 over every cell costs.
+fn strict_total_tolerance(rank: Rank) -> f64 {
+    match rank {
+        Rank::Three => 0.005,
+        Rank::Four => 0.5,
+    }
 }
 
 /// Number of incident boxes per side at `depth` (rank 3 counts the dead half too).
@@ -125,6 +159,16 @@ impl<'a> Builder<'a> {
                 ((index % n) as f64 + 0.5) * w,
             ],
             Rank::Three => [(index as f64 + 0.5) * w, 0.0],
+        }
+    }
+
+    /// The blend and residual factor of incident box `inc` at `depth` (its depth-k cell's when
+    /// finer).
+    fn blend_at(&self, depth: u8, inc: usize) -> &(Blend, f64) {
+        if depth <= self.k {
+            &self.blends[depth as usize][inc]
+        } else {
+            &self.blends[self.k as usize][incident_ancestor(self.rank, inc, depth, self.k)]
         }
     }
 
@@ -220,6 +264,55 @@ impl<'a> Builder<'a> {
         self.interp.residual_raw(&blend.0, &e) * blend.1
     }
 
+    /// The total tolerance of a node over incident box `inc` at `depth`: the rank's, or
+    /// tighter where a build missed a cell inside it.
+    fn node_total_tolerance(&self, depth: u8, inc: usize) -> Option<f64> {
+        let level = self.strict.get(depth as usize).map_or(0, |l| l[inc]);
+        if level == 0 {
+            return self.total_tolerance;
+        }
+        let strict = self.strict_start * 0.5f64.powi(level as i32 - 1);
+        Some(self.total_tolerance.map_or(strict, |t| t.min(strict)))
+    }
+
+    /// Marks the depth-k cells a build missed, and every box over them, for the next build;
+    /// `before` is the largest cell error before the first build's correction.
+    fn tighten(&mut self, missed: &[usize], before: f64) {
+        if self.strict.is_empty() {
+            self.strict_start =
+                (STRICT_PER_ERROR * before).clamp(1e-4, strict_total_tolerance(self.rank));
+            self.strict = (0..=self.k)
+                .map(|d| vec![0; self.cells_per_level(d)])
+                .collect();
+        }
+        let mut marked: Vec<Vec<bool>> = self.strict.iter().map(|l| vec![false; l.len()]).collect();
+        for &c in missed {
+            for d in 0..=self.k {
+                marked[d as usize][incident_ancestor(self.rank, c, self.k, d)] = true;
+            }
+        }
+        for (level, marks) in self.strict.iter_mut().zip(marked) {
+            for (l, m) in level.iter_mut().zip(marks) {
+                *l += u8::from(m);
+            }
+        }
+    }
+
+    /// Whether the scene (if any) reaches depth-k cell `cell`.
+    fn reaches(&self, cell: usize) -> bool {
+        self.reached
+            .as_ref()
+            .is_none_or(|(levels, _)| levels[self.k as usize].get(cell).copied().unwrap_or(false))
+    }
+
+    /// Incident boxes at `depth` as indexed (rank 3's dead half included).
+    fn cells_per_level(&self, depth: u8) -> usize {
+        match self.rank {
+            Rank::Four => boxes_per_side(depth) * boxes_per_side(depth),
+            Rank::Three => boxes_per_side(depth),
+        }
+    }
+
     pub(super) fn is_dead(&self, depth: u8, inc_a: usize) -> bool {
         is_dead(self.rank, depth, inc_a)
     }
@@ -266,7 +359,7 @@ impl<'a> Builder<'a> {
                 points.extend([0.0; EXIT_SAMPLES * EXIT_SAMPLES]);
                 continue;
             }
-            let blend = &self.blends[child_depth as usize][self.inc_index(child_depth, cia, cib)];
+            let blend = self.blend_at(child_depth, self.inc_index(child_depth, cia, cib));
             *mean = self.exit_mean(blend, (cea, ceb), wc, EXIT_SAMPLES, Some(&mut points));
         }
         let per_child = EXIT_SAMPLES * EXIT_SAMPLES;
@@ -278,6 +371,7 @@ impl<'a> Builder<'a> {
         let mean = means.iter().sum::<f64>() / live as f64;
         if !peak_here {
             let stop_for_scene = coarse_limit.is_some_and(|k| depth >= k);
+            let total_tolerance = self.node_total_tolerance(depth, inc);
             // Merging gives every incidence in the node one value over its exit box. Per
             // incident child, that moves its exit distribution by the mean |sample - mean| over
             // the box (its L1 error there, per unit of projected solid angle) and its total by
@@ -310,7 +404,7 @@ impl<'a> Builder<'a> {
                     ok &= l1
                         <= self.settings.relative_tolerance * mean
                             + self.settings.absolute_tolerance_per_sr
-                        && self.total_tolerance.is_none_or(|tol| {
+                        && total_tolerance.is_none_or(|tol| {
                             (child_mean - mean).abs() <= tol * t / std::f64::consts::PI
                         });
                     if !ok {
@@ -341,8 +435,7 @@ impl<'a> Builder<'a> {
         // Cells of the finest size hold their mean over the cell, not over a few samples.
         for (c, &(cia, cib, cea, ceb)) in child_coords.iter().enumerate() {
             if terminal(c) && !self.is_dead(child_depth, cia) {
-                let blend =
-                    &self.blends[child_depth as usize][self.inc_index(child_depth, cia, cib)];
+                let blend = self.blend_at(child_depth, self.inc_index(child_depth, cia, cib));
                 let first = (means[c], &points[c * per_child..(c + 1) * per_child]);
                 means[c] = self.settled_mean(blend, (cea, ceb), wc, first);
             }
@@ -353,11 +446,11 @@ impl<'a> Builder<'a> {
             }
             let mut values = vec![0.0; children];
             for (c, v) in means.iter().enumerate() {
-                values[c_order(c, self.rank.dims())] = *v;
+                values[c_order(c, self.rank.dims())] = *v as f32;
             }
             return Node::Leaf {
                 log2_res: 1,
-                values,
+                values: values.into(),
             };
         }
         let build_child = |c: usize| {
@@ -385,7 +478,7 @@ pub(super) fn c_order(c: usize, dims: usize) -> usize {
 fn leaf(v: f64) -> Node {
     Node::Leaf {
         log2_res: 0,
-        values: vec![v],
+        values: smallvec::smallvec![v as f32],
     }
 }
 
@@ -419,12 +512,16 @@ pub fn generate_tree_of_rank(
         peaks: Vec::new(),
         reached: None,
         evaluations: AtomicU64::new(0),
-        // Only transmission has a through component for aBSDF. Rank 3 shares the peak between
-        // the two cells on either side of its axis, so it goes two levels finer (cheap: one
-        // incident dimension); rank 4 one level, up to k = 9.
+        // Only transmission has a through component for aBSDF, and it reads the peak of the
+        // incident cell an incidence falls in: cells of k = 5 span 3.5 degrees at 75, where
+        // a fabric's direct-direct fraction changes by a fifth over that. Rank 3 goes three
+        // levels finer (cheap: one incident dimension); rank 4 one level finer, and to 2^8
+        // cells per side at least.
         peak_depth: match (settings.peak, interp.component.is_transmission(), rank) {
-            (PeakPlacement::Extractable, true, Rank::Three) => k + 2,
-            (PeakPlacement::Extractable, true, Rank::Four) if k < MAX_LOG2_RES => k + 1,
+            (PeakPlacement::Extractable, true, Rank::Three) => k + 3,
+            (PeakPlacement::Extractable, true, Rank::Four) => {
+                (k + 1).clamp(PEAK_INCIDENT_DEPTH, MAX_LOG2_RES)
+            }
             _ => k,
         },
         lambertian_per_sr: 0.0,
@@ -437,43 +534,30 @@ pub fn generate_tree_of_rank(
         .map(|n| (n, crate::klems::gauss_legendre(n)))
         .collect(),
         total_tolerance: settings.total_tolerance_for(rank),
+        strict: Vec::new(),
+        strict_start: 0.0,
     };
     // The model's mean totals over the depth-k cells, and over every coarser box.
     let cell_means = model_cell_means(interp, rank, k, CELL_POINTS);
     b.target_total = pyramid(rank, k, cell_means.iter().map(|m| m.total()).collect());
     b.target_residual = pyramid(rank, k, cell_means.iter().map(|m| m.residual).collect());
-    // Blends at every incident box centre of every level. Below k the residual factor of
-    // the level-k ancestor is kept: the exit integral does not change within a cell.
-    let mut blends: Vec<Vec<(Blend, f64)>> = Vec::with_capacity(b.peak_depth as usize + 1);
+    // Blends at every incident box centre of every level down to k.
+    let mut blends: Vec<Vec<(Blend, f64)>> = Vec::with_capacity(k as usize + 1);
     let mut min_residual = f64::INFINITY;
-    for depth in 0..=b.peak_depth {
-        let level: Vec<(Blend, f64)> = if depth <= k {
-            let level: Vec<(Blend, f64, f64)> = (0..b.incident_count(depth))
-                .into_par_iter()
-                .map(|i| {
-                    b.blend_with_factor(
-                        &b.incident_direction(depth, i),
-                        b.target_residual[depth as usize][i],
-                    )
-                })
-                .collect();
-            if depth == k {
-                min_residual = level.iter().map(|x| x.2).fold(f64::INFINITY, f64::min);
-            }
-            level.into_iter().map(|(bl, f, _)| (bl, f)).collect()
-        } else {
-            let coarse = &blends[k as usize];
-            (0..b.incident_count(depth))
-                .into_par_iter()
-                .map(|i| {
-                    (
-                        interp.blend(&b.incident_direction(depth, i)),
-                        coarse[incident_ancestor(rank, i, depth, k)].1,
-                    )
-                })
-                .collect()
-        };
-        blends.push(level);
+    for depth in 0..=k {
+        let level: Vec<(Blend, f64, f64)> = (0..b.incident_count(depth))
+            .into_par_iter()
+            .map(|i| {
+                b.blend_with_factor(
+                    &b.incident_direction(depth, i),
+                    b.target_residual[depth as usize][i],
+                )
+            })
+            .collect();
+        if depth == k {
+            min_residual = level.iter().map(|x| x.2).fold(f64::INFINITY, f64::min);
+        }
+        blends.push(level.into_iter().map(|(bl, f, _)| (bl, f)).collect());
     }
     b.blends = blends;
     // What Radiance will extract as Lambertian: the smallest value, when in its range.
@@ -484,23 +568,41 @@ pub fn generate_tree_of_rank(
         0.0
     };
     b.evaluations.fetch_add(
-        // Only the levels down to k are normalised; finer ones inherit the factor.
-        b.blends
-            .iter()
-            .take(k as usize + 1)
-            .map(|l| l.len() as u64)
-            .sum::<u64>()
+        b.blends.iter().map(|l| l.len() as u64).sum::<u64>()
             * (NORMALISE_POINTS * NORMALISE_POINTS) as u64,
         Ordering::Relaxed,
     );
     b.place_peaks();
     let reached_cells = b.mark_reached();
-    let mut tree = TensorTree::new(rank, b.build(0, 0, 0, 0, 0)).expect("built to the format");
-    let culled_nodes = match settings.cull_pct {
-        Some(pct) => crate::ttree::cull::cull_percentile(&mut tree, k, pct),
-        None => 0,
+    // Build, correct, and where a cell's total is still off (its nodes merged across cells
+    // whose totals differ, and too little of its flux is its own), build again with the
+    // nodes over it held to a tighter total tolerance: the tree grows only where exactness
+    // needs it.
+    let mut builds = 0;
+    let mut first_before = None;
+    let (tree, culled_nodes, correction) = loop {
+        builds += 1;
+        let mut tree = TensorTree::new(rank, b.build(0, 0, 0, 0, 0)).expect("built to the format");
+        let culled_nodes = match settings.cull_pct {
+            Some(pct) => crate::ttree::cull::cull_percentile(&mut tree, k, pct),
+            None => 0,
+        };
+        let correction = b.correct_totals(tree.root_mut(), &cell_means);
+        let before = *first_before.get_or_insert(correction.before);
+        // A cell a scene does not reach stays coarse whatever its tolerance, and a culled tree
+        // is one its user asked to merge past exactness.
+        let missed: Vec<usize> = (correction.missed.iter().copied())
+            .filter(|&c| b.reaches(c))
+            .collect();
+        if missed.is_empty() || builds == MAX_BUILDS || settings.cull_pct.is_some() {
+            break (tree, culled_nodes, correction);
+        }
+        b.tighten(&missed, before);
     };
-    let correction = b.correct_totals(tree.root_mut(), &cell_means);
+    let strict_cells = b
+        .strict
+        .last()
+        .map_or(0, |l| l.iter().filter(|&&x| x > 0).count());
     let (leaves, values) = tree.leaf_and_value_counts();
     let stats = TreeStats {
         band: interp.band,
@@ -520,6 +622,8 @@ pub fn generate_tree_of_rank(
         cell_total_error_before: correction.before,
         cell_total_error: correction.after,
         cell_private_scale: correction.largest_private_scale,
+        builds,
+        strict_cells,
         build_s: t0.elapsed().as_secs_f64(),
     };
     (tree, stats)

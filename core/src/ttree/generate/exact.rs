@@ -66,8 +66,13 @@ pub(super) fn model_cell_means(
         .collect()
 }
 
+/// A cell coarser than this depth is integrated as the sub-boxes of this depth it holds: the
+/// model's totals bend where the blends change between measured incidences, and one Gauss
+/// rule across such a kink is off by a part in 10^3 on a cell of k = 4.
+const QUADRATURE_DEPTH: u8 = 6;
+
 /// The model's mean totals over incident cell `cell` at `depth` on the Gauss-Legendre rule
-/// `gl` per incident dimension.
+/// `gl` per incident dimension (per sub-box of `QUADRATURE_DEPTH` when the cell is coarser).
 pub(super) fn model_cell_mean(
     interp: &Interpolant,
     rank: Rank,
@@ -76,7 +81,6 @@ pub(super) fn model_cell_mean(
     gl: &[(f64, f64)],
 ) -> CellMean {
     let n = boxes_per_side(depth);
-    let w = 1.0 / n as f64;
     let side = interp.component.incident_side();
     if !is_live(rank, depth, cell) {
         return CellMean::default();
@@ -85,21 +89,29 @@ pub(super) fn model_cell_mean(
         Rank::Four => (cell / n, cell % n),
         Rank::Three => (cell, 0),
     };
+    let sub = 1usize << QUADRATURE_DEPTH.saturating_sub(depth);
+    let w = 1.0 / (n * sub) as f64;
+    let share = 1.0 / sub as f64;
     let mut m = CellMean::default();
     let mut visit = |pos: [f64; 2], wt: f64| {
         let bl = interp.blend(&incident_from_position(rank, side, &pos));
         m.residual += wt * bl.residual_total;
         m.peak += wt * bl.peak_fraction;
     };
-    for &(x, wx) in gl {
-        let pa = (a as f64 + x) * w;
-        match rank {
-            Rank::Four => {
-                for &(y, wy) in gl {
-                    visit([pa, (b as f64 + y) * w], wx * wy);
+    for sa in 0..sub {
+        for &(x, wx) in gl {
+            let pa = ((a * sub + sa) as f64 + x) * w;
+            match rank {
+                Rank::Four => {
+                    for sb in 0..sub {
+                        for &(y, wy) in gl {
+                            let pb = ((b * sub + sb) as f64 + y) * w;
+                            visit([pa, pb], wx * wy * share * share);
+                        }
+                    }
                 }
+                Rank::Three => visit([pa, 0.0], wx * share),
             }
-            Rank::Three => visit([pa, 0.0], wx),
         }
     }
     m
@@ -143,7 +155,7 @@ struct Placed<'v> {
     depth: u8,
     inc: usize,
     exit: (usize, usize),
-    value: &'v mut f64,
+    value: &'v mut f32,
 }
 
 /// Visits every value of the tree under `node` (at `depth`, cell indices `lo` per dimension).
@@ -199,13 +211,20 @@ fn for_each_value<'v>(
 
 /// What the correction did: the largest relative difference of a cell's total from its target
 /// before and after.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub(super) struct Correction {
     pub before: f64,
     pub after: f64,
     /// Largest |factor - 1| the last step put on a cell's private values.
     pub largest_private_scale: f64,
+    /// The depth-k cells still off their target by more than `CELL_TOTAL_TARGET` after it.
+    pub missed: Vec<usize>,
 }
+
+/// A cell's total is exact when it is this close to the model's mean over the cell
+/// (relative): half the 0.1 % a tree is held to, so that a finer quadrature of the model
+/// (the comparisons' 8 x 8 against the builder's 6 x 6) still finds it within that.
+pub const CELL_TOTAL_TARGET: f64 = 5e-4;
 
 /// The last step changes a cell's own values by at most this fraction.
 const MAX_BEND: f64 = 0.5;
@@ -243,6 +262,7 @@ impl Builder<'_> {
             before: 0.0,
             after: 0.0,
             largest_private_scale: 0.0,
+            missed: Vec::new(),
         };
         // Peak flux per depth-k cell (mean over its finest peak cells), fixed by the builder.
         let mut peak_sum = vec![0.0; cells_at(rank, k)];
@@ -252,7 +272,7 @@ impl Builder<'_> {
             } else {
                 0.0
             };
-            (*p.value - peak, peak)
+            (f64::from(*p.value) - peak, peak)
         };
         for_each_value(root, rank, 0, [0; 4], &mut |p| {
             let (_, peak) = residual_of(&p);
@@ -263,8 +283,9 @@ impl Builder<'_> {
             }
         });
         // Per depth-k cell: (residual the target leaves, the tree's residual, the part of it
-        // in values private to the cell), and the worst relative total error.
-        let measure = |root: &mut Node| -> (Vec<(f64, f64, f64)>, f64) {
+        // in values private to the cell, its relative total error), and the worst of those
+        // errors.
+        let measure = |root: &mut Node| -> (Vec<(f64, f64, f64, f64)>, f64) {
             let mut sums: Vec<Vec<f64>> = (0..=k).map(|d| vec![0.0; cells_at(rank, d)]).collect();
             let mut own = vec![0.0; cells_at(rank, k)];
             for_each_value(root, rank, 0, [0; 4], &mut |p| {
@@ -284,16 +305,19 @@ impl Builder<'_> {
             let cells = (0..cells_at(rank, k))
                 .map(|c| {
                     if !is_live(rank, k, c) {
-                        return (0.0, 0.0, 0.0);
+                        return (0.0, 0.0, 0.0, 0.0);
                     }
                     let residual: f64 = (0..=k)
                         .map(|d| sums[d as usize][incident_ancestor(rank, c, k, d)])
                         .sum();
                     let target = targets[c].total();
-                    if target > 0.0 {
-                        worst = worst.max((residual + peak_sum[c] - target).abs() / target);
-                    }
-                    ((target - peak_sum[c]).max(0.0), residual, own[c])
+                    let error = if target > 0.0 {
+                        (residual + peak_sum[c] - target).abs() / target
+                    } else {
+                        0.0
+                    };
+                    worst = worst.max(error);
+                    ((target - peak_sum[c]).max(0.0), residual, own[c], error)
                 })
                 .collect();
             (cells, worst)
@@ -306,7 +330,7 @@ impl Builder<'_> {
                     levels[k as usize][incident_ancestor(rank, p.inc, p.depth, k)]
                 };
                 let (residual, peak) = residual_of(&p);
-                *p.value = residual * r + peak;
+                *p.value = (residual * r + peak) as f32;
             });
         };
         for round in 0..ROUNDS {
@@ -319,7 +343,7 @@ impl Builder<'_> {
             }
             let ratios = cells
                 .iter()
-                .map(|&(want, have, _)| if have > 0.0 { want / have } else { 1.0 })
+                .map(|&(want, have, _, _)| if have > 0.0 { want / have } else { 1.0 })
                 .collect();
             scale(root, &pyramid(rank, k, ratios));
         }
@@ -330,7 +354,7 @@ impl Builder<'_> {
         // that would need more keeps part of its error (reported).
         let (cells, _) = measure(root);
         let mut private = vec![1.0; cells_at(rank, k)];
-        for (c, &(want, have, own)) in cells.iter().enumerate() {
+        for (c, &(want, have, own, _)) in cells.iter().enumerate() {
             if own > 0.0 && want != have {
                 let f = (1.0 + (want - have) / own).clamp(1.0 - MAX_BEND, 1.0 + MAX_BEND);
                 correction.largest_private_scale =
@@ -341,10 +365,15 @@ impl Builder<'_> {
         for_each_value(root, rank, 0, [0; 4], &mut |p| {
             let (residual, peak) = residual_of(&p);
             if is_bendable(&p, k, peak) {
-                *p.value = residual * private[p.inc] + peak;
+                *p.value = (residual * private[p.inc] + peak) as f32;
             }
         });
-        correction.after = measure(root).1;
+        let (cells, after) = measure(root);
+        correction.after = after;
+        correction.missed = (cells.iter().enumerate())
+            .filter(|(_, c)| c.3 > CELL_TOTAL_TARGET)
+            .map(|(i, _)| i)
+            .collect();
         correction
     }
 }

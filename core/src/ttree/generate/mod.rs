@@ -24,7 +24,11 @@
 //! mean residual total over the cell, and after the build (and any cull) `exact` scales the
 //! residual until every cell at level k holds the model's mean total over it (peak included),
 //! the part no shared node can give going into the values that belong to that cell alone
-//! (away from the peak, and by at most half of them).
+//! (away from the peak, and by at most half of them). Where that still leaves a cell off by
+//! more than [`CELL_TOTAL_TARGET`] (its nodes merged across cells whose totals differ,
+//! and too little of its flux its own), the tree is built again with the nodes over that cell
+//! held to a tighter total tolerance, halved at each build: the tree grows where exactness
+//! needs it and nowhere else.
 //!
 //! The modules: `settings` (what a build is asked for and what it did), `build` (the
 //! top-down construction), `exact` (the model's cell means and the totals' correction),
@@ -46,6 +50,7 @@ pub use compare::{
     judging_incidences,
 };
 pub use document::tree_document;
+pub use exact::CELL_TOTAL_TARGET;
 pub use settings::{
     IncidentRegion, MAX_LOG2_RES, MIN_LOG2_RES, PeakPlacement, RANK3_TOTAL_TOLERANCE, TreeSettings,
     TreeStats, rank_for,

@@ -15,9 +15,17 @@ const DELTA_FWHM_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 impl Builder<'_> {
     /// The peak cells of every finest incident cell, and their bounding boxes up the levels.
     pub(super) fn place_peaks(&mut self) {
-        self.peaks = self.blends[self.peak_depth as usize]
-            .par_iter()
-            .map(|blend| self.peak_cells(&blend.0))
+        // The peak follows the incidence at the peak's own (finest) level; each blend is
+        // dropped once its cells are placed.
+        self.peaks = (0..self.incident_count(self.peak_depth))
+            .into_par_iter()
+            .map(|i| {
+                self.peak_cells(
+                    &self
+                        .interp
+                        .blend(&self.incident_direction(self.peak_depth, i)),
+                )
+            })
             .collect();
         let n = boxes_per_side(self.peak_depth);
         let finest_boxes: Vec<PeakBox> = self

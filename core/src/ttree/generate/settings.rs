@@ -80,8 +80,9 @@ pub struct TreeSettings {
     /// node's mean by more than this fraction of the child's total per steradian of projected
     /// solid angle (total / pi): a column's merges then move its total by at most this
     /// fraction; the final correction (see `exact`) then has little to take out. None: 2 % for
-    /// rank 3 ([`RANK3_TOTAL_TOLERANCE`]), off for rank 4, where it would multiply the values
-    /// several times and the correction alone holds the cells' totals to k = 6.
+    /// rank 3 ([`RANK3_TOTAL_TOLERANCE`]), off for rank 4, where over every cell it would
+    /// multiply the values several times. Either way, the nodes over a cell the correction
+    /// cannot make exact are held to a tighter tolerance in a rebuild.
     pub total_tolerance: Option<f64>,
     /// Nodes above this depth are always split: coarse samples could miss a feature.
     pub min_depth: u8,
@@ -150,5 +151,10 @@ pub struct TreeStats {
     /// Largest relative change the correction's last step made to the values private to one
     /// incident cell (how far it had to bend the distribution to make that cell exact).
     pub cell_private_scale: f64,
+    /// Builds it took: more than one when cells missed their totals and the nodes over them
+    /// were rebuilt with a tighter total tolerance.
+    pub builds: usize,
+    /// Depth-k incident cells whose nodes were held to a tighter total tolerance.
+    pub strict_cells: usize,
     pub build_s: f64,
 }

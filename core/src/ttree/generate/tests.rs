@@ -47,7 +47,7 @@ fn percentile_cull_merges_flat_blocks_and_keeps_a_peak() {
     let mut blocks: Vec<Node> = (0..16)
         .map(|i| Node::Leaf {
             log2_res: 1,
-            values: (0..16).map(|j| 0.1 + 1e-4 * ((i + j) % 3) as f64).collect(),
+            values: (0..16).map(|j| 0.1 + 1e-4 * ((i + j) % 3) as f32).collect(),
         })
         .collect();
     if let Node::Leaf { values, .. } = &mut blocks[5] {
@@ -57,7 +57,8 @@ fn percentile_cull_merges_flat_blocks_and_keeps_a_peak() {
     let before = t.box_mean(&[0.0; 4], &[1.0; 4]);
     let merged = cull_percentile(&mut t, 2, 90.0);
     assert_eq!(merged, 15);
-    assert!((t.box_mean(&[0.0; 4], &[1.0; 4]) - before).abs() < 1e-12);
+    // The merged means are single precision, as every value.
+    assert!((t.box_mean(&[0.0; 4], &[1.0; 4]) - before).abs() < 1e-7);
     match t.root() {
         Node::Branch(c) => assert!(matches!(&c[5], Node::Leaf { log2_res: 1, .. })),
         other => panic!("{other:?}"),

@@ -47,7 +47,8 @@ pub struct TtreeArgs {
     absolute_tolerance: f64,
     /// ...and where merging would move an incident cell's total by more than this fraction.
     /// (default 0.02 for rank 3, off for rank 4; every cell's total is made the model's after
-    /// the build either way).
+    /// the build either way, and where that falls short by more than 0.05 % the tree is built
+    /// again with the nodes over those cells held to tighter totals).
     #[arg(long)]
     total_tolerance: Option<f64>,
     /// Then merge like Radiance's `rttree_reduce -t PCT` (e.g. 90).
@@ -257,7 +258,7 @@ pub fn run(args: TtreeArgs, out: Output) -> anyhow::Result<ExitCode> {
         if let Some(w) = worst_cell {
             say!(
                 out,
-                "  incident cells (width 2^-{}): largest total error {:.3} % of the model's mean over the cell ({:.5} against {:.5} at theta {:.1}, phi {:.1}; {:.3} % before the final correction, which changed the values private to one cell by {:.1} % at most), over {} cells",
+                "  incident cells (width 2^-{}): largest total error {:.3} % of the model's mean over the cell ({:.5} against {:.5} at theta {:.1}, phi {:.1}; {:.3} % before the final correction, which changed the values private to one cell by {:.1} % at most), over {} cells; built {} time(s), the nodes over {} cells held to tighter totals",
                 s.log2_res,
                 100.0 * w.relative(),
                 w.tree_total,
@@ -266,7 +267,9 @@ pub fn run(args: TtreeArgs, out: Output) -> anyhow::Result<ExitCode> {
                 w.phi_deg,
                 100.0 * s.cell_total_error_before,
                 100.0 * s.cell_private_scale,
-                cells.len()
+                cells.len(),
+                s.builds,
+                s.strict_cells
             );
             cell_errors.push(serde_json::json!({
                 "component": s.component,
