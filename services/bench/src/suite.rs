@@ -63,6 +63,42 @@ pub struct BenchArgs {
     /// With --radiance and --ttree, leave out Radiance's bsdf2klems (minutes per set).
     #[arg(long)]
     trees_only: bool,
+    /// With --radiance, also run Radiance at the settings a careful user would pick:
+    /// `pabopto2bsdf -g A` (drops the readings nearer grazing than the most grazing incidence)
+    /// and `bsdf2klems -n 4096` (four times the default samples per patch pair).
+    #[arg(long)]
+    radiance_careful: bool,
+}
+
+/// `bsdf2klems -n` of the careful run (Radiance's default is 1024).
+const CAREFUL_KLEMS_SAMPLES: &str = "4096";
+
+/// Runs pabopto2bsdf (with `extra` options) on each component's files into
+/// `dir/PREFIXtf.sir` etc.: the SIR files, the seconds spent and the largest peak MiB.
+fn run_pabopto(
+    bin: &Path,
+    (path, raypath): (&str, &str),
+    files: &[(Component, Vec<PathBuf>)],
+    dir: &Path,
+    (prefix, extra): (&str, &[&str]),
+) -> anyhow::Result<(Vec<PathBuf>, f64, f64)> {
+    let mut sirs = Vec::new();
+    let (mut t_p, mut m_p) = (0.0, 0.0f64);
+    for (c, f) in files {
+        let sir = dir.join(format!("{prefix}{}.sir", c.radiance_name()));
+        let mut cmd = Command::new(bin.join("pabopto2bsdf"));
+        cmd.arg("-n")
+            .arg("2")
+            .args(extra)
+            .args(f)
+            .env("PATH", path)
+            .env("RAYPATH", raypath);
+        let (t, m) = timed(cmd, Some(&sir))?;
+        t_p += t;
+        m_p = m_p.max(m.unwrap_or(0.0));
+        sirs.push(sir);
+    }
+    Ok((sirs, t_p, m_p))
 }
 
 const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::InteriorReflection];
@@ -310,22 +346,8 @@ pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
                 std::env::var("PATH").unwrap_or_default()
             );
             let raypath = format!(".:{}", lib.display());
-            let mut sirs = Vec::new();
-            let (mut t_p, mut m_p) = (0.0, 0.0f64);
             bar.set_message(format!("{name}: Radiance"));
-            for (c, f) in &files {
-                let sir = dir.join(format!("{}.sir", c.radiance_name()));
-                let mut cmd = Command::new(bin.join("pabopto2bsdf"));
-                cmd.arg("-n")
-                    .arg("2")
-                    .args(f)
-                    .env("PATH", &path)
-                    .env("RAYPATH", &raypath);
-                let (t, m) = timed(cmd, Some(&sir))?;
-                t_p += t;
-                m_p = m_p.max(m.unwrap_or(0.0));
-                sirs.push(sir);
-            }
+            let (sirs, t_p, m_p) = run_pabopto(bin, (&path, &raypath), &files, &dir, ("", &[]))?;
             if !args.ttree.is_empty() {
                 for &k in &args.radiance_ttree {
                     let out = dir.join(format!("radiance-k{k}.xml"));
@@ -362,6 +384,36 @@ pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
                 rss_mib: Some(m_p.max(m_b.unwrap_or(0.0))),
                 scores,
             });
+            if args.radiance_careful {
+                bar.set_message(format!("{name}: Radiance, careful settings"));
+                let (sirs, t_p, m_p) = run_pabopto(
+                    bin,
+                    (&path, &raypath),
+                    &files,
+                    &dir,
+                    ("careful-", &["-g", "A"]),
+                )?;
+                let rxml = dir.join("radiance-careful.xml");
+                let mut cmd = Command::new(bin.join("bsdf2klems"));
+                cmd.arg("-n")
+                    .arg(CAREFUL_KLEMS_SAMPLES)
+                    .args(&sirs)
+                    .env("PATH", &path)
+                    .env("RAYPATH", &raypath);
+                let (t_b, m_b) = timed(cmd, Some(&rxml))?;
+                let scores = truths
+                    .iter()
+                    .map(|(c, t)| Ok((*c, score_klems(&klems_of(&rxml, *c)?, t, 75.0), None)))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                rows.push(Row {
+                    set: name.clone(),
+                    tool: "Radiance -g A, -n 4096",
+                    seconds: t_p + t_b,
+                    stages: format!("pabopto2bsdf {t_p:.2} + bsdf2klems {t_b:.2}"),
+                    rss_mib: Some(m_p.max(m_b.unwrap_or(0.0))),
+                    scores,
+                });
+            }
         }
         bar.suspend(|| eprintln!("{name}: done"));
     }
