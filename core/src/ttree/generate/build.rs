@@ -298,13 +298,6 @@ impl<'a> Builder<'a> {
         }
     }
 
-    /// Whether the scene (if any) reaches depth-k cell `cell`.
-    fn reaches(&self, cell: usize) -> bool {
-        self.reached
-            .as_ref()
-            .is_none_or(|(levels, _)| levels[self.k as usize].get(cell).copied().unwrap_or(false))
-    }
-
     /// Incident boxes at `depth` as indexed (rank 3's dead half included).
     fn cells_per_level(&self, depth: u8) -> usize {
         match self.rank {
@@ -589,15 +582,18 @@ pub fn generate_tree_of_rank(
         };
         let correction = b.correct_totals(tree.root_mut(), &cell_means);
         let before = *first_before.get_or_insert(correction.before);
-        // A cell a scene does not reach stays coarse whatever its tolerance, and a culled tree
-        // is one its user asked to merge past exactness.
-        let missed: Vec<usize> = (correction.missed.iter().copied())
-            .filter(|&c| b.reaches(c))
-            .collect();
-        if missed.is_empty() || builds == MAX_BUILDS || settings.cull_pct.is_some() {
+        // A culled tree is one its user asked to merge past exactness, and a scene's tree one
+        // asked to be small: a k = 8 scene tree held exact over the cells it reaches is seven
+        // times the values (18.6 million against 2.7), so both keep what the correction gives.
+        let missed = &correction.missed;
+        if missed.is_empty()
+            || builds == MAX_BUILDS
+            || settings.cull_pct.is_some()
+            || b.reached.is_some()
+        {
             break (tree, culled_nodes, correction);
         }
-        b.tighten(&missed, before);
+        b.tighten(missed, before);
     };
     let strict_cells = b
         .strict
