@@ -63,9 +63,10 @@ pub struct BenchArgs {
     /// With --radiance and --ttree, leave out Radiance's bsdf2klems (minutes per set).
     #[arg(long)]
     trees_only: bool,
-    /// With --radiance, also run Radiance at the settings a careful user would pick:
-    /// `pabopto2bsdf -g A` (drops the readings nearer grazing than the most grazing incidence)
-    /// and `bsdf2klems -n 4096` (four times the default samples per patch pair).
+    /// With --radiance, also run Radiance with `pabopto2bsdf -g A` (drops the readings nearer
+    /// grazing than the most grazing incidence) and `bsdf2klems -n 4096` (four times the
+    /// default samples per patch pair). On scans to 75 degrees, -g A drops the 75-90 degree
+    /// exit ring, and its flux with it (docs/BENCHMARKS.md).
     #[arg(long)]
     radiance_careful: bool,
 }
