@@ -47,23 +47,24 @@ pub fn parse_number_list(text: &str) -> Result<Vec<f64>, NumberError> {
 /// Appends the shortest decimal text that parses back to exactly `v`; exponent form for very
 /// small or large magnitudes so no value needs more than ~24 characters.
 pub fn push_number(out: &mut String, v: f64) {
-    let a = v.abs();
-    if v == 0.0 {
-        out.push('0');
-    } else if (1e-4..1e15).contains(&a) || !v.is_finite() {
-        let _ = write!(out, "{v}");
-    } else {
-        let _ = write!(out, "{v:e}");
-    }
+    push_shortest(out, v);
 }
 
 /// As [`push_number`], for a single-precision value: its shortest text that reads back as the
 /// same f32 (what a tree holds), not the nine or more digits of its f64 widening.
 pub fn push_number_f32(out: &mut String, v: f32) {
-    let a = v.abs();
-    if v == 0.0 {
+    push_shortest(out, v);
+}
+
+/// The shortest text of `v` in its own precision (what `Display` and `LowerExp` write).
+fn push_shortest<T>(out: &mut String, v: T)
+where
+    T: Copy + Into<f64> + std::fmt::Display + std::fmt::LowerExp,
+{
+    let x: f64 = v.into();
+    if x == 0.0 {
         out.push('0');
-    } else if (1e-4..1e15).contains(&a) || !v.is_finite() {
+    } else if (1e-4..1e15).contains(&x.abs()) || !x.is_finite() {
         let _ = write!(out, "{v}");
     } else {
         let _ = write!(out, "{v:e}");

@@ -369,22 +369,38 @@ pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
                 bar.suspend(|| eprintln!("{name}: done"));
                 continue;
             }
-            let rxml = dir.join("radiance.xml");
-            let mut cmd = Command::new(bin.join("bsdf2klems"));
-            cmd.args(&sirs).env("PATH", &path).env("RAYPATH", &raypath);
-            let (t_b, m_b) = timed(cmd, Some(&rxml))?;
-            let scores = truths
-                .iter()
-                .map(|(c, t)| Ok((*c, score_klems(&klems_of(&rxml, *c)?, t, 75.0), None)))
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            rows.push(Row {
-                set: name.clone(),
-                tool: "Radiance",
-                seconds: t_p + t_b,
-                stages: format!("pabopto2bsdf {t_p:.2} + bsdf2klems {t_b:.2}"),
-                rss_mib: Some(m_p.max(m_b.unwrap_or(0.0))),
-                scores,
-            });
+            // bsdf2klems (with `extra` options) on SIR files, scored as a row of `tool`.
+            let klems_row = |tool: &'static str,
+                             (sirs, t_p, m_p): (&[PathBuf], f64, f64),
+                             extra: &[&str],
+                             out: &str|
+             -> anyhow::Result<Row> {
+                let rxml = dir.join(out);
+                let mut cmd = Command::new(bin.join("bsdf2klems"));
+                cmd.args(extra)
+                    .args(sirs)
+                    .env("PATH", &path)
+                    .env("RAYPATH", &raypath);
+                let (t_b, m_b) = timed(cmd, Some(&rxml))?;
+                let scores = truths
+                    .iter()
+                    .map(|(c, t)| Ok((*c, score_klems(&klems_of(&rxml, *c)?, t, 75.0), None)))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                Ok(Row {
+                    set: name.clone(),
+                    tool,
+                    seconds: t_p + t_b,
+                    stages: format!("pabopto2bsdf {t_p:.2} + bsdf2klems {t_b:.2}"),
+                    rss_mib: Some(m_p.max(m_b.unwrap_or(0.0))),
+                    scores,
+                })
+            };
+            rows.push(klems_row(
+                "Radiance",
+                (&sirs, t_p, m_p),
+                &[],
+                "radiance.xml",
+            )?);
             if args.radiance_careful {
                 bar.set_message(format!("{name}: Radiance, careful settings"));
                 let (sirs, t_p, m_p) = run_pabopto(
@@ -394,26 +410,12 @@ pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
                     &dir,
                     ("careful-", &["-g", "A"]),
                 )?;
-                let rxml = dir.join("radiance-careful.xml");
-                let mut cmd = Command::new(bin.join("bsdf2klems"));
-                cmd.arg("-n")
-                    .arg(CAREFUL_KLEMS_SAMPLES)
-                    .args(&sirs)
-                    .env("PATH", &path)
-                    .env("RAYPATH", &raypath);
-                let (t_b, m_b) = timed(cmd, Some(&rxml))?;
-                let scores = truths
-                    .iter()
-                    .map(|(c, t)| Ok((*c, score_klems(&klems_of(&rxml, *c)?, t, 75.0), None)))
-                    .collect::<anyhow::Result<Vec<_>>>()?;
-                rows.push(Row {
-                    set: name.clone(),
-                    tool: "Radiance -g A, -n 4096",
-                    seconds: t_p + t_b,
-                    stages: format!("pabopto2bsdf {t_p:.2} + bsdf2klems {t_b:.2}"),
-                    rss_mib: Some(m_p.max(m_b.unwrap_or(0.0))),
-                    scores,
-                });
+                rows.push(klems_row(
+                    "Radiance -g A, -n 4096",
+                    (&sirs, t_p, m_p),
+                    &["-n", CAREFUL_KLEMS_SAMPLES],
+                    "radiance-careful.xml",
+                )?);
             }
         }
         bar.suspend(|| eprintln!("{name}: done"));
