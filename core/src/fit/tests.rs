@@ -700,7 +700,7 @@ mod trees {
     }
 
     fn sane(t: &TensorTree) -> bool {
-        t.values().iter().all(|v| v.is_finite() && *v >= 0.0)
+        t.values().all(|v| v.is_finite() && v >= 0.0)
     }
 
     #[test]
@@ -788,7 +788,7 @@ mod trees {
         )
         .unwrap();
         let t = tree(&model, 6);
-        assert!(t.values().iter().all(|v| *v == 0.0));
+        assert!(t.values().all(|v| v == 0.0));
         // Nothing varies: the tree stops at the depth below which it always splits.
         assert!(t.leaf_and_value_counts().1 <= 8usize.pow(3));
     }

@@ -94,8 +94,7 @@ pub(super) fn check_band<'a>(
         let totals = totals(t, c.incident_side(), w, Over::Point);
         let (_, min_total) = extremes(&totals);
         let (max_total, _) = extremes(&self::totals(t, c.incident_side(), w, Over::Cell));
-        let values = t.values();
-        let (n, negative_values, non_finite_values, lo, hi) = value_stats(values.iter().copied());
+        let (n, negative_values, non_finite_values, lo, hi) = value_stats(t.values());
         let reciprocity =
             tree(of(c.reciprocal())).and_then(|p| reciprocity(rank, t, p, c, settings));
         components.push(ComponentQa {

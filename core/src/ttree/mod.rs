@@ -198,17 +198,20 @@ impl TensorTree {
         go(&self.root, 1.0)
     }
 
-    /// Every stored value, in text order.
-    pub fn values(&self) -> Vec<f64> {
-        fn go(n: &Node, out: &mut Vec<f64>) {
-            match n {
-                Node::Branch(c) => c.iter().for_each(|c| go(c, out)),
-                Node::Leaf { values, .. } => out.extend(values.iter().map(|&v| f64::from(v))),
+    /// Every stored value, in text order (walked, not collected: a large tree's values in
+    /// f64 would be twice the tree).
+    pub fn values(&self) -> impl Iterator<Item = f64> + '_ {
+        let mut stack = vec![&self.root];
+        std::iter::from_fn(move || {
+            while let Some(n) = stack.pop() {
+                match n {
+                    Node::Branch(c) => stack.extend(c.iter().rev()),
+                    Node::Leaf { values, .. } => return Some(values),
+                }
             }
-        }
-        let mut out = Vec::new();
-        go(&self.root, &mut out);
-        out
+            None
+        })
+        .flat_map(|v| v.iter().map(|&x| f64::from(x)))
     }
 
     /// Number of leaves (constant hypercubes or grids) and of stored values.

@@ -941,7 +941,7 @@ async fn scenes_are_resources_and_a_file_request_names_one() {
     // The scene's transmission tree is coarse where its light never falls, and the same as
     // the full tree's at the scene's incidences.
     let (full_tf, scene_tf) = (tf_tree(&full_tree), tf_tree(&scene_tree));
-    let (full_n, scene_n) = (full_tf.values().len(), scene_tf.values().len());
+    let (full_n, scene_n) = (full_tf.values().count(), scene_tf.values().count());
     // (Rank 3 at k = 5: the through peak's cells stay fine at every incidence, so the saving
     // is the diffuse part's: about a third here.)
     assert!(
