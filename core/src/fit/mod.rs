@@ -116,7 +116,9 @@ pub struct Interpolant {
     /// over azimuth, mirrored to negative theta so the curve is flat at the normal).
     trend: (Pchip, Pchip),
     max_theta_rad: f64,
-    /// Each scan's residual back in BSDF units, for fast lookups.
+    /// Each scan's residual back in BSDF units, for fast lookups; empty when the scale is
+    /// linear, where the scans' own rasters are in those units (a second copy would be the
+    /// largest thing a tree build holds after the tree).
     linear: Vec<DiskGrid>,
 }
 
@@ -237,6 +239,7 @@ impl Interpolant {
             .fold(0.0, f64::max);
         let linear = scans
             .iter()
+            .filter(|_| scale.asinh)
             .map(|s| DiskGrid {
                 n: s.residual.n,
                 values: s
@@ -412,9 +415,14 @@ impl Interpolant {
             .iter()
             .map(|(k, w, m)| {
                 let (u, v) = grid::to_disk_xyz(&(m * e));
-                w * self.linear[*k].sample(u, v)
+                w * self.linear_residual(*k).sample(u, v)
             })
             .sum()
+    }
+
+    /// Scan `k`'s residual raster in BSDF units.
+    fn linear_residual(&self, k: usize) -> &DiskGrid {
+        self.linear.get(k).unwrap_or(&self.scans[k].residual)
     }
 
     /// The BSDF (1/sr) for a pair of directions, peak included (as measured, beam and all).
