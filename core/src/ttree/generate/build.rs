@@ -25,9 +25,10 @@ const MAX_EXIT_SAMPLES: usize = 8;
 /// Incident Gauss points per dimension for the model's mean total over a cell.
 const CELL_POINTS: usize = 6;
 
-/// Peak flux of one finest incident cell: (exit cell index a * n + b, value in 1/sr). The
-/// `peak` module fills these in.
-pub(super) type PeakCells = Vec<(u32, f64)>;
+/// Peak flux of one finest incident cell: (exit cell index a * n + b, value in 1/sr, in the
+/// tree's own precision). The `peak` module fills these in; a rank-4 build holds one per cell
+/// of 2^-8, so they are boxed to their length.
+pub(super) type PeakCells = Box<[(u32, f32)]>;
 
 /// Exit-square bounding box [a_lo, b_lo, a_hi, b_hi] of peak cells; empty when lo > hi.
 pub(super) type PeakBox = [f32; 4];

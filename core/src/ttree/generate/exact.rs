@@ -248,7 +248,7 @@ impl Builder<'_> {
         self.peaks[inc]
             .iter()
             .filter(|p| p.0 == cell)
-            .map(|p| p.1)
+            .map(|p| f64::from(p.1))
             .sum()
     }
 

@@ -74,7 +74,7 @@ impl Builder<'_> {
     /// The peak's flux in the finest exit cells for one incident cell.
     fn peak_cells(&self, blend: &Blend) -> PeakCells {
         if blend.peak_fraction <= 0.0 {
-            return Vec::new();
+            return Box::default();
         }
         let n = boxes_per_side(self.peak_depth);
         let side = self.interp.component.exit_side();
@@ -135,7 +135,7 @@ impl Builder<'_> {
         let omega = crate::geom::cell_projected_solid_angle_sr(1.0 / n as f64);
         fractions
             .into_iter()
-            .map(|(c, f)| (c, f * blend.peak_fraction / omega))
+            .map(|(c, f)| (c, (f * blend.peak_fraction / omega) as f32))
             .collect()
     }
 
@@ -174,7 +174,7 @@ impl Builder<'_> {
                 self.peaks[inc]
                     .iter()
                     .filter(|p| p.0 == cell)
-                    .map(|p| p.1)
+                    .map(|p| f64::from(p.1))
                     .sum()
             };
             let (with, without): (Vec<usize>, Vec<usize>) =
