@@ -69,7 +69,9 @@ impl DiskGrid {
         let n = self.n;
         let x = ((u + 1.0) / self.cell_width() - 0.5).clamp(0.0, (n - 1) as f64);
         let y = ((v + 1.0) / self.cell_width() - 0.5).clamp(0.0, (n - 1) as f64);
-        let (i0, j0) = (x.floor() as usize, y.floor() as usize);
+        // Both are clamped to >= 0, where truncation is the floor (`f64::floor` is a library
+        // call on baseline x86-64, and this is the innermost lookup of every table and tree).
+        let (i0, j0) = (x as usize, y as usize);
         let (i1, j1) = ((i0 + 1).min(n - 1), (j0 + 1).min(n - 1));
         let (fx, fy) = (x - i0 as f64, y - j0 as f64);
         let at = |i: usize, j: usize| self.values[j * n + i] as f64;
