@@ -80,44 +80,51 @@ impl DiskGrid {
     }
 }
 
-/// A reading on the disk, as a triangulation vertex.
+/// A reading on the disk, as a triangulation vertex: its position and `N` values (a scan's
+/// residual in the interpolation scale, the residual, and the reading itself share one
+/// triangulation: the positions are the same, and triangulating is most of a fit's time).
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct DiskSample {
+pub(crate) struct DiskSample<const N: usize = 1> {
     pub p: spade::Point2<f64>,
-    pub value: f64,
+    pub value: [f64; N],
 }
 
-impl spade::HasPosition for DiskSample {
+impl<const N: usize> spade::HasPosition for DiskSample<N> {
     type Scalar = f64;
     fn position(&self) -> spade::Point2<f64> {
         self.p
     }
 }
 
-/// The Delaunay triangulation of disk points (u, v, value); coincident points are averaged
-/// first and non-finite ones dropped. Bulk loading keeps a million readings in seconds.
-pub(crate) fn triangulate(points: &[(f64, f64, f64)]) -> spade::DelaunayTriangulation<DiskSample> {
+pub(crate) type DiskTriangulation<const N: usize> = spade::DelaunayTriangulation<DiskSample<N>>;
+
+/// The Delaunay triangulation of disk points (u, v, values); coincident points are averaged
+/// first and points with a non-finite value dropped. Bulk loading keeps a million readings in
+/// seconds.
+pub(crate) fn triangulate<const N: usize>(points: &[(f64, f64, [f64; N])]) -> DiskTriangulation<N> {
     use spade::Triangulation;
-    let mut pts: Vec<(f64, f64, f64)> = points
+    let mut pts: Vec<(f64, f64, [f64; N])> = points
         .iter()
         .copied()
-        .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
+        .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.iter().all(|v| v.is_finite()))
         .collect();
     pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    let mut merged: Vec<DiskSample> = Vec::with_capacity(pts.len());
+    let mut merged: Vec<DiskSample<N>> = Vec::with_capacity(pts.len());
     let mut k = 0;
     while k < pts.len() {
         let (u, v) = (pts[k].0, pts[k].1);
-        let mut sum = 0.0;
+        let mut sum = [0.0; N];
         let mut n = 0;
         while k < pts.len() && pts[k].0 == u && pts[k].1 == v {
-            sum += pts[k].2;
+            for (s, x) in sum.iter_mut().zip(pts[k].2) {
+                *s += x;
+            }
             n += 1;
             k += 1;
         }
         merged.push(DiskSample {
             p: spade::Point2::new(u, v),
-            value: sum / n as f64,
+            value: sum.map(|s| s / n as f64),
         });
     }
     spade::DelaunayTriangulation::bulk_load(merged).unwrap_or_default()
@@ -127,18 +134,27 @@ pub(crate) fn triangulate(points: &[(f64, f64, f64)]) -> spade::DelaunayTriangul
 /// Delaunay triangulation; cells outside the points' hull take the value of the nearest
 /// filled cell (a breadth-first dilation, so the result is deterministic).
 pub fn rasterise(points: &[(f64, f64, f64)], n: usize) -> DiskGrid {
+    let points: Vec<(f64, f64, [f64; 1])> = points.iter().map(|p| (p.0, p.1, [p.2])).collect();
+    rasterise_channel(&triangulate(&points), 0, n)
+}
+
+/// As [`rasterise`], from value `ch` of an existing triangulation.
+pub(crate) fn rasterise_channel<const N: usize>(
+    tri: &DiskTriangulation<N>,
+    ch: usize,
+    n: usize,
+) -> DiskGrid {
     use spade::Triangulation;
     let mut grid = DiskGrid {
         n,
         values: vec![0.0; n * n],
     };
     let mut filled = vec![false; n * n];
-    let tri = triangulate(points);
     let w = grid.cell_width();
     for face in tri.inner_faces() {
         let [a, b, c] = face.vertices();
         let (pa, pb, pc) = (a.position(), b.position(), c.position());
-        let (va, vb, vc) = (a.data().value, b.data().value, c.data().value);
+        let (va, vb, vc) = (a.data().value[ch], b.data().value[ch], c.data().value[ch]);
         let det = (pb.x - pa.x) * (pc.y - pa.y) - (pc.x - pa.x) * (pb.y - pa.y);
         if det.abs() < 1e-300 {
             continue;
@@ -175,7 +191,7 @@ pub fn rasterise(points: &[(f64, f64, f64)], n: usize) -> DiskGrid {
             for i in 0..n {
                 let (x, y) = grid.centre(i, j);
                 if let Some(v) = tri.nearest_neighbor(spade::Point2::new(x, y)) {
-                    grid.values[j * n + i] = v.data().value as f32;
+                    grid.values[j * n + i] = v.data().value[ch] as f32;
                 }
             }
         }

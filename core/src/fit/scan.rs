@@ -6,7 +6,7 @@
 //! range. Interpolating in it never exceeds linear interpolation of positive values (sinh is
 //! convex there), so it does not create energy.
 
-use super::grid::{DiskGrid, rasterise, to_disk};
+use super::grid::{DiskGrid, DiskTriangulation, rasterise_channel, to_disk, triangulate};
 use super::peak::{Peak, PeakSettings, fit_peak};
 use crate::component::Component;
 use crate::geom::Direction;
@@ -109,8 +109,8 @@ pub fn build_scan(
     let s = specular(component, &incident);
     let fitted = fit_peak(&s, readings, scale.floor, peak);
     let core_rad = fitted.map_or(0.0, |p| 3.0 * p.sigma_rad);
-    let mut pts = Vec::with_capacity(readings.len());
-    let mut residuals = Vec::with_capacity(readings.len());
+    // Per reading: the residual in the interpolation scale, the residual, the reading.
+    let mut pts: Vec<(f64, f64, [f64; 3])> = Vec::with_capacity(readings.len());
     for (d, v) in readings {
         let (u, w) = to_disk(d);
         let residual = match fitted {
@@ -120,15 +120,15 @@ pub fn build_scan(
             Some(p) => v - p.value_per_sr(&s, d.angle_to_deg(&s).to_radians()),
             None => *v,
         };
-        pts.push((u, w, scale.forward(residual)));
-        residuals.push((*d, residual));
+        pts.push((u, w, [scale.forward(residual), residual, *v]));
     }
-    let mut residual = rasterise(&pts, grid_n);
+    let tri = triangulate(&pts);
+    let mut residual = rasterise_channel(&tri, 0, grid_n);
     let mut residual_total = grid_total(&residual, scale);
     // Interpolating in the asinh (near-log) scale keeps the range but bends smooth lobes
     // below their readings (a Gaussian's log is a parabola, and chords lie under it): the shape
     // comes from the raster, the flux from the readings' own piecewise-linear integral.
-    let linear_total = trapezoid_total(&residuals);
+    let linear_total = triangulation_total(&tri, 1);
     if scale.asinh && residual_total > 0.0 && linear_total > 0.0 {
         let k = linear_total / residual_total;
         if (0.5..2.0).contains(&k) {
@@ -143,7 +143,7 @@ pub fn build_scan(
         peak: fitted,
         residual,
         residual_total,
-        measured_total: trapezoid_total(readings),
+        measured_total: triangulation_total(&tri, 2),
         points: readings.len(),
     }
 }
@@ -152,15 +152,19 @@ pub fn build_scan(
 /// the BSDF linear between readings, |cos theta| = 1 - u^2 - v^2 exact (a cubic on each
 /// triangle, integrated exactly by Radon's 7-point degree-5 rule); nothing beyond their hull.
 pub fn trapezoid_total(readings: &[(Direction, f64)]) -> f64 {
-    use spade::Triangulation;
-    let pts: Vec<(f64, f64, f64)> = readings
+    let pts: Vec<(f64, f64, [f64; 1])> = readings
         .iter()
         .map(|(d, v)| {
             let (u, w) = to_disk(d);
-            (u, w, *v)
+            (u, w, [*v])
         })
         .collect();
-    let tri = super::grid::triangulate(&pts);
+    triangulation_total(&triangulate(&pts), 0)
+}
+
+/// As [`trapezoid_total`], for value `ch` of an existing triangulation.
+fn triangulation_total<const N: usize>(tri: &DiskTriangulation<N>, ch: usize) -> f64 {
+    use spade::Triangulation;
     let r15 = 15f64.sqrt();
     let (a1, b1, w1) = (
         (6.0 - r15) / 21.0,
@@ -185,7 +189,7 @@ pub fn trapezoid_total(readings: &[(Direction, f64)]) -> f64 {
         .map(|f| {
             let [a, b, c] = f.vertices();
             let (pa, pb, pc) = (a.position(), b.position(), c.position());
-            let (fa, fb, fc) = (a.data().value, b.data().value, c.data().value);
+            let (fa, fb, fc) = (a.data().value[ch], b.data().value[ch], c.data().value[ch]);
             let area = 0.5 * ((pb.x - pa.x) * (pc.y - pa.y) - (pc.x - pa.x) * (pb.y - pa.y)).abs();
             let mean: f64 = rule
                 .iter()
