@@ -63,10 +63,11 @@ pub struct BenchArgs {
     /// With --radiance and --ttree, leave out Radiance's bsdf2klems (minutes per set).
     #[arg(long)]
     trees_only: bool,
-    /// With --radiance, also run Radiance with `pabopto2bsdf -g A` (drops the readings nearer
-    /// grazing than the most grazing incidence) and `bsdf2klems -n 4096` (four times the
-    /// default samples per patch pair). On scans to 75 degrees, -g A drops the 75-90 degree
-    /// exit ring, and its flux with it (docs/BENCHMARKS.md).
+    /// With --radiance, also run Radiance at other settings, one change at a time:
+    /// `bsdf2klems -n 4096` (four times the default samples per patch pair), and
+    /// `pabopto2bsdf -g A` (drops the readings nearer grazing than the most grazing
+    /// incidence; on scans to 75 degrees that is the 75-90 degree exit ring, and its flux with
+    /// it: docs/BENCHMARKS.md).
     #[arg(long)]
     radiance_careful: bool,
 }
@@ -402,19 +403,28 @@ pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
                 "radiance.xml",
             )?);
             if args.radiance_careful {
-                bar.set_message(format!("{name}: Radiance, careful settings"));
+                bar.set_message(format!(
+                    "{name}: Radiance, bsdf2klems -n {CAREFUL_KLEMS_SAMPLES}"
+                ));
+                rows.push(klems_row(
+                    "Radiance -n 4096",
+                    (&sirs, t_p, m_p),
+                    &["-n", CAREFUL_KLEMS_SAMPLES],
+                    "radiance-n4096.xml",
+                )?);
+                bar.set_message(format!("{name}: Radiance, pabopto2bsdf -g A"));
                 let (sirs, t_p, m_p) = run_pabopto(
                     bin,
                     (&path, &raypath),
                     &files,
                     &dir,
-                    ("careful-", &["-g", "A"]),
+                    ("grazing-", &["-g", "A"]),
                 )?;
                 rows.push(klems_row(
-                    "Radiance -g A, -n 4096",
+                    "Radiance -g A",
                     (&sirs, t_p, m_p),
-                    &["-n", CAREFUL_KLEMS_SAMPLES],
-                    "radiance-careful.xml",
+                    &[],
+                    "radiance-gA.xml",
                 )?);
             }
         }
