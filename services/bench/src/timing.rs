@@ -40,10 +40,30 @@ pub fn timed(cmd: Command, stdout_to: Option<&Path>) -> anyhow::Result<(f64, Opt
     if let Some(p) = stdout_to {
         std::fs::write(p, &out.stdout)?;
     }
-    let rss = String::from_utf8_lossy(&out.stderr)
-        .lines()
-        .last()
-        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        .map(|kb| kb / 1024.0);
+    let rss = peak_mib(&String::from_utf8_lossy(&out.stderr));
     Ok((wall, rss.filter(|_| time.exists())))
+}
+
+/// The peak resident MiB in a command's stderr under `/usr/bin/time -f "%e %M"`: the last word,
+/// whatever came before it. A tool that leaves a progress bar without a newline (bsdf2ttree)
+/// puts time's line on the bar's.
+fn peak_mib(stderr: &str) -> Option<f64> {
+    stderr
+        .split_whitespace()
+        .last()
+        .and_then(|w| w.parse::<f64>().ok())
+        .map(|kb| kb / 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::peak_mib;
+
+    #[test]
+    fn the_peak_is_read_after_a_progress_bar_without_a_newline() {
+        let stderr = "bsdf2ttree: Evaluating inside reflectance...\n----**|**/ 887.26 94656\n";
+        assert_eq!(peak_mib(stderr), Some(94656.0 / 1024.0));
+        assert_eq!(peak_mib("1.50 2048\n"), Some(2.0));
+        assert_eq!(peak_mib("no figures here\n"), None);
+    }
 }
