@@ -13,6 +13,7 @@
 
 pub mod frame;
 pub mod grid;
+pub mod ingest;
 mod model_file;
 pub mod peak;
 pub mod scan;
@@ -53,6 +54,9 @@ pub struct FitSettings {
     /// and linear interpolation keeps the readings' own flux; asinh suits residuals that still
     /// span decades (e.g. a sample whose peak is not separable).
     pub asinh: bool,
+    /// Fit scans that read less of their exit hemisphere than [`ingest::REQUIRED_COVERAGE`]
+    /// (partial on purpose) instead of refusing them.
+    pub partial: bool,
 }
 
 impl Default for FitSettings {
@@ -64,6 +68,7 @@ impl Default for FitSettings {
             beam_fwhm_deg: None,
             holdout_every: 10,
             asinh: false,
+            partial: false,
         }
     }
 }
@@ -81,6 +86,22 @@ pub enum FitError {
     },
     #[error("scans of {component} lie on both incident sides")]
     MixedSides { component: Component },
+    #[error(
+        "scan {scan} ({component}, {theta_deg} deg, {phi_deg} deg): its readings cover {:.1} % of the exit hemisphere (the projected solid angle within {:.1} deg of a reading; {:.0} % is needed), and the largest gap reaches {:.0} deg from any reading, around theta {:.0} deg, phi {:.0} deg; if the scan is partial on purpose, fit it as partial",
+        100.0 * coverage.share,
+        coverage.sampling_radius_deg,
+        100.0 * ingest::REQUIRED_COVERAGE,
+        coverage.largest_gap_deg,
+        coverage.gap_theta_deg,
+        coverage.gap_phi_deg
+    )]
+    Incomplete {
+        scan: usize,
+        component: Component,
+        theta_deg: f64,
+        phi_deg: f64,
+        coverage: ingest::Coverage,
+    },
 }
 
 /// A node of the incident mesh: a scan seen through a symmetry transform.
@@ -503,6 +524,8 @@ pub struct ScanReport {
     /// The model's total at this incidence against the readings integrated directly.
     pub model_total: f64,
     pub measured_total: f64,
+    /// How much of the exit hemisphere the scan reads.
+    pub coverage: ingest::Coverage,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -514,6 +537,9 @@ pub struct FitReport {
     pub holdout: Option<HoldoutError>,
     pub scans: Vec<ScanReport>,
     pub negative_readings: usize,
+    /// Physical bounds the readings break (a total above 1, transmission and reflection at
+    /// one incidence above 1).
+    pub faults: Vec<ingest::MeasurementFault>,
 }
 
 /// A fitted sample: one interpolant per measured component.
@@ -575,6 +601,47 @@ pub(crate) fn noise_floor(values: impl Iterator<Item = f64> + Clone) -> f64 {
     rms.max(1e-9 * max).max(1e-12)
 }
 
+/// Adds to each transmission and reflection report of one band and incident side the
+/// incidences where the two read sum above 1 (beyond [`ingest::BOUND_MARGIN`]).
+fn energy_faults(reports: &mut [FitReport]) {
+    let mut found: Vec<(usize, ingest::MeasurementFault)> = Vec::new();
+    for (ti, t) in reports.iter().enumerate() {
+        if !t.component.is_transmission() || t.band.is_colour_channel() {
+            continue;
+        }
+        let side = t.component.incident_side();
+        let Some((ri, r)) = reports
+            .iter()
+            .enumerate()
+            .find(|(_, r)| r.band == t.band && r.component == Component::from_sides(side, side))
+        else {
+            continue;
+        };
+        for ts in &t.scans {
+            let same = |rs: &&ScanReport| {
+                let a = Direction::from_angles_deg(ts.theta_in_deg, ts.phi_in_deg);
+                let b = Direction::from_angles_deg(rs.theta_in_deg, rs.phi_in_deg);
+                matches!((a, b), (Ok(a), Ok(b)) if a.angle_to_deg(&b) < 0.5)
+            };
+            if let Some(rs) = r.scans.iter().find(same)
+                && ts.measured_total + rs.measured_total > 1.0 + ingest::BOUND_MARGIN
+            {
+                let fault = ingest::MeasurementFault::EnergyAboveOne {
+                    theta_in_deg: ts.theta_in_deg,
+                    phi_in_deg: ts.phi_in_deg,
+                    transmission: ts.measured_total,
+                    reflection: rs.measured_total,
+                };
+                found.push((ti, fault.clone()));
+                found.push((ri, fault));
+            }
+        }
+    }
+    for (k, f) in found {
+        reports[k].faults.push(f);
+    }
+}
+
 /// Fits every component of a measurement set.
 pub fn fit(
     set: &MeasurementSet,
@@ -598,6 +665,8 @@ pub fn fit(
         .collect();
     for (band, component) in groups {
         let mut readings: Vec<(Direction, Vec<(Direction, f64)>)> = Vec::new();
+        // The index in the set of each scan read.
+        let mut scan_index: Vec<usize> = Vec::new();
         for (k, s) in set
             .scans
             .iter()
@@ -619,6 +688,7 @@ pub fn fit(
                 return Err(bad("no usable readings".into()));
             }
             readings.push((inc, pts));
+            scan_index.push(k);
         }
         let floor = noise_floor(readings.iter().flat_map(|(_, p)| p.iter().map(|x| x.1)));
         let scale = Scale {
@@ -662,9 +732,32 @@ pub fn fit(
         sym.used = used;
         sym.forced = settings.symmetry.is_some();
         sym.note = note;
-        let scan_reports = built
+        // Each scan's coverage of its exit hemisphere; an isotropic sample mirrors a scan in
+        // its plane of incidence, so the readings' images count as read.
+        let coverages: Vec<ingest::Coverage> = readings
             .iter()
-            .map(|m| ScanReport {
+            .map(|(inc, pts)| {
+                let exits: Vec<Direction> = pts.iter().map(|p| p.0).collect();
+                let mirror = (used == Symmetry::Isotropic).then(|| inc.phi_deg());
+                ingest::coverage(&exits, component.exit_side(), mirror)
+            })
+            .collect();
+        if !settings.partial
+            && let Some((k, c)) = coverages.iter().enumerate().find(|(_, c)| !c.is_complete())
+        {
+            let s = &set.scans[scan_index[k]];
+            return Err(FitError::Incomplete {
+                scan: scan_index[k],
+                component,
+                theta_deg: s.theta_in_deg,
+                phi_deg: s.phi_in_deg,
+                coverage: *c,
+            });
+        }
+        let scan_reports: Vec<ScanReport> = built
+            .iter()
+            .zip(&coverages)
+            .map(|(m, c)| ScanReport {
                 theta_in_deg: m.incident.theta_deg(),
                 phi_in_deg: m.incident.phi_deg(),
                 points: m.points,
@@ -672,6 +765,7 @@ pub fn fit(
                 peak_fwhm_deg: m.peak.map(|p| p.sigma_rad.to_degrees() * 2.354_820_045),
                 model_total: m.total(),
                 measured_total: m.measured_total,
+                coverage: *c,
             })
             .collect();
         let negative_readings = readings
@@ -700,6 +794,20 @@ pub fn fit(
             symmetry: sym,
             floor_per_sr: floor,
             holdout,
+            faults: if band.is_colour_channel() {
+                Vec::new()
+            } else {
+                scan_reports
+                    .iter()
+                    .filter_map(|r: &ScanReport| {
+                        ingest::total_faults(
+                            (r.theta_in_deg, r.phi_in_deg),
+                            r.measured_total,
+                            r.model_total,
+                        )
+                    })
+                    .collect()
+            },
             scans: scan_reports,
             negative_readings,
         };
@@ -707,6 +815,8 @@ pub fn fit(
         for (channel, models) in colour {
             let mut r = report.clone();
             r.band = channel;
+            // The bounds are Y's (a colour channel's total is not a fraction of the light).
+            r.faults.clear();
             for (sr, m) in r.scans.iter_mut().zip(&models) {
                 sr.peak_fraction = m.peak.map(|p| p.fraction);
                 sr.model_total = m.total();
@@ -724,6 +834,7 @@ pub fn fit(
             reports.push(r);
         }
     }
+    energy_faults(&mut reports);
     Ok((
         Model {
             sample_name: set.sample_name.clone(),

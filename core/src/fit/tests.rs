@@ -581,7 +581,15 @@ fn collinear_and_duplicated_readings() {
         .retain(|p| p.phi_out_deg == 0.0 || p.phi_out_deg == 180.0);
     let dup = s.points.clone();
     s.points.extend(dup);
-    let (model, reports) = fit(&set(vec![s]), &FitSettings::default()).unwrap();
+    // A line of readings is not a scan of the hemisphere: refused, unless partial on purpose.
+    let e = fit(&set(vec![s.clone()]), &FitSettings::default()).unwrap_err();
+    assert!(matches!(e, FitError::Incomplete { .. }), "{e}");
+    let partial = FitSettings {
+        partial: true,
+        ..FitSettings::default()
+    };
+    let (model, reports) = fit(&set(vec![s]), &partial).unwrap();
+    assert!(!reports[0].scans[0].coverage.is_complete());
     assert!(
         (reports[0].scans[0].model_total - 0.25).abs() < 3e-3,
         "{:?}",
@@ -595,6 +603,110 @@ fn collinear_and_duplicated_readings() {
         )
         .0
     ));
+}
+
+/// The through direction of a 0-degree transmission scan, read 91 times within 3 degrees
+/// (values scaled by 1e30), and one reading copied a hundred times: neither is a scan of the
+/// hemisphere, and the fit says which scan, how much it covers and where the gap is.
+#[test]
+fn scans_that_leave_the_hemisphere_unread_are_refused_by_name() {
+    let through = |pts: Vec<(f64, f64, f64)>| IncidentScan {
+        component: Component::InteriorToExterior,
+        theta_in_deg: 0.0,
+        phi_in_deg: 0.0,
+        band: Default::default(),
+        colorimetry: Colorimetry::CieY,
+        points: pts
+            .into_iter()
+            .map(|(t, p, v)| ScanPoint {
+                theta_out_deg: t,
+                phi_out_deg: p,
+                bsdf_per_sr: v,
+                xz_per_sr: None,
+            })
+            .collect(),
+        metadata: Vec::new(),
+        repairs: Repairs::default(),
+    };
+    let inc = Direction::FRONT_NORMAL;
+    let mut near = Vec::new();
+    for a in 0..7 {
+        for b in 0..13 {
+            let (t, p) = (180.0 - 0.5 * a as f64, 30.0 * b as f64);
+            let d = Direction::from_angles_deg(t, p).unwrap();
+            near.push((t, p, 1e30 * fabric(&inc, &d)));
+        }
+    }
+    let copies = vec![(150.0, 0.0, 0.04); 100];
+    for (pts, what) in [(near, "near the through direction"), (copies, "copies")] {
+        let e = fit(&set(vec![through(pts.clone())]), &FitSettings::default()).unwrap_err();
+        let FitError::Incomplete { scan, coverage, .. } = &e else {
+            panic!("{what}: {e}");
+        };
+        assert_eq!(*scan, 0);
+        assert!(coverage.share < 0.02, "{what}: {coverage:?}");
+        assert!(coverage.largest_gap_deg > 60.0, "{what}: {coverage:?}");
+        let text = e.to_string();
+        assert!(
+            text.starts_with("scan 0 (")
+                && text.contains("(tf), 0 deg, 0 deg): its readings cover")
+                && text.contains("the largest gap reaches")
+                && text.contains("partial on purpose"),
+            "{what}: {text}"
+        );
+        // Partial on purpose: fitted, and the report says how little it covers.
+        let partial = FitSettings {
+            partial: true,
+            ..FitSettings::default()
+        };
+        let (_, reports) = fit(&set(vec![through(pts)]), &partial).unwrap();
+        assert!(reports[0].scans[0].coverage.share < 0.02, "{what}");
+    }
+}
+
+/// Reflection and transmission that sum above 1 at an incidence, and a reflection above 1 on
+/// its own: the fit goes on, and reports them as measurement faults.
+#[test]
+fn totals_above_one_are_reported_as_measurement_faults() {
+    let through = Some(Direction::from_angles_deg(30.0, 0.0).unwrap().through());
+    let pair = |albedo: f64| {
+        set(vec![
+            scan(Component::InteriorToExterior, 30.0, 0.0, &fabric, through),
+            scan(
+                Component::InteriorReflection,
+                30.0,
+                0.0,
+                &move |_, _| albedo / PI,
+                None,
+            ),
+        ])
+    };
+    let faults = |albedo: f64| -> Vec<ingest::MeasurementFault> {
+        let (_, reports) = fit(&pair(albedo), &FitSettings::default()).unwrap();
+        reports.into_iter().flat_map(|r| r.faults).collect()
+    };
+    assert!(faults(0.3).is_empty());
+    // The fabric transmits 0.10 at 30 degrees: with 0.95 reflected, 1.05 in all.
+    let both = faults(0.95);
+    assert_eq!(both.len(), 2, "{both:?}");
+    assert!(
+        both.iter().all(|f| matches!(
+            f,
+            ingest::MeasurementFault::EnergyAboveOne { transmission, reflection, .. }
+                if (*transmission - 0.10).abs() < 0.01 && (*reflection - 0.95).abs() < 0.01
+        )),
+        "{both:?}"
+    );
+    assert!(both[0].to_string().contains("check the calibration"));
+    let alone = faults(1.3);
+    assert!(
+        alone.iter().any(|f| matches!(
+            f,
+            ingest::MeasurementFault::TotalAboveOne { readings_total, .. }
+                if (*readings_total - 1.3).abs() < 0.02
+        )),
+        "{alone:?}"
+    );
 }
 
 #[test]

@@ -1,11 +1,11 @@
 //! `gonio fit`: measured scans to a fitted model (`.gmod`).
 
-use super::EXIT_OK;
 use super::output::{Output, say};
+use super::{EXIT_CHECKS_FAILED, EXIT_OK};
 use anyhow::{Context, bail};
 use clap::Args;
 use gonio_core::fit::symmetry::Symmetry;
-use gonio_core::fit::{FitSettings, fit, write_model};
+use gonio_core::fit::{FitError, FitSettings, fit, write_model};
 use gonio_core::measure::MeasurementSet;
 use gonio_core::pabopto::read_pabopto;
 use std::path::{Path, PathBuf};
@@ -14,6 +14,11 @@ use std::time::Instant;
 
 /// Fit pab-opto scans (one file per incident direction and component, or one measurement-set
 /// JSON) into a scattering interpolant.
+///
+/// A scan that reads less than 90 % of its exit hemisphere is refused (unless --partial).
+/// Exit status: 0; 1 when the readings break a physical bound (a total above 1, or
+/// transmission and reflection above 1 at one incidence: a measurement fault, most often
+/// calibration), the model written all the same.
 #[derive(Debug, Args)]
 pub struct FitArgs {
     /// pab-opto files, or one measurement-set JSON file.
@@ -36,7 +41,12 @@ pub struct FitArgs {
     /// Interpolate the residual in an asinh (near-log) scale instead of linearly.
     #[arg(long)]
     asinh: bool,
-    /// Write the fit report (symmetry, held-out error, per-scan totals) as JSON here.
+    /// Fit scans that read less than 90 % of their exit hemisphere (partial on purpose)
+    /// instead of refusing them; their coverage is in the report.
+    #[arg(long)]
+    partial: bool,
+    /// Write the fit report (symmetry, held-out error, per-scan totals and coverage) as JSON
+    /// here.
     #[arg(long)]
     report: Option<PathBuf>,
 }
@@ -85,6 +95,7 @@ pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
         symmetry: args.symmetry,
         beam_fwhm_deg: args.beam_fwhm_deg,
         asinh: args.asinh,
+        partial: args.partial,
         ..FitSettings::default()
     };
     let t1 = Instant::now();
@@ -95,7 +106,10 @@ pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
     ));
     let fitted = fit(&set, &settings);
     bar.finish_and_clear();
-    let (model, reports) = fitted?;
+    let (model, reports) = fitted.map_err(|e| match e {
+        FitError::Incomplete { .. } => anyhow::anyhow!("{e} (--partial)"),
+        e => e.into(),
+    })?;
     let fit_s = t1.elapsed().as_secs_f64();
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(&args.output)
@@ -150,27 +164,34 @@ pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
         );
         say!(
             out,
-            "  {:>7} {:>7} {:>7} {:>10} {:>9} {:>10} {:>10}",
+            "  {:>7} {:>7} {:>7} {:>10} {:>9} {:>10} {:>10} {:>9} {:>8}",
             "theta",
             "phi",
             "points",
             "direct",
             "FWHM deg",
             "model T/R",
-            "readings"
+            "readings",
+            "coverage",
+            "gap deg"
         );
         for sc in &r.scans {
             say!(
                 out,
-                "  {:7.2} {:7.2} {:7} {:>10} {:>9} {:10.5} {:10.5}",
+                "  {:7.2} {:7.2} {:7} {:>10} {:>9} {:10.5} {:10.5} {:>8.1}% {:8.1}",
                 sc.theta_in_deg,
                 sc.phi_in_deg,
                 sc.points,
                 sc.peak_fraction.map_or("-".into(), |f| format!("{f:.5}")),
                 sc.peak_fwhm_deg.map_or("-".into(), |f| format!("{f:.2}")),
                 sc.model_total,
-                sc.measured_total
+                sc.measured_total,
+                100.0 * sc.coverage.share,
+                sc.coverage.largest_gap_deg
             );
+        }
+        for f in &r.faults {
+            say!(out, "  measurement fault: {f}");
         }
     }
     if let Some(p) = &args.report {
@@ -185,5 +206,11 @@ pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
         "fit_s": fit_s,
         "components": reports,
     }))?;
-    Ok(ExitCode::from(EXIT_OK))
+    // The model is written either way; a fault in the readings is the exit status's to tell.
+    let faults = reports.iter().any(|r| !r.faults.is_empty());
+    Ok(ExitCode::from(if faults {
+        EXIT_CHECKS_FAILED
+    } else {
+        EXIT_OK
+    }))
 }

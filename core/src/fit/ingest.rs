@@ -1,0 +1,339 @@
+//! Checks at ingest: how much of its exit hemisphere a scan reads. A fit refuses a scan that
+//! leaves too much of the hemisphere unread, unless the user says it is partial on purpose:
+//! what the interpolant would put there is the rim of the readings carried out, not a
+//! measurement, and its totals follow from it.
+
+use crate::geom::{Direction, Side};
+use crate::ttree::exit_from_square;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The smallest sampling radius: a direction within this angle of a reading counts as read.
+/// The scan engine's first pass reads every 5 degrees.
+pub const MIN_SAMPLING_RADIUS_DEG: f64 = 5.0;
+/// A scan's sampling radius is this many times the spacing of its readings (the 90th
+/// percentile of each reading's distance to its nearest neighbour), so that a coarser grid
+/// counts as covering what it was planned to cover, and a peak refinement does not shrink it.
+const RADIUS_PER_SPACING: f64 = 1.5;
+/// The share of the exit hemisphere's projected solid angle a scan must read.
+pub const REQUIRED_COVERAGE: f64 = 0.9;
+/// Cells per side of the equal-projected-solid-angle grid (the concentric map of the
+/// orthographic projection) the coverage is judged on.
+const CELLS: usize = 32;
+
+/// How far a total may exceed 1 before it is a fault and not noise: a scan's total sums
+/// thousands of readings, whose noise (2 % each on the instruments modelled here) averages out,
+/// so what is left is the calibration's own uncertainty, of the order of a per cent.
+pub const BOUND_MARGIN: f64 = 0.02;
+
+/// A physical bound the readings break: most often a calibration fault (a reference read at
+/// the wrong gain, a scale factor applied twice). A model made from such readings is fitted,
+/// and the fault is reported with it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum MeasurementFault {
+    /// A scan's readings, or the model at its incidence, integrate to more than 1.
+    TotalAboveOne {
+        theta_in_deg: f64,
+        phi_in_deg: f64,
+        readings_total: f64,
+        model_total: f64,
+    },
+    /// Transmission and reflection read at one incidence sum to more than 1.
+    EnergyAboveOne {
+        theta_in_deg: f64,
+        phi_in_deg: f64,
+        transmission: f64,
+        reflection: f64,
+    },
+}
+
+impl std::fmt::Display for MeasurementFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MeasurementFault::TotalAboveOne {
+                theta_in_deg,
+                phi_in_deg,
+                readings_total,
+                model_total,
+            } => write!(
+                f,
+                "the scan at {theta_in_deg:.1} deg, {phi_in_deg:.1} deg integrates to {readings_total:.4e} (the model: {model_total:.4e}), above 1: check the calibration"
+            ),
+            MeasurementFault::EnergyAboveOne {
+                theta_in_deg,
+                phi_in_deg,
+                transmission,
+                reflection,
+            } => write!(
+                f,
+                "at {theta_in_deg:.1} deg, {phi_in_deg:.1} deg transmission {transmission:.4} and reflection {reflection:.4} sum to {:.4}, above 1: check the calibration",
+                transmission + reflection
+            ),
+        }
+    }
+}
+
+/// The faults of one scan's totals.
+pub fn total_faults(
+    (theta_in_deg, phi_in_deg): (f64, f64),
+    readings_total: f64,
+    model_total: f64,
+) -> Option<MeasurementFault> {
+    (readings_total.max(model_total) > 1.0 + BOUND_MARGIN).then_some(
+        MeasurementFault::TotalAboveOne {
+            theta_in_deg,
+            phi_in_deg,
+            readings_total,
+            model_total,
+        },
+    )
+}
+
+/// How much of its exit hemisphere a scan reads.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Coverage {
+    /// The share of the hemisphere's projected solid angle within the sampling radius of a
+    /// reading (or of a reading's image under the sample's symmetry).
+    pub share: f64,
+    pub sampling_radius_deg: f64,
+    /// The largest angle from an exit direction to its nearest reading, and that direction
+    /// (theta from the exit side's normal, phi).
+    pub largest_gap_deg: f64,
+    pub gap_theta_deg: f64,
+    pub gap_phi_deg: f64,
+}
+
+impl Coverage {
+    pub fn is_complete(&self) -> bool {
+        self.share >= REQUIRED_COVERAGE
+    }
+}
+
+/// The coverage of `exits` on `side`; `mirror_phi_deg` is the azimuth of a mirror plane
+/// through the normal that the sample's symmetry maps the scan onto itself with (an isotropic
+/// sample's plane of incidence), whose images of the readings count as read.
+pub fn coverage(exits: &[Direction], side: Side, mirror_phi_deg: Option<f64>) -> Coverage {
+    let mut points: Vec<[f64; 3]> = exits.iter().map(|d| d.xyz()).collect();
+    if let Some(phi) = mirror_phi_deg {
+        // Reflect across the plane through the normal at azimuth phi.
+        let (s, c) = phi.to_radians().sin_cos();
+        let images: Vec<[f64; 3]> = points
+            .iter()
+            .map(|&[x, y, z]| {
+                let along = x * c + y * s;
+                let across = -x * s + y * c;
+                [along * c + across * s, along * s - across * c, z]
+            })
+            .collect();
+        points.extend(images);
+    }
+    let radius_deg = sampling_radius_deg(exits);
+    let cos_radius = radius_deg.to_radians().cos();
+    let readings = ByPolarAngle::new(&points);
+    // Per cell: the cosine of the angle to the nearest reading, and the cell's direction.
+    let cells: Vec<(f64, Direction)> = (0..CELLS * CELLS)
+        .into_par_iter()
+        .map(|k| {
+            let d = exit_from_square(
+                ((k / CELLS) as f64 + 0.5) / CELLS as f64,
+                ((k % CELLS) as f64 + 0.5) / CELLS as f64,
+                side,
+            );
+            (readings.nearest_cos(d.xyz(), false), d)
+        })
+        .collect();
+    let read = cells.iter().filter(|c| c.0 >= cos_radius).count();
+    let (gap_cos, at) = cells
+        .iter()
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .copied()
+        .expect("a grid of cells");
+    Coverage {
+        share: read as f64 / cells.len() as f64,
+        sampling_radius_deg: radius_deg,
+        largest_gap_deg: gap_cos.clamp(-1.0, 1.0).acos().to_degrees(),
+        gap_theta_deg: at.abs_cos_theta().min(1.0).acos().to_degrees(),
+        gap_phi_deg: at.phi_deg(),
+    }
+}
+
+/// [`MIN_SAMPLING_RADIUS_DEG`], or [`RADIUS_PER_SPACING`] times the readings' spacing when that
+/// is larger. Readings at one direction (copies) have no spacing.
+fn sampling_radius_deg(exits: &[Direction]) -> f64 {
+    // The nearest-neighbour angles of at most 500 readings spread through the scan, each
+    // against every reading.
+    let all: Vec<[f64; 3]> = exits.iter().map(|d| d.xyz()).collect();
+    let readings = ByPolarAngle::new(&all);
+    let step = all.len().div_ceil(500).max(1);
+    let mut nearest: Vec<f64> = all
+        .par_iter()
+        .step_by(step)
+        .map(|p| readings.nearest_cos(*p, true))
+        // A lone reading (or copies of one) has no neighbour.
+        .filter(|c| *c > -1.0)
+        .map(|c| c.clamp(-1.0, 1.0).acos().to_degrees())
+        .collect();
+    if nearest.is_empty() {
+        return MIN_SAMPLING_RADIUS_DEG;
+    }
+    nearest.sort_by(f64::total_cmp);
+    let p90 = nearest[(nearest.len() - 1) * 9 / 10];
+    (RADIUS_PER_SPACING * p90).max(MIN_SAMPLING_RADIUS_DEG)
+}
+
+/// Directions sorted by their angle from +z, for nearest-neighbour searches: two directions
+/// are at least as far apart as their polar angles, so a search walks out from the query's
+/// polar angle and stops where that difference passes the best angle found (compared as
+/// cosines: cos(a - b) = cos a cos b + sin a sin b).
+struct ByPolarAngle {
+    /// (polar angle in rad, its cosine and sine, unit vector), by polar angle.
+    points: Vec<(f64, f64, f64, [f64; 3])>,
+}
+
+impl ByPolarAngle {
+    fn new(points: &[[f64; 3]]) -> Self {
+        let mut points: Vec<(f64, f64, f64, [f64; 3])> = points
+            .iter()
+            .map(|p| {
+                let polar = p[2].clamp(-1.0, 1.0).acos();
+                (polar, polar.cos(), polar.sin(), *p)
+            })
+            .collect();
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        ByPolarAngle { points }
+    }
+
+    /// The cosine of the angle from `e` to the nearest direction (-1 when there is none);
+    /// with `apart`, directions within 1e-6 rad of `e` (itself, and copies) do not count.
+    fn nearest_cos(&self, e: [f64; 3], apart: bool) -> f64 {
+        let polar = e[2].clamp(-1.0, 1.0).acos();
+        let (cq, sq) = (polar.cos(), polar.sin());
+        let start = self.points.partition_point(|p| p.0 < polar);
+        let mut best = -1.0f64;
+        // Within reach: the polar angles' difference is at most the best angle so far.
+        let reach = |p: &(f64, f64, f64, [f64; 3]), best: f64| cq * p.1 + sq * p.2 >= best;
+        let (mut up, mut down) = (start, start);
+        loop {
+            let up_open = up < self.points.len() && reach(&self.points[up], best);
+            let down_open = down > 0 && reach(&self.points[down - 1], best);
+            if !up_open && !down_open {
+                break;
+            }
+            let mut visit = |p: &[f64; 3]| {
+                let c = p[0] * e[0] + p[1] * e[1] + p[2] * e[2];
+                if c > best && !(apart && c > 1.0 - 1e-12) {
+                    best = c;
+                }
+            };
+            if up_open {
+                visit(&self.points[up].3);
+                up += 1;
+            }
+            if down_open {
+                down -= 1;
+                visit(&self.points[down].3);
+            }
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rings every `step` degrees to 89, about `step` apart in azimuth, within `phi_range`.
+    fn ring_grid(step: f64, phi_range: (f64, f64)) -> Vec<Direction> {
+        let mut out = vec![Direction::FRONT_NORMAL];
+        let mut t = step;
+        while t < 90.0 {
+            let n = ((360.0 * t.to_radians().sin() / step).round() as usize).max(4);
+            for k in 0..n {
+                let p = k as f64 * 360.0 / n as f64;
+                if (phi_range.0..=phi_range.1).contains(&p) {
+                    out.push(Direction::from_angles_deg(t, p).unwrap());
+                }
+            }
+            t += step;
+        }
+        out
+    }
+
+    #[test]
+    fn the_polar_angle_search_finds_the_nearest_of_every_reading() {
+        // Pseudo-random directions on the front hemisphere, and queries among them.
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let points: Vec<[f64; 3]> = (0..500)
+            .map(|_| exit_from_square(next(), next(), Side::Front).xyz())
+            .collect();
+        let index = ByPolarAngle::new(&points);
+        for _ in 0..200 {
+            let e = exit_from_square(next(), next(), Side::Front).xyz();
+            let brute = points
+                .iter()
+                .map(|p| p[0] * e[0] + p[1] * e[1] + p[2] * e[2])
+                .fold(-1.0, f64::max);
+            assert_eq!(index.nearest_cos(e, false), brute);
+        }
+        for p in &points {
+            let brute = points
+                .iter()
+                .map(|q| p[0] * q[0] + p[1] * q[1] + p[2] * q[2])
+                .filter(|c| *c <= 1.0 - 1e-12)
+                .fold(-1.0, f64::max);
+            assert_eq!(index.nearest_cos(*p, true), brute);
+        }
+    }
+
+    #[test]
+    fn a_scan_on_the_engine_s_grid_reads_its_whole_hemisphere() {
+        for step in [5.0, 10.0] {
+            let c = coverage(&ring_grid(step, (0.0, 360.0)), Side::Front, None);
+            assert!(c.is_complete() && c.share > 0.99, "{step}: {c:?}");
+            assert!(c.largest_gap_deg < step, "{step}: {c:?}");
+        }
+    }
+
+    #[test]
+    fn readings_packed_near_one_direction_leave_the_hemisphere_unread() {
+        // 91 readings within 3 degrees of the normal (the through direction at 0 degrees).
+        let mut near = Vec::new();
+        for a in 0..7 {
+            for b in 0..13 {
+                near.push(Direction::from_angles_deg(0.5 * a as f64, 30.0 * b as f64).unwrap());
+            }
+        }
+        let c = coverage(&near, Side::Front, None);
+        assert!(!c.is_complete(), "{c:?}");
+        assert!(c.share < 0.02, "{c:?}");
+        // The gap reaches the rim (the outermost cells' centres are at 75.6 degrees).
+        assert!(c.largest_gap_deg > 70.0 && c.gap_theta_deg > 75.0, "{c:?}");
+        assert_eq!(c.sampling_radius_deg, MIN_SAMPLING_RADIUS_DEG);
+    }
+
+    #[test]
+    fn copies_of_one_reading_are_one_reading() {
+        let d = Direction::from_angles_deg(40.0, 120.0).unwrap();
+        let c = coverage(&vec![d; 100], Side::Front, None);
+        assert_eq!(c.sampling_radius_deg, MIN_SAMPLING_RADIUS_DEG);
+        assert!(c.share < 0.01, "{c:?}");
+    }
+
+    #[test]
+    fn a_mirror_symmetric_sample_needs_half_the_hemisphere() {
+        let half = ring_grid(5.0, (0.0, 180.0));
+        let alone = coverage(&half, Side::Front, None);
+        // Half, and the sampling radius (1.5 times the 5-degree spacing) past its edges.
+        assert!(!alone.is_complete() && alone.share < 0.6, "{alone:?}");
+        // Mirrored in the plane through phi = 0 (an isotropic sample's plane of incidence).
+        let mirrored = coverage(&half, Side::Front, Some(0.0));
+        assert!(mirrored.share > 0.99, "{mirrored:?}");
+    }
+}
