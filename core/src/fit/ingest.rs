@@ -3,7 +3,7 @@
 //! what the interpolant would put there is the rim of the readings carried out, not a
 //! measurement, and its totals follow from it.
 
-use crate::geom::{Direction, Side};
+use crate::geom::{Direction, Side, disk_to_square};
 use crate::ttree::exit_from_square;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -11,9 +11,10 @@ use serde::Serialize;
 /// The smallest sampling radius: a direction within this angle of a reading counts as read.
 /// The scan engine's first pass reads every 5 degrees.
 pub const MIN_SAMPLING_RADIUS_DEG: f64 = 5.0;
-/// A scan's sampling radius is this many times the spacing of its readings (the 90th
-/// percentile of each reading's distance to its nearest neighbour), so that a coarser grid
-/// counts as covering what it was planned to cover, and a peak refinement does not shrink it.
+/// A scan's sampling radius is this many times the spacing of its readings, so that a coarser
+/// grid counts as covering what it was planned to cover. The spacing is the 90th percentile of
+/// the nearest-neighbour angles among one reading per grid cell: a peak refinement's hundreds
+/// of readings 0.4 degrees apart fill a few cells, and do not shrink it.
 const RADIUS_PER_SPACING: f64 = 1.5;
 /// The share of the exit hemisphere's projected solid angle a scan must read.
 pub const REQUIRED_COVERAGE: f64 = 0.9;
@@ -114,23 +115,23 @@ impl Coverage {
 /// through the normal that the sample's symmetry maps the scan onto itself with (an isotropic
 /// sample's plane of incidence), whose images of the readings count as read.
 pub fn coverage(exits: &[Direction], side: Side, mirror_phi_deg: Option<f64>) -> Coverage {
-    let mut points: Vec<[f64; 3]> = exits.iter().map(|d| d.xyz()).collect();
-    if let Some(phi) = mirror_phi_deg {
-        // Reflect across the plane through the normal at azimuth phi.
-        let (s, c) = phi.to_radians().sin_cos();
-        let images: Vec<[f64; 3]> = points
-            .iter()
-            .map(|&[x, y, z]| {
-                let along = x * c + y * s;
-                let across = -x * s + y * c;
-                [along * c + across * s, along * s - across * c, z]
-            })
-            .collect();
-        points.extend(images);
-    }
-    let radius_deg = sampling_radius_deg(exits);
+    let own: Vec<[f64; 3]> = exits.iter().map(|d| d.xyz()).collect();
+    let own_index = ByPolarAngle::new(&own);
+    let radius_deg = sampling_radius_deg(&own);
     let cos_radius = radius_deg.to_radians().cos();
-    let readings = ByPolarAngle::new(&points);
+    // The readings and, under a mirror symmetry, their images across the plane through the
+    // normal at azimuth phi (the scan's own index when there are none).
+    let with_images = mirror_phi_deg.map(|phi| {
+        let (s, c) = phi.to_radians().sin_cos();
+        let mut points = own.clone();
+        points.extend(own.iter().map(|&[x, y, z]| {
+            let along = x * c + y * s;
+            let across = -x * s + y * c;
+            [along * c + across * s, along * s - across * c, z]
+        }));
+        ByPolarAngle::new(&points)
+    });
+    let readings = with_images.as_ref().unwrap_or(&own_index);
     // Per cell: the cosine of the angle to the nearest reading, and the cell's direction.
     let cells: Vec<(f64, Direction)> = (0..CELLS * CELLS)
         .into_par_iter()
@@ -160,16 +161,23 @@ pub fn coverage(exits: &[Direction], side: Side, mirror_phi_deg: Option<f64>) ->
 
 /// [`MIN_SAMPLING_RADIUS_DEG`], or [`RADIUS_PER_SPACING`] times the readings' spacing when that
 /// is larger. Readings at one direction (copies) have no spacing.
-fn sampling_radius_deg(exits: &[Direction]) -> f64 {
-    // The nearest-neighbour angles of at most 500 readings spread through the scan, each
-    // against every reading.
-    let all: Vec<[f64; 3]> = exits.iter().map(|d| d.xyz()).collect();
-    let readings = ByPolarAngle::new(&all);
-    let step = all.len().div_ceil(500).max(1);
-    let mut nearest: Vec<f64> = all
+fn sampling_radius_deg(all: &[[f64; 3]]) -> f64 {
+    // One reading per cell of the coverage grid (the first in scan order).
+    let mut seen = vec![false; CELLS * CELLS];
+    let representatives: Vec<[f64; 3]> = all
+        .iter()
+        .filter(|p| {
+            let (a, b) = disk_to_square(p[0], p[1]);
+            let cell = |x: f64| ((x * CELLS as f64) as usize).min(CELLS - 1);
+            let k = cell(a) * CELLS + cell(b);
+            !std::mem::replace(&mut seen[k], true)
+        })
+        .copied()
+        .collect();
+    let index = ByPolarAngle::new(&representatives);
+    let mut nearest: Vec<f64> = representatives
         .par_iter()
-        .step_by(step)
-        .map(|p| readings.nearest_cos(*p, true))
+        .map(|p| index.nearest_cos(*p, true))
         // A lone reading (or copies of one) has no neighbour.
         .filter(|c| *c > -1.0)
         .map(|c| c.clamp(-1.0, 1.0).acos().to_degrees())
@@ -299,6 +307,27 @@ mod tests {
             assert!(c.is_complete() && c.share > 0.99, "{step}: {c:?}");
             assert!(c.largest_gap_deg < step, "{step}: {c:?}");
         }
+    }
+
+    #[test]
+    fn a_dense_peak_refinement_does_not_shrink_a_coarse_grid_s_radius() {
+        // A 15-degree first pass and a 0.4-degree square of +-6 degrees around 30 degrees:
+        // far more refinement readings than grid readings.
+        let mut scan = ring_grid(15.0, (0.0, 360.0));
+        let grid = scan.len();
+        for a in -15..=15 {
+            for b in -15..=15 {
+                let (t, p) = (
+                    30.0 + 0.4 * a as f64,
+                    0.4 * b as f64 / 30f64.to_radians().sin(),
+                );
+                scan.push(Direction::from_angles_deg(t, p).unwrap());
+            }
+        }
+        assert!(scan.len() > 5 * grid);
+        let c = coverage(&scan, Side::Front, None);
+        assert!(c.is_complete(), "{c:?}");
+        assert!(c.sampling_radius_deg > 15.0, "{c:?}");
     }
 
     #[test]
