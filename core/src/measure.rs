@@ -58,6 +58,10 @@ pub struct IncidentScan {
     pub metadata: Vec<(String, String)>,
     #[serde(default)]
     pub repairs: Repairs,
+    /// The scan leaves part of its exit hemisphere unread on purpose (its plan says so): the
+    /// fit takes it whatever its coverage, and reports the coverage.
+    #[serde(default)]
+    pub partial: bool,
 }
 
 impl IncidentScan {

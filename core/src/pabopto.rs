@@ -504,6 +504,7 @@ fn read(
             points,
             metadata,
             repairs,
+            partial: false,
         },
     })
 }

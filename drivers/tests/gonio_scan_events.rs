@@ -87,6 +87,7 @@ impl Photometer for Lamp {
 fn plans() -> Vec<ScanPlan> {
     vec![
         ScanPlan {
+            adaptive: None,
             incident: vec![(0.0, 0.0), (35.0, 120.0)],
             coverage: Coverage::Sphere,
             step_deg: 30.0,
@@ -99,6 +100,7 @@ fn plans() -> Vec<ScanPlan> {
             }),
         },
         ScanPlan {
+            adaptive: None,
             incident: vec![(50.0, 300.0)],
             coverage: Coverage::Back,
             step_deg: 20.0,
@@ -111,6 +113,7 @@ fn plans() -> Vec<ScanPlan> {
             }),
         },
         ScanPlan {
+            adaptive: None,
             incident: vec![(160.0, 45.0)],
             coverage: Coverage::Front,
             step_deg: 25.0,
@@ -186,6 +189,11 @@ async fn events() -> String {
                         done,
                         planned,
                     } => format!("progress {incident_index} {done} {planned}"),
+                    ScanEvent::Estimate {
+                        incident_index,
+                        estimated_error,
+                        points,
+                    } => format!("estimate {incident_index} {estimated_error:.15e} {points}"),
                 };
                 log.lock().unwrap().push(line);
             })
@@ -254,4 +262,141 @@ async fn the_engine_reads_the_recorded_points_in_the_recorded_order() {
 async fn record_fixture() {
     std::fs::create_dir_all(fixture().parent().unwrap()).unwrap();
     std::fs::write(fixture(), events().await).unwrap();
+}
+
+/// A goniophotometer on in-memory axes and the function detector, homed and referenced, with
+/// the log of its readings.
+async fn instrument() -> (
+    Goniophotometer<Axis, FnDetector, Lamp>,
+    Arc<Mutex<Vec<String>>>,
+) {
+    let axes: [Axis; 4] = Default::default();
+    let log = Arc::new(Mutex::new(Vec::new()));
+    let detector = FnDetector {
+        axes: axes.clone(),
+        log: Arc::clone(&log),
+    };
+    let [tilt, rot, az, el] = axes;
+    let mut g = Goniophotometer::new(
+        Kinematics::default(),
+        Axes {
+            sample_tilt: tilt,
+            sample_rotation: rot,
+            detector_azimuth: az,
+            detector_elevation: el,
+            sample_slide: None,
+        },
+        detector,
+        Some(Lamp),
+        GonioOptions {
+            settle: Duration::ZERO,
+            detector_solid_angle_sr: 2.4e-4,
+            dark_current_a: 0.0,
+        },
+    );
+    g.home().await.unwrap();
+    g.measure_reference().await.unwrap();
+    (g, log)
+}
+
+#[tokio::test]
+async fn an_adaptive_plan_reads_where_it_is_steered_until_its_target_or_its_budget() {
+    use gonio_drivers::gonio::kinematics::from_angles_deg;
+    use gonio_drivers::gonio::scan::{Adaptive, Steering, first_pass_samples};
+    let plan = |target: f64, max_points: usize| ScanPlan {
+        incident: vec![(30.0, 0.0)],
+        coverage: Coverage::Front,
+        step_deg: 30.0,
+        refinement: None,
+        adaptive: Some(Adaptive {
+            target_error: target,
+            max_points,
+            batch: 4,
+        }),
+    };
+    let first = first_pass_samples(&plan(0.0, 0), from_angles_deg(30.0, 0.0)).len();
+    // Steering that halves its estimate each time and asks for four exits at theta 40,
+    // turning 10 degrees a call.
+    let steering = |calls: &mut usize, seen: &mut Vec<usize>, readings: usize| {
+        seen.push(readings);
+        *calls += 1;
+        let k = *calls as f64;
+        Steering {
+            estimated_error: 1.0 / 2f64.powi(*calls as i32 - 1),
+            exits: (0..4)
+                .map(|j| from_angles_deg(40.0, 10.0 * k + 90.0 * j as f64))
+                .collect(),
+        }
+    };
+    let (mut g, log) = instrument().await;
+    let (mut calls, mut seen) = (0, Vec::new());
+    let mut steer = |_, r: &[_], _, _: &[_]| steering(&mut calls, &mut seen, r.len());
+    let mut estimates = Vec::new();
+    let results = g
+        .scan_steered(&plan(0.3, 1000), Some(&mut steer), &[], |e| {
+            if let ScanEvent::Estimate {
+                estimated_error,
+                points,
+                ..
+            } = e
+            {
+                estimates.push((estimated_error, points));
+            }
+        })
+        .await
+        .unwrap();
+    // 1, 0.5, 0.25: two batches read, the third estimate meets 0.3.
+    let read = results[0].points.len();
+    assert_eq!(seen.len(), 3);
+    assert_eq!(estimates.len(), 3);
+    assert_eq!(
+        estimates.iter().map(|e| e.0).collect::<Vec<_>>(),
+        [1.0, 0.5, 0.25]
+    );
+    assert_eq!(read, estimates[2].1);
+    assert_eq!(estimates[1].1, estimates[0].1 + 4);
+    assert!(read <= first + 8);
+
+    // A budget of two points past the first pass: the batch is cut to what is left.
+    let (mut calls, mut seen) = (0, Vec::new());
+    let mut steer = |_, r: &[_], _, _: &[_]| steering(&mut calls, &mut seen, r.len());
+    let budget = first + 2;
+    let results = g
+        .scan_steered(&plan(0.0, budget), Some(&mut steer), &[], |_| {})
+        .await
+        .unwrap();
+    let taken = results[0].points.len() + results[0].unreachable + results[0].grazing;
+    assert!(taken <= budget, "{taken} > {budget}");
+
+    // The first run's readings given back: nothing is read again, the same points result.
+    let replay: Vec<_> = {
+        let (mut calls, mut seen) = (0, Vec::new());
+        let mut steer = |_, r: &[_], _, _: &[_]| steering(&mut calls, &mut seen, r.len());
+        let r = g
+            .scan_steered(&plan(0.3, 1000), Some(&mut steer), &[], |_| {})
+            .await
+            .unwrap();
+        r[0].points
+            .iter()
+            .map(|p| (p.exit, p.bsdf_per_sr))
+            .collect()
+    };
+    let before = log.lock().unwrap().len();
+    let (mut calls, mut seen) = (0, Vec::new());
+    let mut steer = |_, r: &[_], _, _: &[_]| steering(&mut calls, &mut seen, r.len());
+    let again = g
+        .scan_steered(&plan(0.3, 1000), Some(&mut steer), &replay, |_| {})
+        .await
+        .unwrap();
+    let reads = log.lock().unwrap()[before..]
+        .iter()
+        .filter(|l| l.starts_with("read "))
+        .count();
+    assert_eq!(reads, 0, "every point was replayed");
+    let got: Vec<_> = again[0]
+        .points
+        .iter()
+        .map(|p| (p.exit, p.bsdf_per_sr))
+        .collect();
+    assert_eq!(got, replay);
 }

@@ -116,7 +116,11 @@ pub struct Scene {
     /// A sample mounted in place of the lab's own for a while (a calibration's diffuse
     /// standard), read the same in every band.
     mounted: Mutex<Option<Arc<dyn AnalyticBsdf>>>,
-    rng: Mutex<SplitMix64>,
+    /// The pose of the last reading and how many readings in a row were taken there: a
+    /// reading's noise is drawn from the seed, the pose and that count, so a lab started again
+    /// (a service killed and restarted) reads the same at the same pose, and a resumed scan
+    /// measures what an uninterrupted one would have.
+    last_pose: Mutex<(u64, u64)>,
     /// Lamp output relative to its nominal, settable while the lab runs (an ageing lamp).
     lamp_output: Mutex<f64>,
 }
@@ -218,9 +222,25 @@ impl Scene {
     /// A reading: ideal current with seeded noise.
     pub fn current_a(&self, now: Duration) -> f64 {
         let ideal = self.ideal_current_a(now);
-        let Ok(mut rng) = self.rng.lock() else {
-            return ideal;
+        // The pose in whole steps (and the band's head), mixed into one key.
+        let mut key = self.band.lock().map_or(0, |b| *b as u64);
+        for device in [TILT, ROTATION, AZIMUTH, ELEVATION, SLIDE] {
+            let steps = self.position(device, now).round() as i64 as u64;
+            key = SplitMix64::new(key ^ steps.rotate_left(17)).next_u64();
+        }
+        let repeat = match self.last_pose.lock() {
+            Ok(mut last) => {
+                *last = if last.0 == key {
+                    (key, last.1 + 1)
+                } else {
+                    (key, 0)
+                };
+                last.1
+            }
+            Err(_) => 0,
         };
+        let mut rng =
+            SplitMix64::new(self.config.seed ^ key ^ repeat.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let noisy = ideal * (1.0 + self.config.noise_relative * rng.normal())
             + self.config.dark_current_a
             + self.config.noise_floor_a * rng.normal();
@@ -289,7 +309,7 @@ impl Lab {
             band: Mutex::new(SpectralBand::Visible),
             mounted: Mutex::new(None),
             sample,
-            rng: Mutex::new(SplitMix64::new(config.seed)),
+            last_pose: Mutex::new((0, 0)),
             lamp_output: Mutex::new(1.0),
         });
         let zaber = SimPort::spawn(ZaberSim::new(axes), clock, dir.join("zaber")).await?;

@@ -38,6 +38,7 @@ async fn the_virtual_fabric_scans_to_its_true_hemispherical_totals() {
         let lab = Lab::start(&dir, config, sample.clone()).await.unwrap();
         let mut gonio: SimGonio = connect_goniophotometer(&lab, timing()).await.unwrap();
         let plan = ScanPlan {
+            adaptive: None,
             incident: vec![(0.0, 0.0), (40.0, 90.0)],
             coverage: Coverage::Sphere,
             step_deg: 10.0,
@@ -53,7 +54,7 @@ async fn the_virtual_fabric_scans_to_its_true_hemispherical_totals() {
         let report = scan_and_compare(&mut gonio, &plan, sample.as_ref(), |e| match e {
             ScanEvent::Point(_) => streamed += 1,
             ScanEvent::Progress { .. } => progress += 1,
-            ScanEvent::Peaks { .. } => {}
+            ScanEvent::Peaks { .. } | ScanEvent::Estimate { .. } => {}
         })
         .await
         .unwrap();
@@ -115,6 +116,7 @@ async fn the_lamp_monitor_corrects_a_lamp_that_dimmed_after_the_reference() {
             ..Refinement::default()
         };
         let plan = ScanPlan {
+            adaptive: None,
             incident: vec![(20.0, 0.0)],
             coverage: Coverage::Back,
             step_deg: 10.0,

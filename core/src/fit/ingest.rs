@@ -3,7 +3,11 @@
 //! what the interpolant would put there is the rim of the readings carried out, not a
 //! measurement, and its totals follow from it.
 
+use crate::band::SpectralBand;
+use crate::component::Component;
+use crate::fit::scan::trapezoid_total;
 use crate::geom::{Direction, Side, disk_to_square};
+use crate::measure::MeasurementSet;
 use crate::ttree::exit_from_square;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -18,6 +22,9 @@ pub const MIN_SAMPLING_RADIUS_DEG: f64 = 5.0;
 const RADIUS_PER_SPACING: f64 = 1.5;
 /// The share of the exit hemisphere's projected solid angle a scan must read.
 pub const REQUIRED_COVERAGE: f64 = 0.9;
+/// Cells per side of the raster a scan's peak-aware total is taken on at ingest.
+const CHECK_GRID: usize = 64;
+
 /// Cells per side of the equal-projected-solid-angle grid (the concentric map of the
 /// orthographic projection) the coverage is judged on.
 const CELLS: usize = 32;
@@ -75,20 +82,135 @@ impl std::fmt::Display for MeasurementFault {
     }
 }
 
-/// The faults of one scan's totals.
+/// The faults of one scan's totals. The bound is judged on the total with the peak taken as
+/// fitted (`model_total`): the readings' own integral spreads a peak the scan did not refine
+/// (one probe reading at the through direction, say) over its triangles, tens of degrees
+/// wide, and can exceed 1 many times over with nothing wrong in the readings.
 pub fn total_faults(
     (theta_in_deg, phi_in_deg): (f64, f64),
     readings_total: f64,
     model_total: f64,
 ) -> Option<MeasurementFault> {
-    (readings_total.max(model_total) > 1.0 + BOUND_MARGIN).then_some(
-        MeasurementFault::TotalAboveOne {
-            theta_in_deg,
-            phi_in_deg,
-            readings_total,
-            model_total,
-        },
-    )
+    (model_total > 1.0 + BOUND_MARGIN).then_some(MeasurementFault::TotalAboveOne {
+        theta_in_deg,
+        phi_in_deg,
+        readings_total,
+        model_total,
+    })
+}
+
+/// What one scan's readings say of themselves, before any fit: what a scan record keeps when
+/// the scan is read in.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScanCheck {
+    pub component: Component,
+    pub band: SpectralBand,
+    pub theta_in_deg: f64,
+    pub phi_in_deg: f64,
+    pub readings: usize,
+    /// The readings alone, and with their mirror images in the plane of incidence (what an
+    /// isotropic sample's fit counts).
+    pub coverage: Coverage,
+    pub coverage_isotropic: Coverage,
+    /// The scan is partial on purpose: its coverage is reported, not required.
+    pub partial: bool,
+    /// BSDF x |cos| integrated over the readings' triangles (nothing beyond their hull).
+    pub readings_total: f64,
+    /// The same with the peak fitted apart (what the bounds are judged on:
+    /// [`total_faults`]), as the fit's model does.
+    pub total: f64,
+    pub negative_readings: usize,
+    /// The bounds this scan breaks (alone, or with the other side's scan at its incidence).
+    pub faults: Vec<MeasurementFault>,
+}
+
+impl ScanCheck {
+    /// Complete enough to fit: partial on purpose, or covering what at least an isotropic
+    /// sample needs (an anisotropic fit needs [`Self::coverage`] complete).
+    pub fn fits(&self) -> bool {
+        self.partial || self.coverage_isotropic.is_complete()
+    }
+}
+
+/// Every scan's check, in the set's order; scans whose angles are unusable are left out (the
+/// fit refuses them with their place).
+pub fn check_set(set: &MeasurementSet) -> Vec<ScanCheck> {
+    let mut out: Vec<ScanCheck> = set
+        .scans
+        .iter()
+        .filter_map(|s| {
+            let incident = s.incident().ok()?;
+            let readings = s.exit_readings();
+            let exits: Vec<Direction> = readings.iter().map(|r| r.0).collect();
+            let side = s.component.exit_side();
+            let readings_total = trapezoid_total(&readings);
+            let floor = crate::fit::noise_floor(readings.iter().map(|r| r.1));
+            let total = crate::fit::scan::build_scan(
+                s.component,
+                incident,
+                &readings,
+                crate::fit::scan::Scale {
+                    floor,
+                    asinh: false,
+                },
+                CHECK_GRID,
+                &crate::fit::peak::PeakSettings::default(),
+            )
+            .total();
+            let faults = if s.band.is_colour_channel() {
+                Vec::new()
+            } else {
+                total_faults((s.theta_in_deg, s.phi_in_deg), readings_total, total)
+                    .into_iter()
+                    .collect()
+            };
+            Some(ScanCheck {
+                component: s.component,
+                band: s.band,
+                theta_in_deg: s.theta_in_deg,
+                phi_in_deg: s.phi_in_deg,
+                readings: readings.len(),
+                coverage: coverage(&exits, side, None),
+                coverage_isotropic: coverage(&exits, side, Some(incident.phi_deg())),
+                partial: s.partial,
+                readings_total,
+                total,
+                negative_readings: readings.iter().filter(|r| r.1 < 0.0).count(),
+                faults,
+            })
+        })
+        .collect();
+    // Transmission and reflection of one incidence, side and band read above 1 together.
+    let mut found: Vec<(usize, MeasurementFault)> = Vec::new();
+    for (ti, t) in out.iter().enumerate() {
+        if !t.component.is_transmission() || t.band.is_colour_channel() {
+            continue;
+        }
+        let side = t.component.incident_side();
+        let reflection = Component::from_sides(side, side);
+        let same = |r: &ScanCheck| {
+            r.band == t.band
+                && r.component == reflection
+                && (r.theta_in_deg - t.theta_in_deg).abs() < 0.5
+                && ((r.phi_in_deg - t.phi_in_deg).abs() < 0.5 || t.theta_in_deg.abs() < 0.5)
+        };
+        if let Some((ri, r)) = out.iter().enumerate().find(|(_, r)| same(r))
+            && t.total + r.total > 1.0 + BOUND_MARGIN
+        {
+            let fault = MeasurementFault::EnergyAboveOne {
+                theta_in_deg: t.theta_in_deg,
+                phi_in_deg: t.phi_in_deg,
+                transmission: t.total,
+                reflection: r.total,
+            };
+            found.push((ti, fault.clone()));
+            found.push((ri, fault));
+        }
+    }
+    for (k, f) in found {
+        out[k].faults.push(f);
+    }
+    out
 }
 
 /// How much of its exit hemisphere a scan reads.

@@ -11,6 +11,7 @@
 //! incidence the nearest scans give the shape and the totals follow their trend in theta
 //! (clamped at zero); such directions are flagged.
 
+pub mod adaptive;
 pub mod frame;
 pub mod grid;
 pub mod ingest;
@@ -19,6 +20,7 @@ pub mod peak;
 pub mod scan;
 pub mod symmetry;
 mod trend;
+pub mod uncertainty;
 
 pub use model_file::{ModelFileError, read_model, write_model};
 
@@ -31,7 +33,7 @@ use grid::{DiskGrid, to_disk};
 use nalgebra::{Rotation3, Vector2};
 use peak::PeakSettings;
 use rayon::prelude::*;
-use scan::{Scale, ScanModel, build_scan, specular};
+use scan::{Scale, ScanModel, build_scan, build_scan_triangulated, specular};
 use serde::Serialize;
 use symmetry::{Symmetry, SymmetryReport};
 use trend::Pchip;
@@ -526,6 +528,9 @@ pub struct ScanReport {
     pub measured_total: f64,
     /// How much of the exit hemisphere the scan reads.
     pub coverage: ingest::Coverage,
+    /// The estimated error of the model's total at this incidence (from the readings: their
+    /// cross-validation and the noise model), when estimated.
+    pub total_error_estimate: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -540,6 +545,11 @@ pub struct FitReport {
     /// Physical bounds the readings break (a total above 1, transmission and reflection at
     /// one incidence above 1).
     pub faults: Vec<ingest::MeasurementFault>,
+    /// The noise model the uncertainty was estimated with.
+    pub noise: Option<uncertainty::NoiseModel>,
+    /// Where the model is least certain: the Klems exit patches of measured incidences with
+    /// the largest estimated flux error, largest first.
+    pub least_certain: Vec<uncertainty::Uncertain>,
 }
 
 /// A fitted sample: one interpolant per measured component.
@@ -550,6 +560,12 @@ pub struct Model {
     /// from the model (e.g. `manufacturer`, `product_name`, `thickness_mm`, `device_type`).
     pub metadata: Vec<(String, String)>,
     pub interpolants: Vec<Interpolant>,
+    /// The physical bounds its readings broke (the fit reports' faults, every component's):
+    /// a file made from the model is not certified while any is here.
+    pub faults: Vec<ingest::MeasurementFault>,
+    /// Per measured scan (of the detector bands), the estimated error of its model per Klems
+    /// exit patch.
+    pub uncertainty: Vec<uncertainty::ScanUncertainty>,
 }
 
 impl Model {
@@ -602,7 +618,8 @@ pub(crate) fn noise_floor(values: impl Iterator<Item = f64> + Clone) -> f64 {
 }
 
 /// Adds to each transmission and reflection report of one band and incident side the
-/// incidences where the two read sum above 1 (beyond [`ingest::BOUND_MARGIN`]).
+/// incidences where the two sum above 1 (beyond [`ingest::BOUND_MARGIN`]), each with its peak
+/// taken as fitted ([`ingest::total_faults`] says why).
 fn energy_faults(reports: &mut [FitReport]) {
     let mut found: Vec<(usize, ingest::MeasurementFault)> = Vec::new();
     for (ti, t) in reports.iter().enumerate() {
@@ -624,13 +641,13 @@ fn energy_faults(reports: &mut [FitReport]) {
                 matches!((a, b), (Ok(a), Ok(b)) if a.angle_to_deg(&b) < 0.5)
             };
             if let Some(rs) = r.scans.iter().find(same)
-                && ts.measured_total + rs.measured_total > 1.0 + ingest::BOUND_MARGIN
+                && ts.model_total + rs.model_total > 1.0 + ingest::BOUND_MARGIN
             {
                 let fault = ingest::MeasurementFault::EnergyAboveOne {
                     theta_in_deg: ts.theta_in_deg,
                     phi_in_deg: ts.phi_in_deg,
-                    transmission: ts.measured_total,
-                    reflection: rs.measured_total,
+                    transmission: ts.model_total,
+                    reflection: rs.model_total,
                 };
                 found.push((ti, fault.clone()));
                 found.push((ri, fault));
@@ -651,6 +668,7 @@ pub fn fit(
         return Err(FitError::Empty);
     }
     let mut interpolants = Vec::new();
+    let mut uncertainties: Vec<uncertainty::ScanUncertainty> = Vec::new();
     let mut reports = Vec::new();
     // One interpolant per band and component: a Solar scan never shapes a Visible table.
     let groups: Vec<(SpectralBand, Component)> = set
@@ -703,12 +721,49 @@ pub fn fit(
                 .and_then(|(_, v)| v.parse().ok())
         });
         let beam_sigma_rad = beam_fwhm.map(|f: f64| (f / 2.354_820_045).to_radians());
-        let built: Vec<ScanModel> = readings
+        let (built, triangulations): (Vec<ScanModel>, Vec<_>) = readings
             .par_iter()
             .map(|(inc, pts)| {
-                build_scan(component, *inc, pts, scale, settings.grid_n, &settings.peak)
+                build_scan_triangulated(
+                    component,
+                    *inc,
+                    pts,
+                    scale,
+                    settings.grid_n,
+                    &settings.peak,
+                )
             })
-            .collect();
+            .unzip();
+        // The uncertainty of each scan's model, with the noise model the scans state or, when
+        // they do not, one estimated from the readings' own cross-validation.
+        let (noise, scan_uncertainty) = if band.is_colour_channel() {
+            (None, Vec::new())
+        } else {
+            let stated = set
+                .scans
+                .iter()
+                .find(|s| s.band == band && s.component == component)
+                .and_then(|s| uncertainty::NoiseModel::stated(&s.metadata));
+            let noise = stated.unwrap_or_else(|| {
+                let misses: Vec<(f64, f64)> = triangulations
+                    .par_iter()
+                    .flat_map_iter(|tri| {
+                        use spade::Triangulation;
+                        let values: Vec<f64> = tri.vertices().map(|v| v.data().value[2]).collect();
+                        uncertainty::misses(tri, 2).into_iter().zip(values)
+                    })
+                    .collect();
+                uncertainty::NoiseModel::estimated(&misses, floor)
+            });
+            let basis = crate::klems::KlemsBasis::full();
+            let u: Vec<uncertainty::ScanUncertainty> = triangulations
+                .par_iter()
+                .zip(&built)
+                .map(|(tri, m)| uncertainty::estimate(tri, m, component, band, &noise, &basis))
+                .collect();
+            (Some(noise), u)
+        };
+        drop(triangulations);
         let holdout = (settings.holdout_every >= 2)
             .then(|| holdout_error(component, &readings, scale, settings))
             .flatten();
@@ -743,7 +798,10 @@ pub fn fit(
             })
             .collect();
         if !settings.partial
-            && let Some((k, c)) = coverages.iter().enumerate().find(|(_, c)| !c.is_complete())
+            && let Some((k, c)) = coverages
+                .iter()
+                .enumerate()
+                .find(|(k, c)| !c.is_complete() && !set.scans[scan_index[*k]].partial)
         {
             let s = &set.scans[scan_index[k]];
             return Err(FitError::Incomplete {
@@ -754,10 +812,12 @@ pub fn fit(
                 coverage: *c,
             });
         }
+        let klems_full = crate::klems::KlemsBasis::full();
         let scan_reports: Vec<ScanReport> = built
             .iter()
             .zip(&coverages)
-            .map(|(m, c)| ScanReport {
+            .enumerate()
+            .map(|(k, (m, c))| ScanReport {
                 theta_in_deg: m.incident.theta_deg(),
                 phi_in_deg: m.incident.phi_deg(),
                 points: m.points,
@@ -766,8 +826,26 @@ pub fn fit(
                 model_total: m.total(),
                 measured_total: m.measured_total,
                 coverage: *c,
+                total_error_estimate: scan_uncertainty.get(k).map(|u| u.total_error(&klems_full)),
             })
             .collect();
+        let least_certain = uncertainty::least_certain(
+            &scan_uncertainty,
+            |k, o| {
+                crate::klems::patch_quadrature(
+                    &klems_full,
+                    crate::klems::PatchIndex(o),
+                    3,
+                    component.exit_side(),
+                )
+                .iter()
+                .map(|(d, w)| w * built[k].value_at(component, scale, d))
+                .sum()
+            },
+            &klems_full,
+            5,
+        );
+        uncertainties.extend(scan_uncertainty);
         let negative_readings = readings
             .iter()
             .flat_map(|(_, p)| p)
@@ -810,6 +888,8 @@ pub fn fit(
             },
             scans: scan_reports,
             negative_readings,
+            noise,
+            least_certain,
         };
         reports.push(report.clone());
         for (channel, models) in colour {
@@ -835,6 +915,12 @@ pub fn fit(
         }
     }
     energy_faults(&mut reports);
+    let mut faults: Vec<ingest::MeasurementFault> = Vec::new();
+    for f in reports.iter().flat_map(|r| &r.faults) {
+        if !faults.contains(f) {
+            faults.push(f.clone());
+        }
+    }
     Ok((
         Model {
             sample_name: set.sample_name.clone(),
@@ -848,6 +934,8 @@ pub fn fit(
                 m
             },
             interpolants,
+            faults,
+            uncertainty: uncertainties,
         },
         reports,
     ))

@@ -7,13 +7,19 @@
 //!                    u32 n_scans, per scan: f64 x3 incident, u8 has_peak [f64 fraction, f64 sigma,
 //!                    f64 background, u32 points_used], f64 residual_total, f64 measured_total,
 //!                    u32 points, u32 grid_n, f32 x grid_n^2 values
+//!   (version 3) u32 n_faults, per fault: u8 kind (0 a total above 1, 1 T + R above 1),
+//!                    f64 theta_in, f64 phi_in, f64 x2 (readings' and model's total, or T and R)
+//!               u32 n_uncertainties, per measured scan: u8 component, u8 band, f64 x3 incident,
+//!                    u32 n_patches, f32 x n_patches bias, f32 x n_patches sigma
 //! ```
 //! The incident mesh is rebuilt on reading, so a file holds only what was fitted.
 
 use super::grid::DiskGrid;
+use super::ingest::MeasurementFault;
 use super::peak::Peak;
 use super::scan::{Scale, ScanModel};
 use super::symmetry::Symmetry;
+use super::uncertainty::ScanUncertainty;
 use super::{Interpolant, Model};
 use crate::band::SpectralBand;
 use crate::component::Component;
@@ -21,7 +27,7 @@ use crate::geom::Direction;
 use std::io::{self, Read, Write};
 
 const MAGIC: &[u8; 4] = b"GMOD";
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
 /// Version 1 had no band byte: every interpolant was Visible.
 const FIRST_VERSION: u16 = 1;
 
@@ -39,6 +45,17 @@ pub enum ModelFileError {
 
 const COMPONENT_CODES: [Component; 4] = Component::ALL;
 
+fn component_code(c: Component) -> u8 {
+    COMPONENT_CODES.iter().position(|x| *x == c).unwrap_or(0) as u8
+}
+
+fn band_code(band: SpectralBand) -> u8 {
+    SpectralBand::ALL
+        .iter()
+        .position(|x| *x == band)
+        .unwrap_or(0) as u8
+}
+
 pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
     let mut b: Vec<u8> = Vec::new();
     b.extend_from_slice(MAGIC);
@@ -55,18 +72,8 @@ pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
     }
     b.extend_from_slice(&(model.interpolants.len() as u32).to_le_bytes());
     for it in &model.interpolants {
-        b.push(
-            COMPONENT_CODES
-                .iter()
-                .position(|c| *c == it.component)
-                .unwrap_or(0) as u8,
-        );
-        b.push(
-            SpectralBand::ALL
-                .iter()
-                .position(|x| *x == it.band)
-                .unwrap_or(0) as u8,
-        );
+        b.push(component_code(it.component));
+        b.push(band_code(it.band));
         b.push(it.symmetry.code());
         b.extend_from_slice(&it.scale.floor.to_le_bytes());
         b.push(it.scale.asinh as u8);
@@ -93,6 +100,39 @@ pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
             for v in &s.residual.values {
                 b.extend_from_slice(&v.to_le_bytes());
             }
+        }
+    }
+    b.extend_from_slice(&(model.faults.len() as u32).to_le_bytes());
+    for f in &model.faults {
+        let (kind, values) = match *f {
+            MeasurementFault::TotalAboveOne {
+                theta_in_deg,
+                phi_in_deg,
+                readings_total,
+                model_total,
+            } => (0u8, [theta_in_deg, phi_in_deg, readings_total, model_total]),
+            MeasurementFault::EnergyAboveOne {
+                theta_in_deg,
+                phi_in_deg,
+                transmission,
+                reflection,
+            } => (1u8, [theta_in_deg, phi_in_deg, transmission, reflection]),
+        };
+        b.push(kind);
+        for v in values {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    b.extend_from_slice(&(model.uncertainty.len() as u32).to_le_bytes());
+    for u in &model.uncertainty {
+        b.push(component_code(u.component));
+        b.push(band_code(u.band));
+        for c in u.incident.xyz() {
+            b.extend_from_slice(&c.to_le_bytes());
+        }
+        b.extend_from_slice(&(u.bias_per_sr.len() as u32).to_le_bytes());
+        for v in u.bias_per_sr.iter().chain(&u.sigma_per_sr) {
+            b.extend_from_slice(&v.to_le_bytes());
         }
     }
     w.write_all(&b)
@@ -216,12 +256,68 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
             scans,
         ));
     }
+    // Versions 1 and 2 kept no faults: their fits did not look for any.
+    let mut faults = Vec::new();
+    if version >= 3 {
+        for _ in 0..c.u32()? {
+            let kind = c.u8()?;
+            let [theta_in_deg, phi_in_deg, a, b] = [c.f64()?, c.f64()?, c.f64()?, c.f64()?];
+            faults.push(match kind {
+                0 => MeasurementFault::TotalAboveOne {
+                    theta_in_deg,
+                    phi_in_deg,
+                    readings_total: a,
+                    model_total: b,
+                },
+                1 => MeasurementFault::EnergyAboveOne {
+                    theta_in_deg,
+                    phi_in_deg,
+                    transmission: a,
+                    reflection: b,
+                },
+                _ => return Err(ModelFileError::Corrupt("fault kind")),
+            });
+        }
+    }
+    let mut uncertainty = Vec::new();
+    if version >= 3 {
+        for _ in 0..c.u32()? {
+            let component = *COMPONENT_CODES
+                .get(c.u8()? as usize)
+                .ok_or(ModelFileError::Corrupt("component code"))?;
+            let band = *SpectralBand::ALL
+                .get(c.u8()? as usize)
+                .ok_or(ModelFileError::Corrupt("band code"))?;
+            let (x, y, z) = (c.f64()?, c.f64()?, c.f64()?);
+            let incident = Direction::from_xyz(x, y, z)
+                .ok_or(ModelFileError::Corrupt("incident direction"))?;
+            let n = c.u32()? as usize;
+            if n > 4096 {
+                return Err(ModelFileError::Corrupt("patch count"));
+            }
+            let raw = c.take(2 * n * 4)?;
+            let mut values: Vec<f32> = raw
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+                .collect();
+            let sigma_per_sr = values.split_off(n);
+            uncertainty.push(ScanUncertainty {
+                component,
+                band,
+                incident,
+                bias_per_sr: values,
+                sigma_per_sr,
+            });
+        }
+    }
     if c.pos != bytes.len() {
-        return Err(ModelFileError::Corrupt("bytes after the last interpolant"));
+        return Err(ModelFileError::Corrupt("bytes after the uncertainties"));
     }
     Ok(Model {
         sample_name: (!name.is_empty()).then_some(name),
         metadata,
         interpolants,
+        faults,
+        uncertainty,
     })
 }

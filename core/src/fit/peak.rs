@@ -83,7 +83,7 @@ pub fn fit_peak(
         })
         .collect();
     if near.len() < 3 {
-        return None;
+        return lone_peak(s, points, &near, floor_per_sr, settings);
     }
     // Surround: the median of the readings in the outer half of the window; when that half
     // holds none (a patch scanned only on the peak), the lowest tenth of all readings.
@@ -193,9 +193,77 @@ pub fn fit_peak(
     })
 }
 
+/// A peak read by one reading at its direction and none other within the search radius (a
+/// coarse plan's probe, its peak not refined): unresolved, of the width a lone reading is
+/// given, standing on the median of the readings within three search radii. Without it the
+/// probe's value would be interpolated over triangles tens of degrees wide.
+fn lone_peak(
+    s: &Direction,
+    points: &[(Direction, f64)],
+    near: &[(f64, f64)],
+    floor_per_sr: f64,
+    settings: &PeakSettings,
+) -> Option<Peak> {
+    let top = near
+        .iter()
+        .filter(|(a, _)| *a < SAME_DIRECTION_RAD)
+        .map(|p| p.1)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !top.is_finite() {
+        return None;
+    }
+    let wide = 3.0 * settings.search_radius_deg;
+    let mut around: Vec<f64> = points
+        .iter()
+        .filter(|(d, v)| {
+            let a = d.angle_to_deg(s);
+            a * std::f64::consts::PI / 180.0 >= SAME_DIRECTION_RAD && a < wide && v.is_finite()
+        })
+        .map(|p| p.1)
+        .collect();
+    if around.len() < 3 {
+        return None;
+    }
+    around.sort_by(f64::total_cmp);
+    let surround = around[around.len() / 2].max(0.0);
+    if top <= settings.min_contrast * surround.max(floor_per_sr).max(1e-300) {
+        return None;
+    }
+    let sigma = settings.unresolved_sigma_deg.to_radians();
+    let fraction =
+        (top - surround) * 2.0 * std::f64::consts::PI * sigma * sigma * s.abs_cos_theta().max(1e-3);
+    (fraction >= settings.min_fraction).then_some(Peak {
+        fraction,
+        sigma_rad: sigma,
+        background_per_sr: surround,
+        points_used: 1,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lone_probe_reading_is_an_unresolved_peak_on_its_surround() {
+        let s = Direction::from_angles_deg(180.0, 0.0).unwrap();
+        let mut pts = vec![(s, 500.0)];
+        for t in [150.0, 120.0] {
+            for p in [0.0, 90.0, 180.0, 270.0] {
+                pts.push((Direction::from_angles_deg(t, p).unwrap(), 0.05));
+            }
+        }
+        let settings = PeakSettings::default();
+        let p = fit_peak(&s, &pts, 1e-4, &settings).unwrap();
+        let sigma = settings.unresolved_sigma_deg.to_radians();
+        let want = (500.0 - 0.05) * 2.0 * std::f64::consts::PI * sigma * sigma;
+        assert!((p.fraction - want).abs() < 1e-12 * want, "{p:?}");
+        assert_eq!((p.background_per_sr, p.points_used), (0.05, 1));
+        // A reading that does not stand out is no peak; nor one with nothing around it.
+        pts[0].1 = 0.5;
+        assert_eq!(fit_peak(&s, &pts, 1e-4, &settings), None);
+        assert_eq!(fit_peak(&s, &[(s, 500.0)], 1e-4, &settings), None);
+    }
 
     fn patch(
         s: &Direction,

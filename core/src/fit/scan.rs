@@ -106,6 +106,19 @@ pub fn build_scan(
     grid_n: usize,
     peak: &PeakSettings,
 ) -> ScanModel {
+    build_scan_triangulated(component, incident, readings, scale, grid_n, peak).0
+}
+
+/// As [`build_scan`], with the readings' triangulation (per vertex: the residual in the
+/// interpolation scale, the residual, the reading), which the uncertainty is estimated on.
+pub(crate) fn build_scan_triangulated(
+    component: Component,
+    incident: Direction,
+    readings: &[(Direction, f64)],
+    scale: Scale,
+    grid_n: usize,
+    peak: &PeakSettings,
+) -> (ScanModel, DiskTriangulation<3>) {
     let s = specular(component, &incident);
     let fitted = fit_peak(&s, readings, scale.floor, peak);
     let core_rad = fitted.map_or(0.0, |p| 3.0 * p.sigma_rad);
@@ -138,14 +151,15 @@ pub fn build_scan(
             residual_total = grid_total(&residual, scale);
         }
     }
-    ScanModel {
+    let model = ScanModel {
         incident,
         peak: fitted,
         residual,
         residual_total,
         measured_total: triangulation_total(&tri, 2),
         points: readings.len(),
-    }
+    };
+    (model, tri)
 }
 
 /// Integral of BSDF x |cos theta| over the readings' Delaunay triangles in the equal-area disk:

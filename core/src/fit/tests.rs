@@ -61,6 +61,7 @@ fn scan(
         points,
         metadata: vec![],
         repairs: Repairs::default(),
+        partial: false,
     }
 }
 
@@ -219,6 +220,8 @@ fn the_model_file_round_trips_exactly() {
     write_model(&model, &mut bytes).unwrap();
     let back = read_model(&mut bytes.as_slice()).unwrap();
     assert_eq!(back.metadata, model.metadata);
+    assert_eq!(back.uncertainty, model.uncertainty);
+    assert_eq!(model.uncertainty.len(), data.scans.len());
     assert_eq!(back.sample_name, model.sample_name);
     let (a, b) = (&model.interpolants[0], &back.interpolants[0]);
     assert_eq!(a.scans, b.scans);
@@ -277,6 +280,7 @@ fn each_band_gets_its_own_interpolant_and_keeps_it_in_the_model_file() {
     let (one, _) = fit(&visible, &FitSettings::default()).unwrap();
     let mut v2 = Vec::new();
     write_model(&one, &mut v2).unwrap();
+    assert!(one.faults.is_empty());
     let name_len = u32::from_le_bytes(v2[6..10].try_into().unwrap()) as usize;
     let mut at = 10 + name_len;
     let n_meta = u32::from_le_bytes(v2[at..at + 4].try_into().unwrap());
@@ -288,6 +292,16 @@ fn each_band_gets_its_own_interpolant_and_keeps_it_in_the_model_file() {
     let mut v1 = v2.clone();
     v1[4..6].copy_from_slice(&1u16.to_le_bytes());
     v1.remove(at);
+    // Nor the faults and uncertainties that version 3 ends with.
+    let tail = 4
+        + 4
+        + one
+            .uncertainty
+            .iter()
+            .map(|u| 2 + 24 + 4 + 8 * u.bias_per_sr.len())
+            .sum::<usize>();
+    assert_eq!(v1[v1.len() - tail..v1.len() - tail + 4], 0u32.to_le_bytes());
+    v1.truncate(v1.len() - tail);
     let old = read_model(&mut v1.as_slice()).unwrap();
     assert_eq!(old.interpolants[0].band, SpectralBand::Visible);
     assert_eq!(old.interpolants[0].scans, one.interpolants[0].scans);
@@ -588,8 +602,12 @@ fn collinear_and_duplicated_readings() {
         partial: true,
         ..FitSettings::default()
     };
-    let (model, reports) = fit(&set(vec![s]), &partial).unwrap();
+    let (model, reports) = fit(&set(vec![s.clone()]), &partial).unwrap();
     assert!(!reports[0].scans[0].coverage.is_complete());
+    // A scan its plan calls partial is taken without the setting, and fits the same.
+    s.partial = true;
+    let (_, marked) = fit(&set(vec![s]), &FitSettings::default()).unwrap();
+    assert_eq!(marked[0].scans, reports[0].scans);
     assert!(
         (reports[0].scans[0].model_total - 0.25).abs() < 3e-3,
         "{:?}",
@@ -627,6 +645,7 @@ fn scans_that_leave_the_hemisphere_unread_are_refused_by_name() {
             .collect(),
         metadata: Vec::new(),
         repairs: Repairs::default(),
+        partial: false,
     };
     let inc = Direction::FRONT_NORMAL;
     let mut near = Vec::new();
@@ -707,6 +726,17 @@ fn totals_above_one_are_reported_as_measurement_faults() {
         )),
         "{alone:?}"
     );
+    // The model keeps them, once each, and so does its file: the certification gate reads them
+    // there.
+    let (model, _) = fit(&pair(0.95), &FitSettings::default()).unwrap();
+    assert_eq!(model.faults.len(), 1, "{:?}", model.faults);
+    assert_eq!(model.faults[0], both[0]);
+    let mut bytes = Vec::new();
+    write_model(&model, &mut bytes).unwrap();
+    assert_eq!(
+        read_model(&mut bytes.as_slice()).unwrap().faults,
+        model.faults
+    );
 }
 
 #[test]
@@ -759,6 +789,7 @@ fn a_million_readings_in_one_file() {
         points,
         metadata: vec![],
         repairs: Repairs::default(),
+        partial: false,
     };
     // Through the file format: written as pab-opto text, read back.
     let mut text = Vec::new();

@@ -3,6 +3,9 @@
 //! ([`Reading`]: the readings' own hemispherical total and peak, taken from a measurement set or
 //! from the summaries a fitted model keeps of it):
 //!
+//! - measurement: the readings themselves broke no physical bound (the fit's measurement
+//!   faults: a scan integrating above 1, T + R read above 1 at one incidence), which no file
+//!   made from them can mend;
 //! - energy: T + R at most 1 at every incident direction (the QA report's energy check);
 //! - qa: reciprocity (mean deviation within a tolerance) and no defects;
 //! - totals: the file's total at each measured incidence against the readings' total;
@@ -17,6 +20,7 @@
 
 use crate::band::SpectralBand;
 use crate::component::Component;
+use crate::fit::ingest::MeasurementFault;
 use crate::fit::peak::fit_peak;
 use crate::fit::scan::{specular, trapezoid_total};
 use crate::fit::{FitSettings, Model, noise_floor};
@@ -202,10 +206,11 @@ pub struct GateReport {
     pub totals: Vec<TotalError>,
 }
 
-/// Every check of the gate, in order: energy, qa, totals, peak, metadata.
+/// Every check of the gate, in order: measurement, energy, qa, totals, peak, metadata.
 pub fn check(
     doc: &BsdfDocument,
     readings: &[Reading],
+    faults: &[MeasurementFault],
     truth: &dyn PeakTruth,
     settings: &GateSettings,
 ) -> GateReport {
@@ -218,6 +223,7 @@ pub fn check(
     );
     let (totals_check, totals) = totals(doc, readings, settings);
     let mut checks = vec![
+        measurement(faults),
         energy(&qa),
         reciprocity(&qa, settings),
         totals_check,
@@ -234,6 +240,22 @@ pub fn check(
         },
         qa,
         totals,
+    }
+}
+
+/// The readings broke no physical bound: a fault is the measurement's (most often its
+/// calibration's), and a file made from it would carry it.
+pub fn measurement(faults: &[MeasurementFault]) -> GateCheck {
+    GateCheck {
+        name: "measurement".into(),
+        passed: faults.is_empty(),
+        detail: match faults {
+            [] => "no measurement faults".into(),
+            [one] => format!("measurement fault: {one}"),
+            [first, rest @ ..] => {
+                format!("{} measurement faults; the first: {first}", rest.len() + 1)
+            }
+        },
     }
 }
 

@@ -72,6 +72,7 @@ fn scans() -> MeasurementSet {
             points,
             metadata: vec![],
             repairs: Repairs::default(),
+            partial: false,
         });
     }
     MeasurementSet {
@@ -157,13 +158,39 @@ fn a_good_klems_file_passes_every_check() {
     let r = check(
         &doc,
         &Reading::of_set(&set, &FitSettings::default()),
+        &model.faults,
         &model,
         &GateSettings::default(),
     );
     let names: Vec<&str> = r.gate.checks.iter().map(|c| c.name.as_str()).collect();
-    assert_eq!(names, ["energy", "qa", "totals", "peak", "metadata"]);
+    assert_eq!(
+        names,
+        ["measurement", "energy", "qa", "totals", "peak", "metadata"]
+    );
     assert!(r.gate.passed, "{:#?}", r.gate);
     assert_eq!(r.totals.len(), 4);
+
+    // The same file from readings that broke a bound is not certified, whatever the file.
+    let fault = crate::fit::ingest::MeasurementFault::TotalAboveOne {
+        theta_in_deg: 0.0,
+        phi_in_deg: 0.0,
+        readings_total: 1.3,
+        model_total: 1.29,
+    };
+    let r = check(
+        &doc,
+        &Reading::of_set(&set, &FitSettings::default()),
+        std::slice::from_ref(&fault),
+        &model,
+        &GateSettings::default(),
+    );
+    assert!(!r.gate.passed);
+    let m = &r.gate.checks[0];
+    assert!(
+        !m.passed && m.detail.contains("integrates to 1.3") && m.detail.contains("calibration"),
+        "{m:?}"
+    );
+    assert!(r.gate.checks[1..].iter().all(|c| c.passed));
 }
 
 #[test]
@@ -227,6 +254,7 @@ fn a_tree_keeps_its_through_peak_for_radiance() {
     let r = check(
         &doc,
         &Reading::of_set(&set, &FitSettings::default()),
+        &model.faults,
         &model,
         &GateSettings {
             tree_log2_res: 5,

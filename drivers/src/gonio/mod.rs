@@ -23,6 +23,7 @@ use scan::{Measured, Refinement, Sample, ScanPlan};
 
 use crate::fault::DeviceFault;
 use crate::instrument::{Detector, MotionAxis, Photometer};
+use crate::photocurrent::CurrentReading;
 use crate::transport::Transport;
 use crate::zaber::{Zaber, ZaberAxis};
 use std::sync::Arc;
@@ -131,6 +132,13 @@ pub enum ScanEvent {
         incident_index: usize,
         done: usize,
         planned: usize,
+    },
+    /// An adaptive plan's estimate after a batch: the largest estimated error of the incident
+    /// direction's hemispherical totals, with the points read so far.
+    Estimate {
+        incident_index: usize,
+        estimated_error: f64,
+        points: usize,
     },
 }
 
@@ -327,6 +335,25 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
     pub async fn scan(
         &mut self,
         plan: &ScanPlan,
+        sink: impl FnMut(ScanEvent) + Send,
+    ) -> Result<Vec<IncidentResult>, ScanError> {
+        self.scan_steered(plan, None, &[], sink).await
+    }
+
+    /// As [`Self::scan`]; an adaptive plan then measures, after each incident direction's
+    /// refinement, batch after batch where `steer` says, until its estimate meets the plan's
+    /// target, the direction has taken the plan's `max_points`, or it proposes nothing.
+    ///
+    /// `replay` holds the readings (exit, BSDF) an earlier run of the plan's first incident
+    /// direction stored before it was interrupted: the samples they were read at are taken
+    /// from them, in order, without moving the detector, so a resumed direction finds the same
+    /// peaks and steers to the same places as an uninterrupted one; they are streamed as points
+    /// again.
+    pub async fn scan_steered(
+        &mut self,
+        plan: &ScanPlan,
+        mut steer: Option<&mut scan::Steer<'_>>,
+        replay: &[(UnitVector3<f64>, f64)],
         mut sink: impl FnMut(ScanEvent) + Send,
     ) -> Result<Vec<IncidentResult>, ScanError> {
         let reference = self.reference.ok_or(ScanError::NoReference)?;
@@ -372,6 +399,12 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
                 norm,
                 planned,
                 done: 0,
+                replay: if index == 0 {
+                    replay.to_vec()
+                } else {
+                    Vec::new()
+                },
+                replayed: 0,
             };
             for s in &samples {
                 self.measure_sample(&mut ctx, s, None, &mut result, &mut sink)
@@ -393,6 +426,40 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
                     for s in patch {
                         self.measure_sample(&mut ctx, s, Some(k), &mut result, &mut sink)
                             .await?;
+                    }
+                }
+            }
+            if let (Some(a), Some(steer)) = (&plan.adaptive, steer.as_mut()) {
+                let incident = Kinematics::incident(pose);
+                let mut tried: Vec<UnitVector3<f64>> = Vec::new();
+                loop {
+                    let readings: Vec<(UnitVector3<f64>, f64)> = result
+                        .points
+                        .iter()
+                        .map(|p| (p.exit, p.bsdf_per_sr))
+                        .collect();
+                    let room = a.max_points.saturating_sub(ctx.done);
+                    let s = steer(incident, &readings, a.batch.min(room), &tried);
+                    sink(ScanEvent::Estimate {
+                        incident_index: index,
+                        estimated_error: s.estimated_error,
+                        points: result.points.len(),
+                    });
+                    if s.estimated_error <= a.target_error || s.exits.is_empty() || room == 0 {
+                        break;
+                    }
+                    ctx.planned += s.exits.len().min(room);
+                    for exit in s.exits.into_iter().take(room) {
+                        let before = result.points.len();
+                        let probe = Sample {
+                            exit,
+                            solid_angle_sr: 0.0,
+                        };
+                        self.measure_sample(&mut ctx, &probe, None, &mut result, &mut sink)
+                            .await?;
+                        if result.points.len() == before {
+                            tried.push(exit);
+                        }
                     }
                 }
             }
@@ -429,22 +496,35 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
             }
             return Ok(());
         }
-        self.move_detector(det).await?;
-        if !self.options.settle.is_zero() {
-            tokio::time::sleep(self.options.settle).await;
-        }
-        let reading = match self.detector.read_current().await {
-            Ok(r) => r,
-            Err(DeviceFault::OverRange { .. } | DeviceFault::UnderRange { .. }) => {
-                result.out_of_range += 1;
-                if peak.is_none() && s.solid_angle_sr > 0.0 {
-                    result.unmeasured.push(*s);
+        let (reading, bsdf) = match ctx.replayed_at(s.exit) {
+            // What the earlier run read: its current is not kept, only the BSDF.
+            Some(bsdf) => (
+                CurrentReading {
+                    current_a: bsdf * cos_out / ctx.norm + self.options.dark_current_a,
+                    range_full_scale_a: None,
+                },
+                bsdf,
+            ),
+            None => {
+                self.move_detector(det).await?;
+                if !self.options.settle.is_zero() {
+                    tokio::time::sleep(self.options.settle).await;
                 }
-                return Ok(());
+                let reading = match self.detector.read_current().await {
+                    Ok(r) => r,
+                    Err(DeviceFault::OverRange { .. } | DeviceFault::UnderRange { .. }) => {
+                        result.out_of_range += 1;
+                        if peak.is_none() && s.solid_angle_sr > 0.0 {
+                            result.unmeasured.push(*s);
+                        }
+                        return Ok(());
+                    }
+                    Err(e) => return Err(e.into()),
+                };
+                let bsdf = (reading.current_a - self.options.dark_current_a) * ctx.norm / cos_out;
+                (reading, bsdf)
             }
-            Err(e) => return Err(e.into()),
         };
-        let bsdf = (reading.current_a - self.options.dark_current_a) * ctx.norm / cos_out;
         let (theta_out, phi_out) = to_angles_deg(s.exit);
         let point = ScanPoint {
             incident_index: ctx.index,
@@ -483,4 +563,18 @@ struct PassContext {
     norm: f64,
     planned: usize,
     done: usize,
+    /// Readings of an earlier run to take instead of measuring, and how many were taken.
+    replay: Vec<(UnitVector3<f64>, f64)>,
+    replayed: usize,
+}
+
+impl PassContext {
+    /// The stored reading of an earlier run at `exit`, if it is the next one.
+    fn replayed_at(&mut self, exit: UnitVector3<f64>) -> Option<f64> {
+        let (e, v) = *self.replay.get(self.replayed)?;
+        (kinematics::angle_between(e, exit) < 1e-9).then(|| {
+            self.replayed += 1;
+            v
+        })
+    }
 }

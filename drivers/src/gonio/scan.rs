@@ -92,6 +92,43 @@ impl Refinement {
     }
 }
 
+/// Sampling steered by the estimated error of the current model, after the first pass and the
+/// peaks' refinement: batch after batch where that error is largest, until it is within
+/// `target_error` or the incident direction has taken `max_points`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(deny_unknown_fields)]
+pub struct Adaptive {
+    /// The estimated error of each hemispherical total (transmission, reflection) of an
+    /// incident direction to stop at (absolute, a fraction of the incident flux).
+    pub target_error: f64,
+    /// The most points one incident direction may take, first pass and refinement included.
+    pub max_points: usize,
+    /// Points measured between two estimates.
+    #[serde(default = "Adaptive::default_batch")]
+    pub batch: usize,
+}
+
+impl Adaptive {
+    pub fn default_batch() -> usize {
+        16
+    }
+}
+
+/// What steering says after a batch: the estimated error of the model so far, and where to
+/// measure next (empty: nothing more worth measuring).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Steering {
+    pub estimated_error: f64,
+    pub exits: Vec<UnitVector3<f64>>,
+}
+
+/// Asked after each batch of an adaptive plan with the incident direction, every reading so
+/// far (exit, BSDF), the batch size, and the directions proposed before that gave no reading.
+pub type Steer<'a> = dyn FnMut(UnitVector3<f64>, &[(UnitVector3<f64>, f64)], usize, &[UnitVector3<f64>]) -> Steering
+    + Send
+    + 'a;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
@@ -103,6 +140,8 @@ pub struct ScanPlan {
     pub step_deg: f64,
     #[serde(default)]
     pub refinement: Option<Refinement>,
+    #[serde(default)]
+    pub adaptive: Option<Adaptive>,
 }
 
 /// Where a sample was taken, and the solid angle it stands for.
@@ -420,6 +459,7 @@ mod tests {
                     radius_deg: 1.5,
                     ..Refinement::default()
                 }),
+                adaptive: None,
             }
         );
         let back: ScanPlan = serde_json::from_str(&serde_json::to_string(&plan).unwrap()).unwrap();

@@ -61,14 +61,32 @@ fn point_keys(data: &Value) -> Vec<String> {
         .collect()
 }
 
+/// Four incidences, a 15-degree first pass: a few chunks in, the scan is in its first incidence.
+fn fixed_plan() -> Value {
+    json!({"bsdf": {
+        "incident": [{"theta_deg": 0.0, "phi_deg": 0.0}, {"theta_deg": 20.0, "phi_deg": 90.0}, {"theta_deg": 45.0, "phi_deg": 0.0}, {"theta_deg": 70.0, "phi_deg": 90.0}],
+        "coverage": "sphere", "step_deg": 15.0, "chunk_points": 8}})
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_9_mid_scan_then_restart_resumes_from_the_last_checkpoint() {
-    interrupt_then_resume("crash", Stop::Kill).await;
+    interrupt_then_resume("crash", Stop::Kill, fixed_plan(), 24).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigterm_mid_scan_ends_at_a_checkpoint_and_restart_resumes_from_it() {
-    interrupt_then_resume("sigterm", Stop::Term).await;
+    interrupt_then_resume("sigterm", Stop::Term, fixed_plan(), 24).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kill_9_mid_adaptive_scan_resumes_to_the_points_of_an_uninterrupted_one() {
+    // A target it cannot meet: each incidence spends its 240 points, about 185 in the first pass
+    // and the rest where steering sends it; the kill comes in the first incidence's steering.
+    let plan = json!({"bsdf": {
+        "incident": [{"theta_deg": 30.0, "phi_deg": 0.0}, {"theta_deg": 60.0, "phi_deg": 90.0}],
+        "coverage": "sphere", "step_deg": 15.0, "chunk_points": 8,
+        "adaptive": {"target_error": 1e-9, "max_points": 240, "batch": 8}}});
+    interrupt_then_resume("crash-adaptive", Stop::Kill, plan, 200).await;
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -79,7 +97,9 @@ enum Stop {
     Term,
 }
 
-async fn interrupt_then_resume(name: &str, how: Stop) {
+/// Runs `plan`, stops the service `how` once `kill_at` points are stored, starts it again, and
+/// checks the resumed scan against the same plan run uninterrupted.
+async fn interrupt_then_resume(name: &str, how: Stop, plan: Value, kill_at: i64) {
     let dir = scratch(name);
     let config = dir.join("gonio.toml");
     let db = format!("sqlite://{}", dir.join("gonio.db").display());
@@ -110,9 +130,6 @@ async fn interrupt_then_resume(name: &str, how: Stop) {
         String::from_utf8_lossy(&out.stderr)
     );
     let token = String::from_utf8(out.stdout).unwrap().trim().to_string();
-    let plan = json!({"bsdf": {
-        "incident": [{"theta_deg": 0.0, "phi_deg": 0.0}, {"theta_deg": 20.0, "phi_deg": 90.0}, {"theta_deg": 45.0, "phi_deg": 0.0}, {"theta_deg": 70.0, "phi_deg": 90.0}],
-        "coverage": "sphere", "step_deg": 15.0, "chunk_points": 8}});
 
     let (mut first, base) = serve(&config);
     let c = gonio_client::Client::new(&base, &token);
@@ -124,7 +141,7 @@ async fn interrupt_then_resume(name: &str, how: Stop) {
         .unwrap();
     let total = eventually("a few chunks committed", || async {
         let s = c.get(&format!("/v1/scans/{id}")).await.ok()?;
-        (s["chunks_done"].as_i64()? >= 3).then_some(s["points_total"].as_i64()?)
+        (s["points_done"].as_i64()? >= kill_at).then_some(s["points_total"].as_i64()?)
     })
     .await;
     match how {
@@ -159,6 +176,13 @@ async fn interrupt_then_resume(name: &str, how: Stop) {
         left.points_done
     );
     let at_kill = left.points_done;
+    let adaptive = plan["bsdf"].get("adaptive").is_some();
+    if adaptive {
+        // Killed in the first incidence's steering, after its first pass.
+        let cp = left.checkpoint.clone().unwrap_or_default();
+        assert_eq!(cp["incident"], 0, "{cp}");
+        assert!(cp["points_in_incident"].as_i64().unwrap() > 190, "{cp}");
+    }
     store.close().await;
 
     let (_second, base) = serve(&config);
@@ -205,6 +229,43 @@ async fn interrupt_then_resume(name: &str, how: Stop) {
     .await;
     let reference = point_keys(&c.get(&format!("/v1/scans/{again}/data")).await.unwrap());
     assert_eq!(keys, reference, "no point lost");
+    if adaptive {
+        // The event stream carried each batch's estimate, for both incidences.
+        let store = gonio_store::Store::connect(&db, &Default::default())
+            .await
+            .unwrap();
+        let events = store.events_after(again, 0, 100_000).await.unwrap();
+        let estimates: Vec<(i64, f64)> = events
+            .iter()
+            .filter(|e| e.kind == "estimate")
+            .map(|e| {
+                (
+                    e.payload["incident"].as_i64().unwrap(),
+                    e.payload["estimated_error"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        for incident in [0, 1] {
+            let mine: Vec<f64> = estimates
+                .iter()
+                .filter(|e| e.0 == incident)
+                .map(|e| e.1)
+                .collect();
+            assert!(mine.len() >= 3, "{incident}: {estimates:?}");
+            assert!(
+                mine.last().unwrap() < mine.first().unwrap(),
+                "the estimate falls: {mine:?}"
+            );
+        }
+        // Each incidence spends its budget of 240 samples (those out of the detector's reach
+        // count, and give no point).
+        assert!(
+            (400..=480).contains(&keys.len()),
+            "{} points of a budget of 480",
+            keys.len()
+        );
+        store.close().await;
+    }
     eprintln!(
         "{how:?} at {at_kill} of {} points (checkpoint {}); resumed and completed",
         keys.len(),

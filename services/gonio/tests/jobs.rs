@@ -15,6 +15,11 @@ use support::*;
 
 /// A model of the virtual fabric fitted in this process, with the given metadata.
 fn fabric_model(metadata: &[(&str, &str)]) -> gonio_store::FittedModel {
+    fabric_model_read_at(metadata, 1.0)
+}
+
+/// The fabric's model from readings `gain` times what they should be (a calibration fault).
+fn fabric_model_read_at(metadata: &[(&str, &str)], gain: f64) -> gonio_store::FittedModel {
     let fabric = RollerShadeFabric::with_star(StarSymmetry::Isotropic);
     let mut set = scan_sample(
         &fabric,
@@ -26,6 +31,9 @@ fn fabric_model(metadata: &[(&str, &str)]) -> gonio_store::FittedModel {
     for s in &mut set.scans {
         s.metadata
             .extend(metadata.iter().map(|(k, v)| (k.to_string(), v.to_string())));
+        for p in &mut s.points {
+            p.bsdf_per_sr *= gain;
+        }
     }
     let (model, reports) = fit(&set, &FitSettings::default()).unwrap();
     gonio_workers::worker::fitted_model(&model, &reports, set.point_count() as i64, 0).unwrap()
@@ -434,6 +442,12 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
         .import_model(&fabric_model(&[("manufacturer", "Unknown")]))
         .await
         .unwrap();
+    // Read at three times the light: the readings break T + R <= 1, and the model says so.
+    let miscalibrated = svc
+        .store
+        .import_model(&fabric_model_read_at(&GOOD_METADATA, 3.0))
+        .await
+        .unwrap();
     let http = reqwest::Client::new();
     let read = &svc.tokens["read"];
     let url = |id: i64, q: &str| format!("{}/v1/models/{id}/bsdf?{q}", svc.base);
@@ -555,6 +569,34 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
     assert_eq!(s, 409, "{refused}");
     assert!(
         refused["detail"].as_str().unwrap().contains("metadata"),
+        "{refused}"
+    );
+    // A file made from readings that broke a physical bound is generated, and refused
+    // certification by its measurement check, whatever the file itself holds.
+    let miscalibrated_file = eventually("the miscalibrated file", || async {
+        let r = http
+            .get(url(miscalibrated.id, "basis=klems-quarter"))
+            .bearer_auth(read)
+            .send()
+            .await
+            .ok()?;
+        (r.status() == 200).then(|| r.headers()["gonio-file-id"].to_str().unwrap().to_string())
+    })
+    .await;
+    let (s, refused) = svc
+        .client("certify")
+        .call(
+            reqwest::Method::POST,
+            &format!("/v1/files/{miscalibrated_file}/certificate"),
+            None,
+            &[],
+        )
+        .await
+        .unwrap();
+    assert_eq!(s, 409, "{refused}");
+    let detail = refused["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("measurement") && detail.contains("check the calibration"),
         "{refused}"
     );
     // From the command line: a file of another basis requested, waited for, downloaded with its

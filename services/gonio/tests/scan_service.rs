@@ -486,6 +486,25 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
             .unwrap();
         let scan = wait_state(&op, id, ScanState::Completed).await;
         assert_eq!(scan["calibration_scan_id"], cal_id, "{scan}");
+        // Its record says what the readings say of themselves: every side covered, no fault.
+        let checks = &scan["checks"];
+        assert_eq!(
+            (checks["fits"].as_bool(), checks["faults"].as_u64()),
+            (Some(true), Some(0)),
+            "{name}: {checks}"
+        );
+        let sides = checks["scans"].as_array().unwrap();
+        assert_eq!(
+            sides.len(),
+            4,
+            "two incidences, reflected and transmitted: {checks}"
+        );
+        for c in sides {
+            assert!(c["coverage"]["share"].as_f64().unwrap() >= 0.9, "{c}");
+            // The peak fitted apart: the 30-degree plan does not refine it, and the readings'
+            // own integral spreads its probe reading over tens of degrees.
+            assert!(c["total"].as_f64().unwrap() < 1.0, "{c}");
+        }
         assert_eq!(scan["calibration"]["calibration_scan_id"], cal_id, "{scan}");
         let data = op.get(&format!("/v1/scans/{id}/data")).await.unwrap();
         let mut errors: Vec<f64> = Vec::new();
@@ -522,6 +541,44 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
             "{name}: median {median}, worst {worst}"
         );
     }
+    // A grey card mounted where the Spectralon it names should be: the solid angle comes out
+    // 0.3 / 0.99 of the truth, every BSDF after it 3.3 times too large, and the BSDF scan's
+    // record says so at ingest.
+    lab.scene.mount(Some(std::sync::Arc::new(
+        gonio_sim::virtual_sample::GlossyReflector::diffuse_standard(0.3),
+    )));
+    let wrong = op
+        .post(
+            "/v1/scans",
+            &json!({"instrument": "gonio-serial", "plan": {"calibration": {
+                "standard": {"name": "Spectralon SRS-99 #4411", "reflectance": 0.99}}}}),
+        )
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    wait_state(&op, wrong, ScanState::Completed).await;
+    lab.scene.mount(None);
+    let id = op.post("/v1/scans", &bsdf).await.unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    let scan = wait_state(&op, id, ScanState::Completed).await;
+    assert_eq!(scan["calibration_scan_id"], wrong, "{scan}");
+    let checks = &scan["checks"];
+    assert!(checks["faults"].as_u64().unwrap() > 0, "{checks}");
+    let faults: Vec<&Value> = checks["scans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|c| c["faults"].as_array().unwrap())
+        .collect();
+    assert!(
+        faults
+            .iter()
+            .any(|f| f["kind"] == "energy_above_one" || f["kind"] == "total_above_one"),
+        "{checks}"
+    );
+    eprintln!("the miscalibrated scan's checks: {checks}");
     svc.stop().await;
     drop(lab);
 }

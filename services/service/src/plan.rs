@@ -8,7 +8,7 @@
 //! luminance meter read every `interval_ms` for `duration_s`).
 
 use gonio_drivers::gonio::kinematics::{Kinematics, from_angles_deg};
-use gonio_drivers::gonio::scan::{self, Coverage, Refinement, ScanPlan};
+use gonio_drivers::gonio::scan::{self, Adaptive, Coverage, Refinement, ScanPlan};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -54,6 +54,16 @@ pub struct BsdfPlan {
     /// radiometric head). A WINDOW file needs a scan in each.
     #[serde(default)]
     pub band: gonio_core::band::SpectralBand,
+    /// The scan leaves part of the exit sphere unread on purpose (a region of interest, a
+    /// check of one peak): its record reports the coverage, and the fit takes it instead of
+    /// refusing it.
+    #[serde(default)]
+    pub partial: bool,
+    /// After the first pass and the refinement, measure where the current model's estimated
+    /// error is largest, batch after batch, until each incident direction's hemispherical
+    /// totals are estimated within `target_error` or it has taken `max_points`.
+    #[serde(default)]
+    pub adaptive: Option<Adaptive>,
 }
 
 fn default_dark_readings() -> u32 {
@@ -245,10 +255,15 @@ pub struct DryRun {
     pub point_count: usize,
     /// Refinement points at most (every incident direction with `max_peaks` peaks).
     pub refinement_points_max: usize,
+    /// Points an adaptive plan may add at most (every incident direction to `max_points`).
+    pub adaptive_points_max: usize,
     /// First-pass exit directions the detector cannot reach (lamp shadow, axis limits): they are
     /// skipped and counted, not errors.
     pub unreachable_points: usize,
+    /// The first pass's time.
     pub estimate_s: f64,
+    /// With every refinement and adaptive point the plan allows: the time to book.
+    pub estimate_max_s: f64,
     /// Limit violations that refuse the plan (an incident direction the sample axes cannot set).
     pub violations: Vec<FieldError>,
 }
@@ -280,6 +295,7 @@ impl BsdfPlan {
     pub fn scan_plan_of(&self, index: usize) -> ScanPlan {
         let a = &self.incident[index];
         ScanPlan {
+            adaptive: self.adaptive.clone(),
             incident: vec![(a.theta_deg, a.phi_deg)],
             coverage: self.coverage,
             step_deg: self.step_deg,
@@ -381,11 +397,45 @@ impl BsdfPlan {
                 format!("{} is outside 1..=4096", self.chunk_points),
             ));
         }
+        if let Some(a) = &self.adaptive {
+            if !(a.target_error.is_finite() && a.target_error > 0.0 && a.target_error <= 1.0) {
+                errors.push(FieldError::new(
+                    format!("{at}/adaptive/target_error"),
+                    format!("{} is outside (0, 1]", a.target_error),
+                ));
+            }
+            if !(1..=MAX_PLAN_POINTS).contains(&a.max_points) {
+                errors.push(FieldError::new(
+                    format!("{at}/adaptive/max_points"),
+                    format!("{} is outside 1..={MAX_PLAN_POINTS}", a.max_points),
+                ));
+            }
+            if !(1..=1000).contains(&a.batch) {
+                errors.push(FieldError::new(
+                    format!("{at}/adaptive/batch"),
+                    format!("{} is outside 1..=1000", a.batch),
+                ));
+            }
+        }
+    }
+
+    /// The most points an adaptive plan may add to its first passes and refinements.
+    pub fn adaptive_points_max(&self) -> usize {
+        match &self.adaptive {
+            None => 0,
+            Some(a) => {
+                let fixed = self.first_pass_len()
+                    + self.refinement_points_max() / self.incident.len().max(1);
+                a.max_points.saturating_sub(fixed) * self.incident.len()
+            }
+        }
     }
 
     /// The service's limit across fields (checked once every field is valid).
     fn limits(&self, at: &str, errors: &mut Vec<FieldError>) {
-        let total = self.first_pass_len() * self.incident.len() + self.refinement_points_max();
+        let total = self.first_pass_len() * self.incident.len()
+            + self.refinement_points_max()
+            + self.adaptive_points_max();
         if total > MAX_PLAN_POINTS {
             errors.push(FieldError::new(
                 format!("{at}/step_deg"),
@@ -504,31 +554,42 @@ impl PlanSpec {
                 }
                 let points = self.point_count();
                 let refinement = p.refinement_points_max();
+                let adaptive = p.adaptive_points_max();
+                let first = (points - unreachable.min(points)) as f64 * seconds_per_point;
                 DryRun {
                     kind: "bsdf".into(),
                     point_count: points,
                     refinement_points_max: refinement,
+                    adaptive_points_max: adaptive,
                     unreachable_points: unreachable,
-                    estimate_s: (points - unreachable.min(points)) as f64 * seconds_per_point,
+                    estimate_s: first,
+                    estimate_max_s: first + (refinement + adaptive) as f64 * seconds_per_point,
                     violations,
                 }
             }
-            PlanSpec::Calibration(p) => DryRun {
-                kind: "calibration".into(),
-                point_count: p.standard_points(),
-                refinement_points_max: 0,
-                unreachable_points: 0,
+            PlanSpec::Calibration(p) => {
                 // The reference and the dark readings, then the standard's points.
-                estimate_s: (1 + p.dark_readings as usize + p.standard_points()) as f64
-                    * seconds_per_point,
-                violations: vec![],
-            },
+                let t =
+                    (1 + p.dark_readings as usize + p.standard_points()) as f64 * seconds_per_point;
+                DryRun {
+                    kind: "calibration".into(),
+                    point_count: p.standard_points(),
+                    refinement_points_max: 0,
+                    adaptive_points_max: 0,
+                    unreachable_points: 0,
+                    estimate_s: t,
+                    estimate_max_s: t,
+                    violations: vec![],
+                }
+            }
             PlanSpec::MeterLog(p) => DryRun {
                 kind: "meter_log".into(),
                 point_count: p.readings() as usize,
                 refinement_points_max: 0,
+                adaptive_points_max: 0,
                 unreachable_points: 0,
                 estimate_s: p.duration_s,
+                estimate_max_s: p.duration_s,
                 violations: vec![],
             },
         }
@@ -550,6 +611,8 @@ mod tests {
             refinement: None,
             chunk_points: 64,
             band: Default::default(),
+            partial: false,
+            adaptive: None,
         })
     }
 

@@ -137,6 +137,9 @@ pub struct ScanRecord {
     /// What a calibration scan measured, or what a BSDF scan was normalised with: the beam and
     /// dark currents, the detector's solid angle and where each came from.
     pub calibration: Option<serde_json::Value>,
+    /// A completed BSDF scan: what its readings say of themselves (migrations 0008): per
+    /// incident direction and exit side the coverage, the readings' total, the faults.
+    pub checks: Option<serde_json::Value>,
 }
 
 impl Record for ScanRecord {
@@ -144,7 +147,7 @@ impl Record for ScanRecord {
     const TABLE: &'static str = "scans";
     const COLUMNS: &'static str = "id, instrument_id, sample_id, plan_id, kind, plan_json, state, reason, \
          queue_rank, points_total, points_done, chunks_done, control, current_run, created_ms, \
-         updated_ms, started_ms, finished_ms, checkpoint_json, calibration_scan_id, calibration_json";
+         updated_ms, started_ms, finished_ms, checkpoint_json, calibration_scan_id, calibration_json, checks_json";
 
     fn from_row(r: &AnyRow) -> StoreResult<ScanRecord> {
         let control: Option<String> = get(r, "control")?;
@@ -173,6 +176,7 @@ impl Record for ScanRecord {
             checkpoint: json_opt(r, "checkpoint_json")?,
             calibration_scan_id: get(r, "calibration_scan_id")?,
             calibration: json_opt(r, "calibration_json")?,
+            checks: json_opt(r, "checks_json")?,
         })
     }
 }
@@ -293,6 +297,60 @@ impl Store {
         push_event(&mut tx, scan, "calibration", calibration).await?;
         tx.commit().await?;
         Ok(record)
+    }
+
+    /// Keeps what a BSDF scan's readings say of themselves, by the run that read them.
+    pub async fn set_checks(
+        &self,
+        scan: i64,
+        run: i64,
+        checks: &serde_json::Value,
+    ) -> StoreResult<ScanRecord> {
+        let mut tx = self.write().await?;
+        let moved = sqlx::query(
+            "UPDATE scans SET checks_json = $3, updated_ms = $4 \
+             WHERE id = $1 AND current_run = $2 AND state = 'running'",
+        )
+        .bind(scan)
+        .bind(run)
+        .bind(checks.to_string())
+        .bind(now_ms())
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if moved != 1 {
+            return Err(StoreError::Fenced { scan, run });
+        }
+        let record = scan_in(&mut tx, scan).await?;
+        push_event(&mut tx, scan, "checks", checks).await?;
+        tx.commit().await?;
+        Ok(record)
+    }
+
+    /// An adaptive scan's estimate after a batch, kept as an `estimate` event, by the run
+    /// that made it.
+    pub async fn record_estimate(
+        &self,
+        scan: i64,
+        run: i64,
+        estimate: &serde_json::Value,
+    ) -> StoreResult<()> {
+        let mut tx = self.write().await?;
+        let moved = sqlx::query(
+            "UPDATE scans SET updated_ms = $3 WHERE id = $1 AND current_run = $2 AND state = 'running'",
+        )
+        .bind(scan)
+        .bind(run)
+        .bind(now_ms())
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if moved != 1 {
+            return Err(StoreError::Fenced { scan, run });
+        }
+        push_event(&mut tx, scan, "estimate", estimate).await?;
+        tx.commit().await?;
+        Ok(())
     }
 
     /// Newest first, in pages (the cursor is the last id of the previous page); `state` filters.

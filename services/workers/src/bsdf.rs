@@ -623,7 +623,13 @@ fn finish(
 ) -> Result<Generated, GenerateError> {
     let mut bytes = Vec::new();
     write_bsdf_xml(&doc, &mut bytes)?;
-    let report = gate::check(&doc, &Reading::of_model(model), model, settings);
+    let report = gate::check(
+        &doc,
+        &Reading::of_model(model),
+        &model.faults,
+        model,
+        settings,
+    );
     let sha256 = gonio_store::sha256_hex(&bytes);
     Ok(Generated {
         bytes,

@@ -5,7 +5,7 @@
 use crate::bsdf::{BsdfRequest, generate};
 use gonio_core::band::SpectralBand;
 use gonio_core::fit::symmetry::Symmetry;
-use gonio_core::fit::{FitSettings, fit, read_model, write_model};
+use gonio_core::fit::{FitError, FitSettings, fit, read_model, write_model};
 use gonio_core::measure::{Colorimetry, IncidentScan, MeasurementSet, Repairs, ScanPoint};
 use gonio_store::{
     BsdfPoint, ChunkPoints, FittedModel, JobRecord, NewBsdfFile, ScanState, Store, StoreError,
@@ -189,11 +189,28 @@ impl Worker {
             ..FitSettings::default()
         };
         let points = set.point_count() as i64;
+        // The stored scan each of the set's scans came from, to name it when the fit refuses it.
+        let stored: Vec<String> = set
+            .scans
+            .iter()
+            .map(|s| {
+                s.metadata
+                    .iter()
+                    .find(|(k, _)| k == "gonio_scan")
+                    .map_or_else(String::new, |(_, v)| v.clone())
+            })
+            .collect();
         let started = Instant::now();
         let (model_fit, reports) = tokio::task::spawn_blocking(move || fit(&set, &settings))
             .await
             .map_err(|e| Work::Failed(format!("the fit panicked: {e}")))?
-            .map_err(|e| Work::Failed(format!("fit: {e}")))?;
+            .map_err(|e| match &e {
+                FitError::Incomplete { scan, .. } => Work::Failed(format!(
+                    "fit: stored scan {}: {e} (its plan's \"partial\": true)",
+                    stored.get(*scan).map_or("?", String::as_str)
+                )),
+                _ => Work::Failed(format!("fit: {e}")),
+            })?;
         let fit_ms = started.elapsed().as_millis() as i64;
         let fitted = fitted_model(&model_fit, &reports, points, fit_ms)
             .map_err(|e| Work::Failed(e.to_string()))?;
@@ -355,45 +372,65 @@ async fn measurement_set(store: &Store, scan_ids: &[i64]) -> Result<MeasurementS
         if scan.state != ScanState::Completed {
             return Err(Work::Failed(format!("scan {id} is {}", scan.state)));
         }
-        // The band the plan set the detector to (plans before bands were photopic).
-        let band: SpectralBand = scan
-            .plan
-            .get("bsdf")
-            .and_then(|p| p.get("band"))
-            .and_then(|b| serde_json::from_value(b.clone()).ok())
-            .unwrap_or_default();
-        let mut meta = vec![
-            ("gonio_scan".to_string(), id.to_string()),
-            ("instrument".to_string(), scan.instrument_id.clone()),
-        ];
-        meta.extend(calibration_metadata(&scan));
-        if let Some(sid) = scan.sample_id
-            && let Some(s) = store.get_sample(sid).await?
-        {
-            set.sample_name.get_or_insert(s.sample.name.clone());
-            meta.extend(crate::bsdf::sample_metadata(&s.sample));
+        let (name, scans) = incident_scans(store, &scan).await?;
+        if let Some(name) = name {
+            set.sample_name.get_or_insert(name);
         }
-        let mut points: Vec<BsdfPoint> = Vec::new();
-        for c in store.chunks(id).await? {
-            if let ChunkPoints::Bsdf(p) = c.points {
-                points.extend(p);
-            }
-        }
-        for g in incident_groups(&points) {
-            set.scans.push(IncidentScan {
-                component: g.component,
-                theta_in_deg: g.theta_in_deg,
-                phi_in_deg: g.phi_in_deg,
-                band,
-                colorimetry: Colorimetry::CieY,
-                points: merge_repeats(g.points),
-                metadata: meta.clone(),
-                repairs: Repairs::default(),
-            });
-        }
+        set.scans.extend(scans);
     }
     if set.scans.is_empty() {
         return Err(Work::Failed("the scans hold no BSDF points".into()));
     }
     Ok(set)
+}
+
+/// One stored BSDF scan's points as the fit reads them, per (incident direction, component)
+/// with repeats merged, the sample's record and the calibration as each one's header metadata;
+/// with the sample's name.
+pub async fn incident_scans(
+    store: &Store,
+    scan: &gonio_store::ScanRecord,
+) -> Result<(Option<String>, Vec<IncidentScan>), StoreError> {
+    let id = scan.id;
+    // The band the plan set the detector to (plans before bands were photopic).
+    let band: SpectralBand = scan
+        .plan
+        .get("bsdf")
+        .and_then(|p| p.get("band"))
+        .and_then(|b| serde_json::from_value(b.clone()).ok())
+        .unwrap_or_default();
+    let partial = scan.plan["bsdf"]["partial"].as_bool().unwrap_or(false);
+    let mut meta = vec![
+        ("gonio_scan".to_string(), id.to_string()),
+        ("instrument".to_string(), scan.instrument_id.clone()),
+    ];
+    meta.extend(calibration_metadata(scan));
+    let mut name = None;
+    if let Some(sid) = scan.sample_id
+        && let Some(s) = store.get_sample(sid).await?
+    {
+        name = Some(s.sample.name.clone());
+        meta.extend(crate::bsdf::sample_metadata(&s.sample));
+    }
+    let mut points: Vec<BsdfPoint> = Vec::new();
+    for c in store.chunks(id).await? {
+        if let ChunkPoints::Bsdf(p) = c.points {
+            points.extend(p);
+        }
+    }
+    let scans = incident_groups(&points)
+        .into_iter()
+        .map(|g| IncidentScan {
+            component: g.component,
+            theta_in_deg: g.theta_in_deg,
+            phi_in_deg: g.phi_in_deg,
+            band,
+            colorimetry: Colorimetry::CieY,
+            points: merge_repeats(g.points),
+            metadata: meta.clone(),
+            repairs: Repairs::default(),
+            partial,
+        })
+        .collect();
+    Ok((name, scans))
 }

@@ -150,6 +150,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .await
         .context("connecting the drivers")?;
     let plan = ScanPlan {
+        adaptive: None,
         incident: parse_incident(&args.incident)?,
         coverage: Coverage::Sphere,
         step_deg: args.step_deg,

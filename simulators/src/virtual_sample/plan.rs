@@ -9,6 +9,8 @@ use super::{AnalyticBsdf, component_between};
 use crate::noise::SplitMix64;
 use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
+use gonio_core::fit::adaptive::steer;
+use gonio_core::fit::uncertainty::NoiseModel;
 use gonio_core::geom::{Direction, Side};
 use gonio_core::measure::{Colorimetry, IncidentScan, MeasurementSet, Repairs, ScanPoint};
 use gonio_core::pabopto::{ValueFormat, write_pabopto};
@@ -67,6 +69,7 @@ impl VirtualScan {
         };
         VirtualScan {
             plan: ScanPlan {
+                adaptive: None,
                 incident,
                 coverage,
                 step_deg: Self::DEFAULT_STEP_DEG,
@@ -132,9 +135,36 @@ impl VirtualScan {
     }
 }
 
+/// How long a virtual scan keeps the instrument: per reading the detector's move from the
+/// last one (the angle between the two exit directions at [`DETECTOR_DEG_PER_S`]) and the
+/// settle and read ([`SECONDS_PER_READING`]); the sample's move to each incidence
+/// ([`SECONDS_PER_INCIDENCE`]). A plain model: the lab's own axes differ, both plans pay it alike.
+pub const SECONDS_PER_READING: f64 = 0.5;
+pub const DETECTOR_DEG_PER_S: f64 = 20.0;
+pub const SECONDS_PER_INCIDENCE: f64 = 10.0;
+
+/// A virtual scan's readings and its instrument time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanTime {
+    pub readings: usize,
+    pub seconds: f64,
+}
+
 /// Scans `sample` along `scan`: one incident scan per kept component and incident direction lit
 /// from that component's side, component by component.
 pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> MeasurementSet {
+    scan_sample_timed(sample, scan).0
+}
+
+/// As [`scan_sample`], with the instrument time the scan took.
+pub fn scan_sample_timed(
+    sample: &dyn AnalyticBsdf,
+    scan: &VirtualScan,
+) -> (MeasurementSet, ScanTime) {
+    let mut time = ScanTime {
+        readings: 0,
+        seconds: 0.0,
+    };
     // One sample, whatever the band: its name is the sample's, the readings the band's.
     let name = sample.name();
     let in_band = sample.in_band(scan.band);
@@ -191,6 +221,53 @@ pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> Measurement
                 read(s, &mut points);
             }
         }
+        // An adaptive plan: batch after batch where the model of the readings so far is least
+        // certain, as the scan engine steers (the noise model the one the scan states).
+        if let Some(a) = &scan.plan.adaptive {
+            let noise = NoiseModel {
+                relative: scan.noise_relative,
+                floor_per_sr: scan.noise_floor_per_sr,
+                stated: true,
+            };
+            let mut tried: Vec<Direction> = Vec::new();
+            loop {
+                let readings: Vec<(Direction, f64)> = points
+                    .iter()
+                    .filter_map(|p| {
+                        Some((Direction::from_xyz(p.0.x, p.0.y, p.0.z)?, p.2.bsdf_per_sr))
+                    })
+                    .collect();
+                let room = a.max_points.saturating_sub(readings.len() + tried.len());
+                let s = steer(&inc, &readings, &noise, a.batch.min(room), &tried);
+                if s.estimated_error <= a.target_error || s.exits.is_empty() || room == 0 {
+                    break;
+                }
+                for d in s.exits {
+                    let before = points.len();
+                    let v = d.vector();
+                    let sample = Sample {
+                        exit: UnitVector3::new_normalize(v),
+                        solid_angle_sr: 0.0,
+                    };
+                    read(&sample, &mut points);
+                    if points.len() == before {
+                        tried.push(d);
+                    }
+                }
+            }
+        }
+        time.seconds += SECONDS_PER_INCIDENCE;
+        for pair in points.windows(2) {
+            let a = pair[0]
+                .0
+                .dot(&pair[1].0)
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees();
+            time.seconds += a / DETECTOR_DEG_PER_S;
+        }
+        time.readings += points.len();
+        time.seconds += points.len() as f64 * SECONDS_PER_READING;
         for (k, &c) in scan.components.iter().enumerate() {
             if c.incident_side() != side {
                 continue;
@@ -209,15 +286,25 @@ pub fn scan_sample(sample: &dyn AnalyticBsdf, scan: &VirtualScan) -> Measurement
                 metadata: vec![
                     ("beam_fwhm_deg".into(), sample.beam_fwhm_deg().to_string()),
                     ("sample_label".into(), name.clone()),
+                    // The detector's noise model, as an instrument states it.
+                    ("noise_relative".into(), scan.noise_relative.to_string()),
+                    (
+                        "noise_floor_per_sr".into(),
+                        scan.noise_floor_per_sr.to_string(),
+                    ),
                 ],
                 repairs: Repairs::default(),
+                partial: false,
             });
         }
     }
-    MeasurementSet {
-        sample_name: Some(name),
-        scans: per_component.into_iter().flatten().collect(),
-    }
+    (
+        MeasurementSet {
+            sample_name: Some(name),
+            scans: per_component.into_iter().flatten().collect(),
+        },
+        time,
+    )
 }
 
 /// Writes a measurement set as pab-opto files (one per scan) into `dir`; returns the paths.

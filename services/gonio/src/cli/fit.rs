@@ -162,15 +162,29 @@ pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
             r.floor_per_sr,
             r.negative_readings
         );
+        if let Some(n) = r.noise {
+            say!(
+                out,
+                "  noise model: {:.2} % + {:.2e} 1/sr ({})",
+                100.0 * n.relative,
+                n.floor_per_sr,
+                if n.stated {
+                    "stated by the scans"
+                } else {
+                    "estimated from the readings"
+                }
+            );
+        }
         say!(
             out,
-            "  {:>7} {:>7} {:>7} {:>10} {:>9} {:>10} {:>10} {:>9} {:>8}",
+            "  {:>7} {:>7} {:>7} {:>10} {:>9} {:>10} {:>9} {:>10} {:>9} {:>8}",
             "theta",
             "phi",
             "points",
             "direct",
             "FWHM deg",
             "model T/R",
+            "+/- est",
             "readings",
             "coverage",
             "gap deg"
@@ -178,17 +192,37 @@ pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
         for sc in &r.scans {
             say!(
                 out,
-                "  {:7.2} {:7.2} {:7} {:>10} {:>9} {:10.5} {:10.5} {:>8.1}% {:8.1}",
+                "  {:7.2} {:7.2} {:7} {:>10} {:>9} {:10.5} {:>9} {:10.5} {:>8.1}% {:8.1}",
                 sc.theta_in_deg,
                 sc.phi_in_deg,
                 sc.points,
                 sc.peak_fraction.map_or("-".into(), |f| format!("{f:.5}")),
                 sc.peak_fwhm_deg.map_or("-".into(), |f| format!("{f:.2}")),
                 sc.model_total,
+                sc.total_error_estimate
+                    .map_or("-".into(), |e| format!("{e:.5}")),
                 sc.measured_total,
                 100.0 * sc.coverage.share,
                 sc.coverage.largest_gap_deg
             );
+        }
+        if !r.least_certain.is_empty() {
+            say!(
+                out,
+                "  least certain (estimated error of a Klems exit patch's flux, largest first):"
+            );
+            for u in &r.least_certain {
+                say!(
+                    out,
+                    "    incidence {:.1} deg, {:.1} deg; exit patch at theta {:.1}, phi {:.1}: +/- {:.2e} ({:.1} % of the patch's mean)",
+                    u.theta_in_deg,
+                    u.phi_in_deg,
+                    u.exit_theta_deg,
+                    u.exit_phi_deg,
+                    u.flux_error,
+                    100.0 * u.relative_error
+                );
+            }
         }
         for f in &r.faults {
             say!(out, "  measurement fault: {f}");

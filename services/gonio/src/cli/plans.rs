@@ -117,13 +117,18 @@ pub fn run(a: PlansArgs, out: Output) -> anyhow::Result<ExitCode> {
                     println!("{}", serde_json::to_string_pretty(&dry)?);
                 } else {
                     println!(
-                        "{}: {} points ({} unreachable, skipped), up to {} more refining peaks; about {} on {}",
+                        "{}: {} points ({} unreachable, skipped), up to {} more refining peaks{}; about {} on {}, {} at most",
                         dry["kind"].as_str().unwrap_or(""),
                         dry["point_count"],
                         dry["unreachable_points"],
                         dry["refinement_points_max"],
+                        match dry["adaptive_points_max"].as_u64() {
+                            Some(n) if n > 0 => format!(" and {n} adaptive"),
+                            _ => String::new(),
+                        },
                         hms(dry["estimate_s"].as_f64().unwrap_or(0.0)),
-                        body["instrument"].as_str().unwrap_or("the default timing")
+                        body["instrument"].as_str().unwrap_or("the default timing"),
+                        hms(dry["estimate_max_s"].as_f64().unwrap_or(0.0))
                     );
                     for v in &violations {
                         println!(

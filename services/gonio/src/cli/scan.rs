@@ -214,7 +214,45 @@ async fn show(client: &Client, id: i64, json_out: bool) -> anyhow::Result<ExitCo
                 .unwrap_or_default()
         );
     }
+    print_checks(&s["checks"]);
     Ok(ExitCode::SUCCESS)
+}
+
+/// A completed BSDF scan's checks at ingest: one line per incident direction and exit side
+/// that falls short or breaks a bound, after a summary.
+fn print_checks(checks: &serde_json::Value) {
+    let Some(scans) = checks["scans"].as_array() else {
+        return;
+    };
+    println!(
+        "checks: {} sides read, {} short of 90 % coverage, {} measurement faults",
+        scans.len(),
+        checks["incomplete"],
+        checks["faults"]
+    );
+    for c in scans {
+        let cov = &c["coverage_isotropic"];
+        let short = !c["partial"].as_bool().unwrap_or(false)
+            && cov["share"].as_f64().is_some_and(|s| s < 0.9);
+        let at = format!(
+            "  {} at {} deg, {} deg",
+            c["component"].as_str().unwrap_or(""),
+            c["theta_in_deg"],
+            c["phi_in_deg"]
+        );
+        if short {
+            println!(
+                "{at}: covers {:.1} % (largest gap {:.0} deg around theta {:.0}, phi {:.0})",
+                100.0 * cov["share"].as_f64().unwrap_or(0.0),
+                cov["largest_gap_deg"].as_f64().unwrap_or(0.0),
+                cov["gap_theta_deg"].as_f64().unwrap_or(0.0),
+                cov["gap_phi_deg"].as_f64().unwrap_or(0.0)
+            );
+        }
+        for f in c["faults"].as_array().into_iter().flatten() {
+            println!("{at}: measurement fault {f}");
+        }
+    }
 }
 
 async fn control(client: &Client, id: i64, verb: &str, json_out: bool) -> anyhow::Result<ExitCode> {

@@ -87,6 +87,8 @@ fn bsdf_plan(incident: &[(f64, f64)], exit_step_deg: f64) -> BsdfPlan {
         }),
         chunk_points: 64,
         band: Default::default(),
+        partial: false,
+        adaptive: None,
     }
 }
 

@@ -135,6 +135,17 @@ fn field_limits() -> Vec<(&'static str, &'static str, Value)> {
             json!({"minimum": 0, "maximum": 10}),
         ),
         (
+            "Adaptive",
+            "target_error",
+            json!({"exclusiveMinimum": 0.0, "maximum": 1.0}),
+        ),
+        (
+            "Adaptive",
+            "max_points",
+            json!({"minimum": 1, "maximum": crate::plan::MAX_PLAN_POINTS}),
+        ),
+        ("Adaptive", "batch", json!({"minimum": 1, "maximum": 1000})),
+        (
             "CalibrationPlan",
             "dark_readings",
             json!({"minimum": 1, "maximum": 1000}),

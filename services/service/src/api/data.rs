@@ -230,6 +230,7 @@ pub async fn pabopto_file(
             ("instrument".into(), scan.instrument_id.clone()),
         ],
         repairs: Repairs::default(),
+        partial: false,
     };
     let mut body = Vec::new();
     write_pabopto(

@@ -122,6 +122,7 @@ where
         crate::plan::CalibrationPlan, crate::plan::ReflectanceStandard,
         crate::calibration::Calibration, crate::calibration::CalibrationSource,
         crate::plan::IncidentAngles, gonio_drivers::gonio::scan::Refinement,
+        gonio_drivers::gonio::scan::Adaptive,
         gonio_drivers::gonio::scan::Coverage, gonio_drivers::gonio::scan::Pattern,
         crate::plan::DryRun,
         gonio_store::NewSample, gonio_store::Sample, gonio_store::InstrumentRecord,

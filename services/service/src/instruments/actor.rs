@@ -5,7 +5,7 @@
 //! every exit, panics included, ends the run in the store and puts the instrument in its safe
 //! state (axes parked, detector idle).
 
-use super::source::{Device, MeterSource, ScanSource, Simulators, SourceFault};
+use super::source::{Device, MeterSource, ScanSource, Simulators, SourceFault, Streamed};
 use super::{ActorCommand, InstrumentConfig};
 use crate::calibration::Calibration;
 use crate::events::EventHub;
@@ -322,7 +322,65 @@ async fn calibration_of(
     Ok(cal)
 }
 
+/// A BSDF scan's run; when its last incident direction is stored, what the readings say of
+/// themselves is written on the scan.
 async fn run_bsdf<S: ScanSource>(
+    run: &mut Run<'_>,
+    src: &mut S,
+    plan: &BsdfPlan,
+    claim: &Claim,
+    config: &InstrumentConfig,
+) -> End {
+    match measure_bsdf(run, src, plan, claim, config).await {
+        End::Completed => match record_checks(run).await {
+            Ok(()) => End::Completed,
+            Err(end) => end,
+        },
+        end => end,
+    }
+}
+
+/// The checks at ingest of every incident direction and exit side the scan read
+/// (`gonio_core::fit::ingest::check_set`), kept in the scan's record with a `checks` event.
+async fn record_checks(run: &Run<'_>) -> Result<(), End> {
+    let Some(scan) = run.store.get_scan(run.scan).await.map_err(End::from)? else {
+        return Err(End::Fenced);
+    };
+    let (_, scans) = gonio_workers::worker::incident_scans(run.store, &scan)
+        .await
+        .map_err(End::from)?;
+    let checks = tokio::task::spawn_blocking(move || {
+        gonio_core::fit::ingest::check_set(&gonio_core::measure::MeasurementSet {
+            sample_name: None,
+            scans,
+        })
+    })
+    .await
+    .map_err(|e| End::Fault(format!("checking the readings: {e}")))?;
+    let faults: usize = checks.iter().map(|c| c.faults.len()).sum();
+    let incomplete = checks.iter().filter(|c| !c.fits()).count();
+    if faults > 0 || incomplete > 0 {
+        tracing::warn!(
+            faults,
+            incomplete,
+            "the readings fail their checks at ingest"
+        );
+    }
+    let json = serde_json::json!({
+        "fits": incomplete == 0,
+        "incomplete": incomplete,
+        "faults": faults,
+        "scans": checks,
+    });
+    run.store
+        .set_checks(run.scan, run.run, &json)
+        .await
+        .map_err(End::from)?;
+    run.hub.notify(run.scan);
+    Ok(())
+}
+
+async fn measure_bsdf<S: ScanSource>(
     run: &mut Run<'_>,
     src: &mut S,
     plan: &BsdfPlan,
@@ -351,12 +409,22 @@ async fn run_bsdf<S: ScanSource>(
         return End::Fault(format!("preparing: {e}"));
     }
     for index in start..plan.incident.len() {
-        let (tx, mut rx) = mpsc::unbounded_channel::<BsdfPoint>();
+        let (tx, mut rx) = mpsc::unbounded_channel::<Streamed>();
+        // A resumed incident direction takes the points already stored again (its peaks and its
+        // steering follow from them) without measuring them, and does not store them twice.
+        let stored = if skip > 0 {
+            match stored_points(run, index).await {
+                Ok(p) => p,
+                Err(end) => return end,
+            }
+        } else {
+            Vec::new()
+        };
         let mut stored_in_incident = skip;
         let mut to_skip = skip;
         skip = 0;
         let mut buffer: Vec<BsdfPoint> = Vec::with_capacity(plan.chunk_points);
-        let engine = src.scan_incident(plan, index, tx);
+        let engine = src.scan_incident(plan, index, stored, tx);
         tokio::pin!(engine);
         let mut result: Option<Result<(), SourceFault>> = None;
         loop {
@@ -364,10 +432,15 @@ async fn run_bsdf<S: ScanSource>(
                 r = &mut engine, if result.is_none() => result = Some(r),
                 p = rx.recv() => match p {
                     None => break,
-                    // A resumed incident direction is measured again from its start (its peaks
-                    // must be found again); the points already stored are not stored twice.
-                    Some(_) if to_skip > 0 => to_skip -= 1,
-                    Some(p) => {
+                    Some(Streamed::Estimate { estimated_error, points }) => {
+                        let e = serde_json::json!({"incident": index, "estimated_error": estimated_error, "points": points});
+                        if let Err(e) = run.store.record_estimate(run.scan, run.run, &e).await {
+                            return e.into();
+                        }
+                        run.hub.notify(run.scan);
+                    }
+                    Some(Streamed::Point(_)) if to_skip > 0 => to_skip -= 1,
+                    Some(Streamed::Point(p)) => {
                         buffer.push(p);
                         stored_in_incident += 1;
                         if buffer.len() >= plan.chunk_points {
@@ -404,6 +477,17 @@ async fn run_bsdf<S: ScanSource>(
         }
     }
     End::Completed
+}
+
+/// The points stored so far of incident direction `index` (an interrupted run's).
+async fn stored_points(run: &Run<'_>, index: usize) -> Result<Vec<BsdfPoint>, End> {
+    let mut out = Vec::new();
+    for c in run.store.chunks(run.scan).await.map_err(End::from)? {
+        if let ChunkPoints::Bsdf(p) = c.points {
+            out.extend(p.into_iter().filter(|p| p.incident_index as usize == index));
+        }
+    }
+    Ok(out)
 }
 
 fn checkpoint_json<T: Serialize>(cp: T) -> serde_json::Value {

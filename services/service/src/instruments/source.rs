@@ -51,15 +51,67 @@ pub trait ScanSource: Send {
     /// What a simulated lab knows of its own detector (solid angle, dark current); `None` for
     /// real hardware, which must be calibrated.
     fn simulated_calibration(&self) -> Option<(f64, f64)>;
-    /// Measures incident direction `index` of `plan`, every point sent to `points` as it is read.
+    /// Measures incident direction `index` of `plan`, every point sent to `out` as it is read
+    /// (an adaptive plan's estimates too). `stored` are the points an interrupted run of this
+    /// direction stored: taken again as they were, not measured again.
     fn scan_incident(
         &mut self,
         plan: &BsdfPlan,
         index: usize,
-        points: UnboundedSender<BsdfPoint>,
+        stored: Vec<BsdfPoint>,
+        out: UnboundedSender<Streamed>,
     ) -> impl Future<Output = Result<(), SourceFault>> + Send;
     /// The safe state: axes parked at home, the detector idle (no exchange in flight).
     fn safe_state(&mut self) -> impl Future<Output = Result<(), SourceFault>> + Send;
+}
+
+/// What a scan of one incident direction streams.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Streamed {
+    Point(BsdfPoint),
+    /// An adaptive plan's estimate after a batch: the largest estimated error of the
+    /// direction's hemispherical totals, and the points read so far.
+    Estimate {
+        estimated_error: f64,
+        points: usize,
+    },
+}
+
+/// What an adaptive scan steers by: the readings so far as the fit's model takes them, and
+/// the instrument's noise as the first steering estimates it from them.
+fn steering(
+    noise: &mut Option<gonio_core::fit::uncertainty::NoiseModel>,
+    incident: nalgebra::UnitVector3<f64>,
+    readings: &[(nalgebra::UnitVector3<f64>, f64)],
+    batch: usize,
+    tried: &[nalgebra::UnitVector3<f64>],
+) -> gonio_drivers::gonio::scan::Steering {
+    use gonio_core::fit::adaptive;
+    use gonio_core::geom::Direction;
+    let dir = |v: &nalgebra::UnitVector3<f64>| Direction::from_xyz(v.x, v.y, v.z);
+    let readings: Vec<(Direction, f64)> = readings
+        .iter()
+        .filter_map(|(e, v)| Some((dir(e)?, *v)))
+        .collect();
+    let tried: Vec<Direction> = tried.iter().filter_map(dir).collect();
+    let Some(incident) = dir(&incident) else {
+        return gonio_drivers::gonio::scan::Steering {
+            estimated_error: 0.0,
+            exits: Vec::new(),
+        };
+    };
+    let noise = *noise.get_or_insert_with(|| adaptive::noise_of(&readings));
+    let s = adaptive::steer(&incident, &readings, &noise, batch, &tried);
+    gonio_drivers::gonio::scan::Steering {
+        estimated_error: s.estimated_error,
+        exits: s
+            .exits
+            .iter()
+            .map(|d| {
+                nalgebra::UnitVector3::new_normalize(nalgebra::Vector3::new(d.x(), d.y(), d.z()))
+            })
+            .collect(),
+    }
 }
 
 /// A photometer or luminance meter, read one value at a time.
@@ -144,28 +196,62 @@ where
         &mut self,
         plan: &BsdfPlan,
         index: usize,
-        points: UnboundedSender<BsdfPoint>,
+        stored: Vec<BsdfPoint>,
+        out: UnboundedSender<Streamed>,
     ) -> Result<(), SourceFault> {
         let one = plan.scan_plan_of(index);
         if let Some(h) = self.hook.as_mut() {
             h.detector_band(plan.band);
         }
+        let replay: Vec<(nalgebra::UnitVector3<f64>, f64)> = stored
+            .iter()
+            .map(|p| {
+                (
+                    gonio_drivers::gonio::kinematics::from_angles_deg(
+                        p.theta_out_deg,
+                        p.phi_out_deg,
+                    ),
+                    p.bsdf_per_sr,
+                )
+            })
+            .collect();
+        let mut noise = None;
+        let mut steer = |i, r: &[_], b, t: &[_]| steering(&mut noise, i, r, b, t);
+        let steer: Option<&mut gonio_drivers::gonio::scan::Steer<'_>> =
+            one.adaptive.is_some().then_some(&mut steer);
         let mut hook = self.hook.as_mut();
+        let replayed = replay.len();
+        let mut streamed = 0usize;
         self.gonio
-            .scan(&one, |e| {
-                if let ScanEvent::Point(p) = e {
-                    let _ = points.send(BsdfPoint {
+            .scan_steered(&one, steer, &replay, |e| match e {
+                ScanEvent::Point(p) => {
+                    let _ = out.send(Streamed::Point(BsdfPoint {
                         incident_index: index as u32,
                         theta_in_deg: p.theta_in_deg,
                         phi_in_deg: p.phi_in_deg,
                         theta_out_deg: p.theta_out_deg,
                         phi_out_deg: p.phi_out_deg,
                         bsdf_per_sr: p.bsdf_per_sr,
-                    });
-                    if let Some(h) = hook.as_mut() {
+                    }));
+                    streamed += 1;
+                    // A replayed point took no reading.
+                    if streamed > replayed
+                        && let Some(h) = hook.as_mut()
+                    {
                         h.point_taken();
                     }
                 }
+                ScanEvent::Estimate {
+                    estimated_error,
+                    points,
+                    ..
+                } => {
+                    let _ = out.send(Streamed::Estimate {
+                        estimated_error,
+                        points,
+                    });
+                }
+                ScanEvent::Peaks { .. } | ScanEvent::Progress { .. } => {}
             })
             .await?;
         Ok(())

@@ -1,0 +1,260 @@
+//! Where an incident direction's scan should measure next: the current model of its readings,
+//! its estimated error per Klems exit patch ([`super::uncertainty`]), and new exit directions in
+//! the patches whose flux is least certain, each in the largest gap between readings there (the
+//! centroid of the patch's largest Delaunay triangle on the equal-area disk), until the estimated
+//! error of every hemispherical total the incidence lights is within a target.
+
+use super::grid::from_disk;
+use super::peak::PeakSettings;
+use super::scan::{Scale, build_scan_triangulated};
+use super::uncertainty::{NoiseModel, estimate};
+use crate::component::Component;
+use crate::geom::{Direction, Side};
+use crate::klems::KlemsBasis;
+
+/// Cells per side of the raster the steering model is built on: coarser than a fit's (it is
+/// rebuilt after every batch), fine enough for the patches' means.
+const STEERING_GRID: usize = 64;
+
+/// A new direction closer than this to a reading or an earlier proposal is not proposed again
+/// (degrees): what the axes resolve.
+const MIN_SEPARATION_DEG: f64 = 0.05;
+
+/// What the model of the readings so far says.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Steering {
+    /// The largest estimated error of a hemispherical total the incidence lights (one per exit
+    /// side read).
+    pub estimated_error: f64,
+    /// Where to measure next, most uncertain first.
+    pub exits: Vec<Direction>,
+}
+
+/// The instrument's noise as the readings of one incident direction show it, when nothing
+/// states it: the floor from the negative readings, the relative part from the readings'
+/// cross-validation on each exit side ([`NoiseModel::estimated`]).
+pub fn noise_of(readings: &[(Direction, f64)]) -> NoiseModel {
+    let floor = super::noise_floor(readings.iter().map(|r| r.1));
+    let mut misses: Vec<(f64, f64)> = Vec::new();
+    for side in [Side::Front, Side::Back] {
+        let pts: Vec<(f64, f64, [f64; 1])> = readings
+            .iter()
+            .filter(|(d, _)| d.side() == Some(side))
+            .map(|(d, v)| {
+                let (u, w) = super::grid::to_disk(d);
+                (u, w, [*v])
+            })
+            .collect();
+        if pts.len() < 4 {
+            continue;
+        }
+        let tri = super::grid::triangulate(&pts);
+        use spade::Triangulation;
+        let values: Vec<f64> = tri.vertices().map(|v| v.data().value[0]).collect();
+        misses.extend(super::uncertainty::misses(&tri, 0).into_iter().zip(values));
+    }
+    NoiseModel::estimated(&misses, floor)
+}
+
+/// The estimate and up to `batch` new exit directions for the readings (exit, BSDF) of one
+/// incident direction. Directions in `tried` (proposed before and not read: out of reach or
+/// range) are not proposed again.
+pub fn steer(
+    incident: &Direction,
+    readings: &[(Direction, f64)],
+    noise: &NoiseModel,
+    batch: usize,
+    tried: &[Direction],
+) -> Steering {
+    let Some(lit) = incident.side() else {
+        return Steering {
+            estimated_error: 0.0,
+            exits: Vec::new(),
+        };
+    };
+    let basis = KlemsBasis::full();
+    let lambdas = basis.lambdas_sr();
+    let scale = Scale {
+        floor: noise.floor_per_sr.max(1e-12),
+        asinh: false,
+    };
+    let mut estimated_error: f64 = 0.0;
+    // (flux error, proposed exit) per patch of both sides.
+    let mut candidates: Vec<(f64, Direction)> = Vec::new();
+    for exit_side in [Side::Front, Side::Back] {
+        let on_side: Vec<(Direction, f64)> = readings
+            .iter()
+            .filter(|(d, _)| d.side() == Some(exit_side))
+            .copied()
+            .collect();
+        if on_side.len() < 3 {
+            continue;
+        }
+        let component = Component::from_sides(lit, exit_side);
+        let (model, tri) = build_scan_triangulated(
+            component,
+            *incident,
+            &on_side,
+            scale,
+            STEERING_GRID,
+            &PeakSettings::default(),
+        );
+        let u = estimate(
+            &tri,
+            &model,
+            component,
+            crate::band::SpectralBand::Visible,
+            noise,
+            &basis,
+        );
+        estimated_error = estimated_error.max(u.total_error(&basis));
+        // The largest triangle whose centroid lies in each patch.
+        let mut widest: Vec<Option<(f64, (f64, f64))>> = vec![None; basis.len()];
+        {
+            use spade::Triangulation;
+            for f in tri.inner_faces() {
+                let [a, b, c] = f.vertices();
+                let (pa, pb, pc) = (a.position(), b.position(), c.position());
+                let area =
+                    0.5 * ((pb.x - pa.x) * (pc.y - pa.y) - (pc.x - pa.x) * (pb.y - pa.y)).abs();
+                let centroid = ((pa.x + pb.x + pc.x) / 3.0, (pa.y + pb.y + pc.y) / 3.0);
+                let o = basis
+                    .exit_patch(&from_disk(centroid.0, centroid.1, exit_side))
+                    .0;
+                if widest[o].is_none_or(|(best, _)| area > best) {
+                    widest[o] = Some((area, centroid));
+                }
+            }
+        }
+        for (o, lambda) in lambdas.iter().enumerate() {
+            let error = u.patch_error_per_sr(o) * lambda;
+            let at = match widest[o] {
+                Some((_, (x, y))) => from_disk(x, y, exit_side),
+                // No triangle's centroid in the patch: the readings leave it open; its centre.
+                None => basis.exit_centre(crate::klems::PatchIndex(o), exit_side),
+            };
+            candidates.push((error, at));
+        }
+    }
+    candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut exits: Vec<Direction> = Vec::with_capacity(batch);
+    for (error, d) in candidates {
+        if exits.len() >= batch || error <= 0.0 {
+            break;
+        }
+        let near = |e: &Direction| e.angle_to_deg(&d) < MIN_SEPARATION_DEG;
+        if readings.iter().any(|(e, _)| near(e))
+            || tried.iter().any(near)
+            || exits.iter().any(near)
+            || d.abs_cos_theta() < 1e-3
+        {
+            continue;
+        }
+        exits.push(d);
+    }
+    // Read them in the order of a short path from the last reading: a batch spread over a
+    // hemisphere costs the detector's moves as much as its readings.
+    let mut ordered: Vec<Direction> = Vec::with_capacity(exits.len());
+    let mut at = readings.last().map(|r| r.0);
+    while !exits.is_empty() {
+        let k = match at {
+            Some(a) => (0..exits.len())
+                .min_by(|&i, &j| {
+                    a.angle_to_deg(&exits[i])
+                        .total_cmp(&a.angle_to_deg(&exits[j]))
+                })
+                .unwrap_or(0),
+            None => 0,
+        };
+        let d = exits.swap_remove(k);
+        at = Some(d);
+        ordered.push(d);
+    }
+    Steering {
+        estimated_error,
+        exits: ordered,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ring_grid(step: f64, side: Side) -> Vec<Direction> {
+        let mut out = Vec::new();
+        let rings = (90.0 / step) as usize;
+        for k in 0..rings {
+            let t = (k as f64 + 0.5) * step;
+            let n = ((360.0 * t.to_radians().sin() / step).round() as usize).max(1);
+            for j in 0..n {
+                let theta = if side == Side::Front { t } else { 180.0 - t };
+                out.push(
+                    Direction::from_angles_deg(theta, (j as f64 + 0.5) * 360.0 / n as f64).unwrap(),
+                );
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_lobe_draws_the_next_readings_and_more_readings_lower_the_estimate() {
+        // Lambertian 0.1 and a Gaussian lobe of 6 degrees around theta 30 on the front side.
+        let lobe = Direction::from_angles_deg(30.0, 0.0).unwrap();
+        let f = |d: &Direction| {
+            let a = d.angle_to_deg(&lobe).to_radians();
+            0.1 / std::f64::consts::PI + 2.0 * (-a * a / (2.0 * 6f64.to_radians().powi(2))).exp()
+        };
+        let incident = Direction::from_angles_deg(30.0, 180.0).unwrap();
+        let noise = NoiseModel {
+            relative: 0.0,
+            floor_per_sr: 1e-4,
+            stated: true,
+        };
+        let mut readings: Vec<(Direction, f64)> = ring_grid(15.0, Side::Front)
+            .into_iter()
+            .map(|d| (d, f(&d)))
+            .collect();
+        let first = steer(&incident, &readings, &noise, 8, &[]);
+        assert_eq!(first.exits.len(), 8);
+        assert!(
+            first
+                .exits
+                .iter()
+                .take(4)
+                .all(|d| d.angle_to_deg(&lobe) < 25.0),
+            "the most uncertain patches are on the lobe: {:?}",
+            first
+                .exits
+                .iter()
+                .map(|d| d.to_angles_deg())
+                .collect::<Vec<_>>()
+        );
+        let mut last = first.estimated_error;
+        let mut proposals = first.exits;
+        for _ in 0..6 {
+            readings.extend(proposals.iter().map(|d| (*d, f(d))));
+            let next = steer(&incident, &readings, &noise, 16, &[]);
+            proposals = next.exits;
+            last = next.estimated_error;
+        }
+        assert!(
+            last < 0.5 * first.estimated_error,
+            "{} -> {last}",
+            first.estimated_error
+        );
+        // Nothing is proposed twice, nor on a reading.
+        for d in &proposals {
+            assert!(
+                readings
+                    .iter()
+                    .all(|(e, _)| e.angle_to_deg(d) >= MIN_SEPARATION_DEG)
+            );
+        }
+        let again = steer(&incident, &readings, &noise, 16, &proposals);
+        assert!(again.exits.iter().all(|d| {
+            proposals
+                .iter()
+                .all(|p| p.angle_to_deg(d) >= MIN_SEPARATION_DEG)
+        }));
+    }
+}
