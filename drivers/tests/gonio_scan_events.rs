@@ -124,35 +124,7 @@ fn plans() -> Vec<ScanPlan> {
 
 /// The event log of the three plans, one line per reading, peak event and incident direction.
 async fn events() -> String {
-    let axes: [Axis; 4] = Default::default();
-    let log = Arc::new(Mutex::new(Vec::new()));
-    let detector = FnDetector {
-        axes: axes.clone(),
-        log: Arc::clone(&log),
-    };
-    let [tilt, rot, az, el] = axes;
-    let mut g = Goniophotometer::new(
-        Kinematics::default(),
-        Axes {
-            sample_tilt: tilt,
-            sample_rotation: rot,
-            detector_azimuth: az,
-            detector_elevation: el,
-            sample_slide: None,
-        },
-        detector,
-        Some(Lamp),
-        GonioOptions {
-            settle: Duration::ZERO,
-            detector_solid_angle_sr: 2.4e-4,
-            dark_current_a: 0.0,
-        },
-    );
-    g.home().await.unwrap();
-    let r = g.measure_reference().await.unwrap();
-    log.lock()
-        .unwrap()
-        .push(format!("reference {:.15e}", r.current_a));
+    let (mut g, log) = instrument().await;
     for (k, plan) in plans().iter().enumerate() {
         log.lock().unwrap().push(format!("plan {k}"));
         let results = g
@@ -265,7 +237,7 @@ async fn record_fixture() {
 }
 
 /// A goniophotometer on in-memory axes and the function detector, homed and referenced, with
-/// the log of its readings.
+/// the log of its readings (the reference's first).
 async fn instrument() -> (
     Goniophotometer<Axis, FnDetector, Lamp>,
     Arc<Mutex<Vec<String>>>,
@@ -295,7 +267,10 @@ async fn instrument() -> (
         },
     );
     g.home().await.unwrap();
-    g.measure_reference().await.unwrap();
+    let r = g.measure_reference().await.unwrap();
+    log.lock()
+        .unwrap()
+        .push(format!("reference {:.15e}", r.current_a));
     (g, log)
 }
 

@@ -545,27 +545,35 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
     assert_eq!(s, 409);
     let listed = svc.client("read").get("/v1/certificates").await.unwrap();
     assert_eq!(listed.as_array().unwrap().len(), 1);
+    // The quarter-basis file of a model once generated, and what the reviewer's certify call
+    // answers for it.
+    let certify_quarter = |model: i64| {
+        let (http, url, svc) = (&http, &url, &svc);
+        async move {
+            let file = eventually("the file", || async {
+                let r = http
+                    .get(url(model, "basis=klems-quarter"))
+                    .bearer_auth(read)
+                    .send()
+                    .await
+                    .ok()?;
+                (r.status() == 200)
+                    .then(|| r.headers()["gonio-file-id"].to_str().unwrap().to_string())
+            })
+            .await;
+            svc.client("certify")
+                .call(
+                    reqwest::Method::POST,
+                    &format!("/v1/files/{file}/certificate"),
+                    None,
+                    &[],
+                )
+                .await
+                .unwrap()
+        }
+    };
     // A file whose metadata is a placeholder is generated, and refused certification.
-    let placeholder_file = eventually("the placeholder file", || async {
-        let r = http
-            .get(url(placeholder.id, "basis=klems-quarter"))
-            .bearer_auth(read)
-            .send()
-            .await
-            .ok()?;
-        (r.status() == 200).then(|| r.headers()["gonio-file-id"].to_str().unwrap().to_string())
-    })
-    .await;
-    let (s, refused) = svc
-        .client("certify")
-        .call(
-            reqwest::Method::POST,
-            &format!("/v1/files/{placeholder_file}/certificate"),
-            None,
-            &[],
-        )
-        .await
-        .unwrap();
+    let (s, refused) = certify_quarter(placeholder.id).await;
     assert_eq!(s, 409, "{refused}");
     assert!(
         refused["detail"].as_str().unwrap().contains("metadata"),
@@ -573,26 +581,7 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
     );
     // A file made from readings that broke a physical bound is generated, and refused
     // certification by its measurement check, whatever the file itself holds.
-    let miscalibrated_file = eventually("the miscalibrated file", || async {
-        let r = http
-            .get(url(miscalibrated.id, "basis=klems-quarter"))
-            .bearer_auth(read)
-            .send()
-            .await
-            .ok()?;
-        (r.status() == 200).then(|| r.headers()["gonio-file-id"].to_str().unwrap().to_string())
-    })
-    .await;
-    let (s, refused) = svc
-        .client("certify")
-        .call(
-            reqwest::Method::POST,
-            &format!("/v1/files/{miscalibrated_file}/certificate"),
-            None,
-            &[],
-        )
-        .await
-        .unwrap();
+    let (s, refused) = certify_quarter(miscalibrated.id).await;
     assert_eq!(s, 409, "{refused}");
     let detail = refused["detail"].as_str().unwrap();
     assert!(

@@ -21,6 +21,20 @@ async fn sample(c: &gonio_client::Client) -> i64 {
         .unwrap()
 }
 
+/// Queues a calibration of gonio-serial naming a Spectralon standard of reflectance 0.99
+/// (whatever is mounted).
+async fn calibrate_with_spectralon(c: &gonio_client::Client) -> i64 {
+    c.post(
+        "/v1/scans",
+        &json!({"instrument": "gonio-serial", "plan": {"calibration": {
+            "standard": {"name": "Spectralon SRS-99 #4411", "reflectance": 0.99}}}}),
+    )
+    .await
+    .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap()
+}
+
 async fn wait_state(c: &gonio_client::Client, id: i64, want: ScanState) -> Value {
     eventually(&format!("scan {id} {want}"), || async {
         let s = c.get(&format!("/v1/scans/{id}")).await.ok()?;
@@ -422,16 +436,7 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
     lab.scene.mount(Some(std::sync::Arc::new(
         gonio_sim::virtual_sample::GlossyReflector::diffuse_standard(0.99),
     )));
-    let cal_id = op
-        .post(
-            "/v1/scans",
-            &json!({"instrument": "gonio-serial", "plan": {"calibration": {
-                "standard": {"name": "Spectralon SRS-99 #4411", "reflectance": 0.99}}}}),
-        )
-        .await
-        .unwrap()["scan"]["id"]
-        .as_i64()
-        .unwrap();
+    let cal_id = calibrate_with_spectralon(&op).await;
     let done = wait_state(&op, cal_id, ScanState::Completed).await;
     lab.scene.mount(None);
     let cal = &done["calibration"];
@@ -547,16 +552,7 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
     lab.scene.mount(Some(std::sync::Arc::new(
         gonio_sim::virtual_sample::GlossyReflector::diffuse_standard(0.3),
     )));
-    let wrong = op
-        .post(
-            "/v1/scans",
-            &json!({"instrument": "gonio-serial", "plan": {"calibration": {
-                "standard": {"name": "Spectralon SRS-99 #4411", "reflectance": 0.99}}}}),
-        )
-        .await
-        .unwrap()["scan"]["id"]
-        .as_i64()
-        .unwrap();
+    let wrong = calibrate_with_spectralon(&op).await;
     wait_state(&op, wrong, ScanState::Completed).await;
     lab.scene.mount(None);
     let id = op.post("/v1/scans", &bsdf).await.unwrap()["scan"]["id"]

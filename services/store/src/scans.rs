@@ -268,6 +268,26 @@ impl Store {
         .await
     }
 
+    /// What a scan's current run writes on it: `update` (its `$1` the scan, `$2` the run, its
+    /// `WHERE` holding `current_run = $2 AND state = 'running'`) in one transaction with
+    /// event `kind`; a run that lost the scan is fenced.
+    async fn fenced_update<'q>(
+        &self,
+        scan: i64,
+        run: i64,
+        update: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments<'q>>,
+        (kind, payload): (&str, &serde_json::Value),
+    ) -> StoreResult<ScanRecord> {
+        let mut tx = self.write().await?;
+        if update.execute(&mut *tx).await?.rows_affected() != 1 {
+            return Err(StoreError::Fenced { scan, run });
+        }
+        let record = scan_in(&mut tx, scan).await?;
+        push_event(&mut tx, scan, kind, payload).await?;
+        tx.commit().await?;
+        Ok(record)
+    }
+
     /// Writes the calibration a running scan measured or is normalised with, and the calibration
     /// scan it references; fenced like a chunk (only the run that owns the scan writes).
     pub async fn set_calibration(
@@ -277,8 +297,7 @@ impl Store {
         calibration_scan_id: Option<i64>,
         calibration: &serde_json::Value,
     ) -> StoreResult<ScanRecord> {
-        let mut tx = self.write().await?;
-        let moved = sqlx::query(
+        let update = sqlx::query(
             "UPDATE scans SET calibration_scan_id = $3, calibration_json = $4, updated_ms = $5 \
              WHERE id = $1 AND current_run = $2 AND state = 'running'",
         )
@@ -286,17 +305,9 @@ impl Store {
         .bind(run)
         .bind(calibration_scan_id)
         .bind(calibration.to_string())
-        .bind(now_ms())
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        if moved != 1 {
-            return Err(StoreError::Fenced { scan, run });
-        }
-        let record = scan_in(&mut tx, scan).await?;
-        push_event(&mut tx, scan, "calibration", calibration).await?;
-        tx.commit().await?;
-        Ok(record)
+        .bind(now_ms());
+        self.fenced_update(scan, run, update, ("calibration", calibration))
+            .await
     }
 
     /// Keeps what a BSDF scan's readings say of themselves, by the run that read them.
@@ -306,25 +317,16 @@ impl Store {
         run: i64,
         checks: &serde_json::Value,
     ) -> StoreResult<ScanRecord> {
-        let mut tx = self.write().await?;
-        let moved = sqlx::query(
+        let update = sqlx::query(
             "UPDATE scans SET checks_json = $3, updated_ms = $4 \
              WHERE id = $1 AND current_run = $2 AND state = 'running'",
         )
         .bind(scan)
         .bind(run)
         .bind(checks.to_string())
-        .bind(now_ms())
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        if moved != 1 {
-            return Err(StoreError::Fenced { scan, run });
-        }
-        let record = scan_in(&mut tx, scan).await?;
-        push_event(&mut tx, scan, "checks", checks).await?;
-        tx.commit().await?;
-        Ok(record)
+        .bind(now_ms());
+        self.fenced_update(scan, run, update, ("checks", checks))
+            .await
     }
 
     /// An adaptive scan's estimate after a batch, kept as an `estimate` event, by the run
@@ -335,22 +337,15 @@ impl Store {
         run: i64,
         estimate: &serde_json::Value,
     ) -> StoreResult<()> {
-        let mut tx = self.write().await?;
-        let moved = sqlx::query(
+        let update = sqlx::query(
             "UPDATE scans SET updated_ms = $3 WHERE id = $1 AND current_run = $2 AND state = 'running'",
         )
         .bind(scan)
         .bind(run)
-        .bind(now_ms())
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        if moved != 1 {
-            return Err(StoreError::Fenced { scan, run });
-        }
-        push_event(&mut tx, scan, "estimate", estimate).await?;
-        tx.commit().await?;
-        Ok(())
+        .bind(now_ms());
+        self.fenced_update(scan, run, update, ("estimate", estimate))
+            .await
+            .map(|_| ())
     }
 
     /// Newest first, in pages (the cursor is the last id of the previous page); `state` filters.
