@@ -54,6 +54,39 @@ pub enum MeasurementFault {
         transmission: f64,
         reflection: f64,
     },
+    /// A reading lies further below zero than the instrument's stated noise allows (a dark
+    /// current taken off twice, an offset drifted): [`NEGATIVE_SIGMAS`] times its additive floor.
+    BelowNoiseFloor {
+        theta_in_deg: f64,
+        phi_in_deg: f64,
+        lowest_per_sr: f64,
+        floor_per_sr: f64,
+    },
+}
+
+/// How many standard deviations of the stated noise floor a reading may lie below zero: at 6,
+/// a true zero reads lower once in a billion readings (a scan set holds up to a few hundred
+/// thousand).
+pub const NEGATIVE_SIGMAS: f64 = 6.0;
+
+/// The fault of a scan's readings below the stated noise floor's negative side. Only a stated
+/// noise model judges it: one estimated from the negative readings themselves would grow with
+/// the very offset it should find.
+pub fn negative_fault(
+    (theta_in_deg, phi_in_deg): (f64, f64),
+    readings: &[(Direction, f64)],
+    noise: &crate::fit::uncertainty::NoiseModel,
+) -> Option<MeasurementFault> {
+    if !noise.stated || noise.floor_per_sr <= 0.0 {
+        return None;
+    }
+    let lowest = readings.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
+    (lowest < -NEGATIVE_SIGMAS * noise.floor_per_sr).then_some(MeasurementFault::BelowNoiseFloor {
+        theta_in_deg,
+        phi_in_deg,
+        lowest_per_sr: lowest,
+        floor_per_sr: noise.floor_per_sr,
+    })
 }
 
 impl std::fmt::Display for MeasurementFault {
@@ -77,6 +110,15 @@ impl std::fmt::Display for MeasurementFault {
                 f,
                 "at {theta_in_deg:.1} deg, {phi_in_deg:.1} deg transmission {transmission:.4} and reflection {reflection:.4} sum to {:.4}, above 1: check the calibration",
                 transmission + reflection
+            ),
+            MeasurementFault::BelowNoiseFloor {
+                theta_in_deg,
+                phi_in_deg,
+                lowest_per_sr,
+                floor_per_sr,
+            } => write!(
+                f,
+                "the scan at {theta_in_deg:.1} deg, {phi_in_deg:.1} deg reads {lowest_per_sr:.3e} 1/sr, more than {NEGATIVE_SIGMAS} times the stated noise floor ({floor_per_sr:.2e} 1/sr) below zero: check the dark current"
             ),
         }
     }
@@ -157,11 +199,14 @@ pub fn check_set(set: &MeasurementSet) -> Vec<ScanCheck> {
                 &crate::fit::peak::PeakSettings::default(),
             )
             .total();
+            let angles = (s.theta_in_deg, s.phi_in_deg);
             let faults = if s.band.is_colour_channel() {
                 Vec::new()
             } else {
-                total_faults((s.theta_in_deg, s.phi_in_deg), readings_total, total)
+                let stated = crate::fit::uncertainty::NoiseModel::stated(&s.metadata);
+                total_faults(angles, readings_total, total)
                     .into_iter()
+                    .chain(stated.and_then(|n| negative_fault(angles, &readings, &n)))
                     .collect()
             };
             Some(ScanCheck {

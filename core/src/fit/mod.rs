@@ -875,16 +875,22 @@ pub fn fit(
             faults: if band.is_colour_channel() {
                 Vec::new()
             } else {
-                scan_reports
-                    .iter()
-                    .filter_map(|r: &ScanReport| {
-                        ingest::total_faults(
-                            (r.theta_in_deg, r.phi_in_deg),
-                            r.measured_total,
-                            r.model_total,
-                        )
-                    })
-                    .collect()
+                let totals = scan_reports.iter().filter_map(|r: &ScanReport| {
+                    ingest::total_faults(
+                        (r.theta_in_deg, r.phi_in_deg),
+                        r.measured_total,
+                        r.model_total,
+                    )
+                });
+                let below = noise.iter().flat_map(|n| {
+                    readings
+                        .iter()
+                        .zip(&scan_reports)
+                        .filter_map(|((_, pts), r)| {
+                            ingest::negative_fault((r.theta_in_deg, r.phi_in_deg), pts, n)
+                        })
+                });
+                totals.chain(below).collect()
             },
             scans: scan_reports,
             negative_readings,

@@ -7,8 +7,9 @@
 //!                    u32 n_scans, per scan: f64 x3 incident, u8 has_peak [f64 fraction, f64 sigma,
 //!                    f64 background, u32 points_used], f64 residual_total, f64 measured_total,
 //!                    u32 points, u32 grid_n, f32 x grid_n^2 values
-//!   (version 3) u32 n_faults, per fault: u8 kind (0 a total above 1, 1 T + R above 1),
-//!                    f64 theta_in, f64 phi_in, f64 x2 (readings' and model's total, or T and R)
+//!   (version 3) u32 n_faults, per fault: u8 kind (0 a total above 1, 1 T + R above 1, 2 a
+//!                    reading below the noise floor), f64 theta_in, f64 phi_in, f64 x2
+//!                    (readings' and model's total, T and R, or the lowest reading and the floor)
 //!               u32 n_uncertainties, per measured scan: u8 component, u8 band, f64 x3 incident,
 //!                    u32 n_patches, f32 x n_patches bias, f32 x n_patches sigma
 //! ```
@@ -117,6 +118,12 @@ pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
                 transmission,
                 reflection,
             } => (1u8, [theta_in_deg, phi_in_deg, transmission, reflection]),
+            MeasurementFault::BelowNoiseFloor {
+                theta_in_deg,
+                phi_in_deg,
+                lowest_per_sr,
+                floor_per_sr,
+            } => (2u8, [theta_in_deg, phi_in_deg, lowest_per_sr, floor_per_sr]),
         };
         b.push(kind);
         for v in values {
@@ -274,6 +281,12 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
                     phi_in_deg,
                     transmission: a,
                     reflection: b,
+                },
+                2 => MeasurementFault::BelowNoiseFloor {
+                    theta_in_deg,
+                    phi_in_deg,
+                    lowest_per_sr: a,
+                    floor_per_sr: b,
                 },
                 _ => return Err(ModelFileError::Corrupt("fault kind")),
             });

@@ -686,6 +686,60 @@ fn scans_that_leave_the_hemisphere_unread_are_refused_by_name() {
 /// Reflection and transmission that sum above 1 at an incidence, and a reflection above 1 on
 /// its own: the fit goes on, and reports them as measurement faults.
 #[test]
+fn readings_below_the_stated_noise_floor_are_a_measurement_fault() {
+    let lambertian = |_: &Direction, _: &Direction| 0.1 / PI;
+    let stated = |mut s: IncidentScan| {
+        s.metadata.push(("noise_relative".into(), "0.02".into()));
+        s.metadata
+            .push(("noise_floor_per_sr".into(), "1e-3".into()));
+        s
+    };
+    let good = stated(scan(
+        Component::InteriorReflection,
+        30.0,
+        0.0,
+        &lambertian,
+        None,
+    ));
+    let (model, _) = fit(&set(vec![good.clone()]), &FitSettings::default()).unwrap();
+    assert!(model.faults.is_empty(), "{:?}", model.faults);
+    // A dark current taken off twice: every reading 0.04 / sr low, all of them below -6e-3.
+    let mut offset = good.clone();
+    for p in &mut offset.points {
+        p.bsdf_per_sr -= 0.04;
+    }
+    let (model, _) = fit(&set(vec![offset.clone()]), &FitSettings::default()).unwrap();
+    let below: Vec<_> = model
+        .faults
+        .iter()
+        .filter(|f| matches!(f, ingest::MeasurementFault::BelowNoiseFloor { .. }))
+        .collect();
+    assert_eq!(below.len(), 1, "{:?}", model.faults);
+    assert!(
+        below[0].to_string().contains("check the dark current"),
+        "{}",
+        below[0]
+    );
+    let mut bytes = Vec::new();
+    write_model(&model, &mut bytes).unwrap();
+    assert_eq!(
+        read_model(&mut bytes.as_slice()).unwrap().faults,
+        model.faults
+    );
+    // At ingest the same; without a stated noise model nothing judges it.
+    let checks = ingest::check_set(&set(vec![offset.clone()]));
+    assert!(
+        checks[0]
+            .faults
+            .iter()
+            .any(|f| matches!(f, ingest::MeasurementFault::BelowNoiseFloor { .. }))
+    );
+    offset.metadata.clear();
+    let (model, _) = fit(&set(vec![offset]), &FitSettings::default()).unwrap();
+    assert!(model.faults.is_empty(), "{:?}", model.faults);
+}
+
+#[test]
 fn totals_above_one_are_reported_as_measurement_faults() {
     let through = Some(Direction::from_angles_deg(30.0, 0.0).unwrap().through());
     let pair = |albedo: f64| {
