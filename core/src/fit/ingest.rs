@@ -233,29 +233,48 @@ pub fn check_set(set: &MeasurementSet) -> Vec<ScanCheck> {
         }
         let side = t.component.incident_side();
         let reflection = Component::from_sides(side, side);
-        let same = |r: &ScanCheck| {
-            r.band == t.band
-                && r.component == reflection
-                && (r.theta_in_deg - t.theta_in_deg).abs() < 0.5
-                && ((r.phi_in_deg - t.phi_in_deg).abs() < 0.5 || t.theta_in_deg.abs() < 0.5)
-        };
-        if let Some((ri, r)) = out.iter().enumerate().find(|(_, r)| same(r))
-            && t.total + r.total > 1.0 + BOUND_MARGIN
+        for (ri, r) in out
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.band == t.band && r.component == reflection)
         {
-            let fault = MeasurementFault::EnergyAboveOne {
-                theta_in_deg: t.theta_in_deg,
-                phi_in_deg: t.phi_in_deg,
-                transmission: t.total,
-                reflection: r.total,
-            };
-            found.push((ti, fault.clone()));
-            found.push((ri, fault));
+            if let Some(fault) = energy_fault(
+                (t.theta_in_deg, t.phi_in_deg, t.total),
+                (r.theta_in_deg, r.phi_in_deg, r.total),
+            ) {
+                found.push((ti, fault.clone()));
+                found.push((ri, fault));
+            }
         }
     }
     for (k, f) in found {
         out[k].faults.push(f);
     }
     out
+}
+
+/// The fault of a transmission and a reflection total (theta_in, phi_in, total) read at one
+/// incidence (within half a degree) that sum above 1 beyond [`BOUND_MARGIN`]; `None` for two
+/// incidences, or a sum within the bound.
+pub fn energy_fault(
+    (theta_t, phi_t, transmission): (f64, f64, f64),
+    (theta_r, phi_r, reflection): (f64, f64, f64),
+) -> Option<MeasurementFault> {
+    let same = match (
+        Direction::from_angles_deg(theta_t, phi_t),
+        Direction::from_angles_deg(theta_r, phi_r),
+    ) {
+        (Ok(a), Ok(b)) => a.angle_to_deg(&b) < 0.5,
+        _ => false,
+    };
+    (same && transmission + reflection > 1.0 + BOUND_MARGIN).then_some(
+        MeasurementFault::EnergyAboveOne {
+            theta_in_deg: theta_t,
+            phi_in_deg: phi_t,
+            transmission,
+            reflection,
+        },
+    )
 }
 
 /// How much of its exit hemisphere a scan reads.

@@ -635,20 +635,13 @@ fn energy_faults(reports: &mut [FitReport]) {
             continue;
         };
         for ts in &t.scans {
-            let same = |rs: &&ScanReport| {
-                let a = Direction::from_angles_deg(ts.theta_in_deg, ts.phi_in_deg);
-                let b = Direction::from_angles_deg(rs.theta_in_deg, rs.phi_in_deg);
-                matches!((a, b), (Ok(a), Ok(b)) if a.angle_to_deg(&b) < 0.5)
-            };
-            if let Some(rs) = r.scans.iter().find(same)
-                && ts.model_total + rs.model_total > 1.0 + ingest::BOUND_MARGIN
-            {
-                let fault = ingest::MeasurementFault::EnergyAboveOne {
-                    theta_in_deg: ts.theta_in_deg,
-                    phi_in_deg: ts.phi_in_deg,
-                    transmission: ts.model_total,
-                    reflection: rs.model_total,
-                };
+            let fault = r.scans.iter().find_map(|rs| {
+                ingest::energy_fault(
+                    (ts.theta_in_deg, ts.phi_in_deg, ts.model_total),
+                    (rs.theta_in_deg, rs.phi_in_deg, rs.model_total),
+                )
+            });
+            if let Some(fault) = fault {
                 found.push((ti, fault.clone()));
                 found.push((ri, fault));
             }
