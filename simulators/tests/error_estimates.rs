@@ -7,7 +7,7 @@
 //! model's hemispherical total against the true total. An estimate is a standard deviation of
 //! the error, so it is judged as one: over a sample's patches (as flux, the mean times the
 //! patch's projected solid angle) and over its incidences, the root mean square of the
-//! estimates against the root mean square of the true errors.
+//! estimates against the root mean square of the true errors, over several draws of the noise.
 
 use gonio_core::component::Component;
 use gonio_core::fit::uncertainty::ScanUncertainty;
@@ -20,10 +20,6 @@ use gonio_sim::virtual_sample::*;
 
 /// How far the estimates' root mean square may be from the true errors', either way.
 const FACTOR: f64 = 1.5;
-/// The hemispherical totals' estimates run high on the resolved samples (1.27 to 1.77 times
-/// the true error: their patches' interpolation errors are summed with their signs, and the
-/// true ones cancel more); that much over is allowed, no more under.
-const TOTALS_OVER: f64 = 1.8;
 
 /// Quadrature points per dimension of a patch.
 const QUADRATURE: usize = 8;
@@ -74,26 +70,38 @@ struct Judged {
     totals: (f64, f64),
 }
 
+/// The lab's noise drawn from these seeds: a sample of six incidences has twelve totals, whose
+/// root mean square alone is known to about 20 %; four draws know it to about 10 %.
+const SEEDS: [u64; 4] = [2021, 1, 2, 3];
+
 fn judge(name: &'static str, sample: &RollerShadeFabric, plan: &VirtualScan) -> Judged {
-    let set = scan_sample(sample, plan);
-    let (model, _) = fit(&set, &FitSettings::default()).unwrap();
     let basis = KlemsBasis::full();
     let lambdas = basis.lambdas_sr();
     let (mut est_patch, mut true_patch, mut est_total, mut true_total_err) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    assert_eq!(model.uncertainty.len(), set.scans.len(), "{name}");
-    for u in &model.uncertainty {
-        let u: &ScanUncertainty = u;
-        let it = model.interpolant_in(u.band, u.component).unwrap();
-        let b = it.blend(&u.incident);
-        for (o, lambda) in lambdas.iter().enumerate() {
-            let (m, t) = patch_means(it, sample, &u.incident, &basis, o);
-            true_patch.push((m - t) * lambda);
-            est_patch.push(u.patch_error_per_sr(o) * lambda);
+    for seed in SEEDS {
+        let set = scan_sample(
+            sample,
+            &VirtualScan {
+                seed,
+                ..plan.clone()
+            },
+        );
+        let (model, _) = fit(&set, &FitSettings::default()).unwrap();
+        assert_eq!(model.uncertainty.len(), set.scans.len(), "{name}");
+        for u in &model.uncertainty {
+            let u: &ScanUncertainty = u;
+            let it = model.interpolant_in(u.band, u.component).unwrap();
+            let b = it.blend(&u.incident);
+            for (o, lambda) in lambdas.iter().enumerate() {
+                let (m, t) = patch_means(it, sample, &u.incident, &basis, o);
+                true_patch.push((m - t) * lambda);
+                est_patch.push(u.patch_error_per_sr(o) * lambda);
+            }
+            let model_total = b.residual_total + b.peak_fraction;
+            true_total_err.push(model_total - true_total(sample, u.component, &u.incident));
+            est_total.push(u.total_error(&basis));
         }
-        let model_total = b.residual_total + b.peak_fraction;
-        true_total_err.push(model_total - true_total(sample, u.component, &u.incident));
-        est_total.push(u.total_error(&basis));
     }
     Judged {
         name,
@@ -161,13 +169,10 @@ fn estimated_errors_agree_with_the_true_errors_on_every_virtual_sample() {
         );
     }
     for r in &rows {
-        for (what, (est, truth), over) in [
-            ("patches", r.patches, FACTOR),
-            ("totals", r.totals, TOTALS_OVER),
-        ] {
+        for (what, (est, truth)) in [("patches", r.patches), ("totals", r.totals)] {
             let ratio = est / truth;
             assert!(
-                (1.0 / FACTOR..=over).contains(&ratio),
+                (1.0 / FACTOR..=FACTOR).contains(&ratio),
                 "{}: {what}: estimated {est:.3e} against true {truth:.3e} (x {ratio:.2})",
                 r.name
             );

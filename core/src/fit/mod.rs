@@ -780,6 +780,11 @@ pub fn fit(
         sym.used = used;
         sym.forced = settings.symmetry.is_some();
         sym.note = note;
+        let mut scan_uncertainty = scan_uncertainty;
+        for (_, members) in symmetry::groups(&built, used) {
+            let members: Vec<usize> = members.iter().map(|m| m.0).collect();
+            uncertainty::pool(&mut scan_uncertainty, &members);
+        }
         // Each scan's coverage of its exit hemisphere; an isotropic sample mirrors a scan in
         // its plane of incidence, so the readings' images count as read.
         let coverages: Vec<ingest::Coverage> = readings

@@ -11,7 +11,8 @@
 //!                    reading below the noise floor), f64 theta_in, f64 phi_in, f64 x2
 //!                    (readings' and model's total, T and R, or the lowest reading and the floor)
 //!               u32 n_uncertainties, per measured scan: u8 component, u8 band, f64 x3 incident,
-//!                    u32 n_patches, f32 x n_patches bias, f32 x n_patches sigma
+//!                    u32 n_patches, f32 x n_patches bias, f32 x n_patches sigma,
+//!                    (version 4) f32 the total's sigma
 //! ```
 //! The incident mesh is rebuilt on reading, so a file holds only what was fitted.
 
@@ -28,7 +29,7 @@ use crate::geom::Direction;
 use std::io::{self, Read, Write};
 
 const MAGIC: &[u8; 4] = b"GMOD";
-pub const VERSION: u16 = 3;
+pub const VERSION: u16 = 4;
 /// Version 1 had no band byte: every interpolant was Visible.
 const FIRST_VERSION: u16 = 1;
 
@@ -138,7 +139,12 @@ pub fn write_model(model: &Model, w: &mut impl Write) -> io::Result<()> {
             b.extend_from_slice(&c.to_le_bytes());
         }
         b.extend_from_slice(&(u.bias_per_sr.len() as u32).to_le_bytes());
-        for v in u.bias_per_sr.iter().chain(&u.sigma_per_sr) {
+        for v in u
+            .bias_per_sr
+            .iter()
+            .chain(&u.sigma_per_sr)
+            .chain([&u.total_sigma])
+        {
             b.extend_from_slice(&v.to_le_bytes());
         }
     }
@@ -164,6 +170,9 @@ impl Cursor<'_> {
     }
     fn u32(&mut self) -> Result<u32, ModelFileError> {
         Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+    fn f32(&mut self) -> Result<f32, ModelFileError> {
+        Ok(f32::from_le_bytes(self.take(4)?.try_into().unwrap()))
     }
     fn f64(&mut self) -> Result<f64, ModelFileError> {
         Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
@@ -314,12 +323,23 @@ pub fn read_model(r: &mut impl Read) -> Result<Model, ModelFileError> {
                 .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
                 .collect();
             let sigma_per_sr = values.split_off(n);
+            let total_sigma = if version >= 4 {
+                c.f32()?
+            } else if n == crate::klems::KlemsBasis::full().len() {
+                ScanUncertainty::patches_in_quadrature(
+                    &sigma_per_sr,
+                    &crate::klems::KlemsBasis::full(),
+                )
+            } else {
+                return Err(ModelFileError::Corrupt("patch count"));
+            };
             uncertainty.push(ScanUncertainty {
                 component,
                 band,
                 incident,
                 bias_per_sr: values,
                 sigma_per_sr,
+                total_sigma,
             });
         }
     }

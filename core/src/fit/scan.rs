@@ -177,7 +177,7 @@ pub fn trapezoid_total(readings: &[(Direction, f64)]) -> f64 {
 }
 
 /// As [`trapezoid_total`], for value `ch` of an existing triangulation.
-fn triangulation_total<const N: usize>(tri: &DiskTriangulation<N>, ch: usize) -> f64 {
+pub(crate) fn triangulation_total<const N: usize>(tri: &DiskTriangulation<N>, ch: usize) -> f64 {
     use spade::Triangulation;
     let r15 = 15f64.sqrt();
     let (a1, b1, w1) = (

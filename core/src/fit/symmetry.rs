@@ -260,16 +260,14 @@ pub fn usable(symmetry: Symmetry, report: &SymmetryReport) -> (Symmetry, Option<
     (symmetry, None)
 }
 
-/// Averages scans that a symmetry maps onto the same canonical incident direction, and
-/// returns the canonical scans. Resampling goes through the linear (not asinh) values.
-pub fn fold(
-    scans: Vec<ScanModel>,
-    symmetry: Symmetry,
-    scale: Scale,
-    exit_side: Side,
-) -> Vec<ScanModel> {
-    // (canonical incident, members as (scan index, map from canonical exit to member exit))
-    let mut groups: Vec<(Direction, Vec<(usize, Map3)>)> = Vec::new();
+/// The scans a symmetry maps onto one canonical incident direction: per canonical incident,
+/// its members as (scan index, map from canonical exit to member exit).
+pub type Groups = Vec<(Direction, Vec<(usize, Map3)>)>;
+
+/// Groups scans by the canonical incident direction `symmetry` maps them to (within half a
+/// degree), in the order of their first members.
+pub fn groups(scans: &[ScanModel], symmetry: Symmetry) -> Groups {
+    let mut groups: Groups = Vec::new();
     for (k, s) in scans.iter().enumerate() {
         let (canon, map) = match symmetry {
             Symmetry::Isotropic => {
@@ -300,6 +298,18 @@ pub fn fold(
             None => groups.push((canon, vec![(k, map)])),
         }
     }
+    groups
+}
+
+/// Averages scans that a symmetry maps onto the same canonical incident direction, and
+/// returns the canonical scans. Resampling goes through the linear (not asinh) values.
+pub fn fold(
+    scans: Vec<ScanModel>,
+    symmetry: Symmetry,
+    scale: Scale,
+    exit_side: Side,
+) -> Vec<ScanModel> {
+    let groups = groups(&scans, symmetry);
     let mut out = Vec::with_capacity(groups.len());
     for (canon, members) in groups {
         if members.len() == 1 && members[0].1 == Map3::identity() {

@@ -292,14 +292,31 @@ fn each_band_gets_its_own_interpolant_and_keeps_it_in_the_model_file() {
     let mut v1 = v2.clone();
     v1[4..6].copy_from_slice(&1u16.to_le_bytes());
     v1.remove(at);
-    // Nor the faults and uncertainties that version 3 ends with.
-    let tail = 4
-        + 4
-        + one
-            .uncertainty
-            .iter()
-            .map(|u| 2 + 24 + 4 + 8 * u.bias_per_sr.len())
-            .sum::<usize>();
+    // A version-3 file keeps no total's noise: it reads as the patches' in quadrature.
+    let record = |u: &uncertainty::ScanUncertainty| 2 + 24 + 4 + 8 * u.bias_per_sr.len();
+    let mut v3 = v2.clone();
+    v3[4..6].copy_from_slice(&3u16.to_le_bytes());
+    let mut end = v3.len();
+    for u in one.uncertainty.iter().rev() {
+        v3.drain(end - 4..end);
+        end -= 4 + record(u);
+    }
+    let three = read_model(&mut v3.as_slice()).unwrap();
+    assert_eq!(three.uncertainty.len(), one.uncertainty.len());
+    for (a, b) in three.uncertainty.iter().zip(&one.uncertainty) {
+        assert_eq!(a.bias_per_sr, b.bias_per_sr);
+        let quadrature = uncertainty::ScanUncertainty::patches_in_quadrature(
+            &b.sigma_per_sr,
+            &KlemsBasis::full(),
+        );
+        assert_eq!(a.total_sigma, quadrature);
+        assert!(
+            b.total_sigma >= quadrature,
+            "shared readings add to the total's noise"
+        );
+    }
+    // Nor the faults and uncertainties that versions 3 and 4 end with.
+    let tail = 4 + 4 + one.uncertainty.iter().map(|u| record(u) + 4).sum::<usize>();
     assert_eq!(v1[v1.len() - tail..v1.len() - tail + 4], 0u32.to_le_bytes());
     v1.truncate(v1.len() - tail);
     let old = read_model(&mut v1.as_slice()).unwrap();
@@ -1039,4 +1056,81 @@ mod trees {
             assert!(e.relative() < 1e-3, "{e:?}");
         }
     }
+}
+
+/// A Lambertian read on a sparse grid, from seed to seed: how far its model's total scatters
+/// against the noise the fit estimates for it.
+#[test]
+fn the_totals_noise_counts_each_reading_once_over_the_patches_it_reaches() {
+    // Normal deviates from a SplitMix64 stream (Box-Muller).
+    let mut state = 7u64;
+    let mut uniform = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut normal = move || {
+        let (a, b) = (uniform().max(1e-300), uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
+    };
+    let basis = KlemsBasis::full();
+    let (mut totals, mut estimated, mut in_quadrature) = (Vec::new(), 0.0, 0.0);
+    let runs = 40;
+    for _ in 0..runs {
+        let mut points = Vec::new();
+        for k in 0..6 {
+            let t = 7.5 + 15.0 * k as f64;
+            let n = (360.0 * t.to_radians().sin() / 15.0).round() as usize;
+            for j in 0..n {
+                points.push(ScanPoint {
+                    theta_out_deg: 180.0 - t,
+                    phi_out_deg: (j as f64 + 0.5) * 360.0 / n as f64,
+                    bsdf_per_sr: 0.1 * (1.0 + 0.02 * normal()),
+                    xz_per_sr: None,
+                });
+            }
+        }
+        let scan = IncidentScan {
+            component: Component::InteriorToExterior,
+            theta_in_deg: 0.0,
+            phi_in_deg: 0.0,
+            band: Default::default(),
+            colorimetry: Colorimetry::CieY,
+            points,
+            metadata: vec![
+                ("noise_relative".into(), "0.02".into()),
+                ("noise_floor_per_sr".into(), "0".into()),
+            ],
+            repairs: Repairs::default(),
+            partial: false,
+        };
+        let (model, _) = fit(&set(vec![scan]), &FitSettings::default()).unwrap();
+        let u = &model.uncertainty[0];
+        let b = model
+            .interpolant(Component::InteriorToExterior)
+            .unwrap()
+            .blend(&Direction::FRONT_NORMAL);
+        totals.push(b.residual_total + b.peak_fraction);
+        estimated += u.total_sigma as f64 / runs as f64;
+        in_quadrature +=
+            uncertainty::ScanUncertainty::patches_in_quadrature(&u.sigma_per_sr, &basis) as f64
+                / runs as f64;
+    }
+    let mean = totals.iter().sum::<f64>() / runs as f64;
+    let scatter =
+        (totals.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (runs - 1) as f64).sqrt();
+    eprintln!(
+        "total's noise: scatter {scatter:.3e}, estimated {estimated:.3e}, patches in quadrature {in_quadrature:.3e}"
+    );
+    // 40 runs know a standard deviation to about 11 %.
+    assert!(
+        (estimated / scatter - 1.0).abs() < 0.3,
+        "estimated {estimated:.2e}, scatter {scatter:.2e}"
+    );
+    assert!(
+        in_quadrature < 0.8 * scatter,
+        "in quadrature {in_quadrature:.2e}, scatter {scatter:.2e}"
+    );
 }

@@ -19,12 +19,13 @@
 //!   [`NoiseModel`]) carried through the interpolation: the patch mean is a weighted sum of the
 //!   readings, and its variance the sum of the squared weights times each reading's variance.
 //!
-//! A fitted peak adds the difference between its flux and what the readings around it integrate
-//! to, in the patch its direction falls into. The hemispherical total's error adds the patches'
-//! interpolation errors (one sign, mostly) and their noise in quadrature.
+//! A fitted peak adds the difference between its flux and what it adds to the readings'
+//! integral, in the patch its direction falls into. The hemispherical total's error adds the patches'
+//! interpolation errors (one sign, mostly) and its own noise (each reading's weight in the total
+//! times its noise, in quadrature).
 
 use super::grid::{DiskTriangulation, from_disk};
-use super::scan::{ScanModel, specular};
+use super::scan::{ScanModel, specular, triangulation_total};
 use crate::band::SpectralBand;
 use crate::component::Component;
 use crate::geom::{Direction, Side};
@@ -106,6 +107,10 @@ pub struct ScanUncertainty {
     pub bias_per_sr: Vec<f32>,
     /// Per patch: the standard deviation of the noise in the model's mean, 1/sr.
     pub sigma_per_sr: Vec<f32>,
+    /// The standard deviation of the noise in the hemispherical total. Not the patches' in
+    /// quadrature: a reading shares its noise among the patches its triangles reach, most of
+    /// all on a sparse grid, and in the total those shares add before they are squared.
+    pub total_sigma: f32,
 }
 
 impl ScanUncertainty {
@@ -115,22 +120,52 @@ impl ScanUncertainty {
     }
 
     /// The estimated error of the hemispherical total: the patches' interpolation errors
-    /// summed with their projected solid angles, their noise in quadrature.
+    /// summed with their projected solid angles, and the total's noise.
     pub fn total_error(&self, basis: &KlemsBasis) -> f64 {
-        let lambdas = basis.lambdas_sr();
         let bias: f64 = self
             .bias_per_sr
             .iter()
-            .zip(&lambdas)
+            .zip(&basis.lambdas_sr())
             .map(|(b, l)| *b as f64 * l)
             .sum();
-        let var: f64 = self
-            .sigma_per_sr
+        bias.hypot(self.total_sigma as f64)
+    }
+
+    /// The patches' noise in quadrature: the total's noise as model files of version 3 kept
+    /// it, which counted a reading shared by several patches as independent in each.
+    pub fn patches_in_quadrature(sigma_per_sr: &[f32], basis: &KlemsBasis) -> f32 {
+        sigma_per_sr
             .iter()
-            .zip(&lambdas)
+            .zip(&basis.lambdas_sr())
             .map(|(s, l)| (*s as f64 * l).powi(2))
-            .sum();
-        bias.hypot(var.sqrt())
+            .sum::<f64>()
+            .sqrt() as f32
+    }
+}
+
+/// Pools the uncertainties of scans a symmetry averages into one model (`symmetry::fold`): at
+/// each member's incidence the model is the members' mean, so its noise is theirs in quadrature
+/// over their number (per patch, each member's over the root of the number: the patches of
+/// rotated members are not each other's). The interpolation errors, alike in the images of one
+/// sample, stay each member's own.
+pub fn pool(uncertainties: &mut [ScanUncertainty], members: &[usize]) {
+    let k = members.len();
+    if k < 2 || members.iter().any(|&i| i >= uncertainties.len()) {
+        return;
+    }
+    let total_sigma = (members
+        .iter()
+        .map(|&i| (uncertainties[i].total_sigma as f64).powi(2))
+        .sum::<f64>()
+        .sqrt()
+        / k as f64) as f32;
+    let per_patch = 1.0 / (k as f32).sqrt();
+    for &i in members {
+        let u = &mut uncertainties[i];
+        u.total_sigma = total_sigma;
+        for s in &mut u.sigma_per_sr {
+            *s *= per_patch;
+        }
     }
 }
 
@@ -294,23 +329,38 @@ pub(crate) fn estimate(
     }
     let mut bias_per_sr = vec![0f32; patches];
     let mut sigma_per_sr = vec![0f32; patches];
+    // Per vertex, its weight in the hemispherical total (the patches' means times their
+    // projected solid angles).
+    let mut in_total = vec![0.0; var_at.len()];
     for o in 0..patches {
         if weight[o] <= 0.0 {
             continue;
         }
         bias_per_sr[o] = (bias[o] / weight[o]) as f32;
+        let lambda = basis.lambda_sr(PatchIndex(o));
         let var: f64 = share[o]
             .iter()
-            .map(|(k, s)| (s / weight[o]).powi(2) * var_at[*k])
+            .map(|(k, s)| {
+                in_total[*k] += lambda * s / weight[o];
+                (s / weight[o]).powi(2) * var_at[*k]
+            })
             .sum();
         sigma_per_sr[o] = var.sqrt() as f32;
     }
-    // The peak: its flux against what the readings integrate to, in its own patch.
-    if model.peak.is_some() {
+    let total_sigma = in_total
+        .iter()
+        .zip(&var_at)
+        .map(|(t, v)| t * t * v)
+        .sum::<f64>()
+        .sqrt() as f32;
+    // The peak: its flux against what it adds to the readings' integral (the readings less the
+    // residual), in its own patch. Both integrals are over the readings' hull: beyond it the
+    // model carries the rim's value out, which is no error of the peak's.
+    if let Some(peak) = model.peak {
         let o = basis.exit_patch(&specular(component, &model.incident)).0;
         let lambda = basis.lambda_sr(PatchIndex(o));
-        let disagreement = model.total() - model.measured_total;
-        bias_per_sr[o] += (disagreement / lambda) as f32;
+        let in_readings = triangulation_total(tri, 2) - triangulation_total(tri, 1);
+        bias_per_sr[o] += ((peak.fraction - in_readings) / lambda) as f32;
     }
     ScanUncertainty {
         component,
@@ -318,6 +368,7 @@ pub(crate) fn estimate(
         incident: model.incident,
         bias_per_sr,
         sigma_per_sr,
+        total_sigma,
     }
 }
 
