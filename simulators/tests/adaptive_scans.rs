@@ -66,12 +66,14 @@ fn run(sample: &RollerShadeFabric, plan: &VirtualScan) -> Outcome {
 }
 
 /// The fixed plan made adaptive: a 10-degree first pass, a refinement of half the fixed one's
-/// width at a quarter of the beam, then steering to `target_error` or `max_points`.
+/// width at a quarter of the beam, then steering to `target_error` or `max_points`, `batch`
+/// readings between estimates.
 fn adaptive(
     mut plan: VirtualScan,
     beam_fwhm_deg: f64,
     target_error: f64,
     max_points: usize,
+    batch: usize,
 ) -> VirtualScan {
     plan.plan.step_deg = 10.0;
     plan.plan.refinement = Some(Refinement {
@@ -82,7 +84,7 @@ fn adaptive(
     plan.plan.adaptive = Some(Adaptive {
         target_error,
         max_points,
-        batch: 16,
+        batch,
     });
     plan
 }
@@ -95,7 +97,7 @@ fn an_adaptive_scan_stops_at_its_target_or_its_budget() {
     let budget = 3000;
     let met = run(
         &sample,
-        &adaptive(fixed.clone(), sample.beam_fwhm_deg, 1.5e-3, budget),
+        &adaptive(fixed.clone(), sample.beam_fwhm_deg, 1.5e-3, budget, 16),
     );
     assert!(
         met.per_incidence.iter().all(|&n| n < budget),
@@ -109,7 +111,10 @@ fn an_adaptive_scan_stops_at_its_target_or_its_budget() {
     );
     // One it cannot reach: every incidence spends its budget (the steering's proposals are
     // all readable on a virtual sample).
-    let spent = run(&sample, &adaptive(fixed, sample.beam_fwhm_deg, 1e-6, 900));
+    let spent = run(
+        &sample,
+        &adaptive(fixed, sample.beam_fwhm_deg, 1e-6, 900, 16),
+    );
     assert!(
         spent.per_incidence.iter().all(|&n| n == 900),
         "{:?}",
@@ -150,13 +155,24 @@ fn adaptive_and_fixed_plans_side_by_side() {
     for (name, sample, preset) in sets {
         let fixed = preset(COMPONENTS.to_vec(), sample.beam_fwhm_deg);
         let f = run(&sample, &fixed);
-        // Steered to the fixed plan's own estimate, with at most 60 % of its readings.
-        let most = f.per_incidence.iter().copied().max().unwrap_or(0) * 6 / 10;
+        // Steered to the fixed plan's own estimate, with at most half its readings; and the
+        // same half spent whatever the estimate (what half the readings buy), in batches of
+        // 64: a scan that spends its budget need not stop to estimate often, and the larger
+        // the batch, the shorter the detector's path per reading.
+        let most = f.time.readings / (2 * f.per_incidence.len());
         let a = run(
             &sample,
-            &adaptive(fixed, sample.beam_fwhm_deg, f.estimated, most),
+            &adaptive(fixed.clone(), sample.beam_fwhm_deg, f.estimated, most, 16),
         );
-        for (plan, o) in [("fixed", &f), ("adaptive", &a)] {
+        let half = run(
+            &sample,
+            &adaptive(fixed, sample.beam_fwhm_deg, 0.0, most, 64),
+        );
+        for (plan, o) in [
+            ("fixed", &f),
+            ("adaptive", &a),
+            ("adaptive, half spent", &half),
+        ] {
             eprintln!(
                 "| {name} | {plan} | {} | {:.2} | {:.4} / {:.4} | {:.4} |",
                 o.time.readings,
@@ -166,10 +182,11 @@ fn adaptive_and_fixed_plans_side_by_side() {
                 o.estimated
             );
         }
-        assert!(a.time.readings < f.time.readings, "{name}");
+        assert!(a.time.readings <= half.time.readings, "{name}");
+        assert!(2 * half.time.readings <= f.time.readings, "{name}");
         // Each plan's fit says how wrong it is: the true error of its Klems totals stays
         // within twice the largest estimate (the estimates' own test holds them closer).
-        for o in [&f, &a] {
+        for o in [&f, &a, &half] {
             assert!(
                 o.klems
                     .iter()

@@ -1,8 +1,9 @@
 //! Where an incident direction's scan should measure next: the current model of its readings,
 //! its estimated error per Klems exit patch ([`super::uncertainty`]), and new exit directions in
-//! the patches whose flux is least certain, each in the largest gap between readings there (the
-//! centroid of the patch's largest Delaunay triangle on the equal-area disk), until the estimated
-//! error of every hemispherical total the incidence lights is within a target.
+//! the patches where one more reading lowers the totals' error most, each in the largest gap
+//! between readings there (the centroid of the patch's largest Delaunay triangle on the
+//! equal-area disk), until the estimated error of every hemispherical total the incidence
+//! lights is within a target.
 
 use super::grid::from_disk;
 use super::peak::PeakSettings;
@@ -20,13 +21,17 @@ const STEERING_GRID: usize = 64;
 /// (degrees): what the axes resolve.
 const MIN_SEPARATION_DEG: f64 = 0.05;
 
+/// The detector's move that costs as much instrument time as one reading, degrees: 10 on the
+/// virtual lab's time model (0.5 s a reading, 20 degrees a second); a lab's axes may differ.
+pub const TRAVEL_DEG_PER_READING: f64 = 10.0;
+
 /// What the model of the readings so far says.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Steering {
     /// The largest estimated error of a hemispherical total the incidence lights (one per exit
     /// side read).
     pub estimated_error: f64,
-    /// Where to measure next, most uncertain first.
+    /// Where to measure next, in the order of a short path.
     pub exits: Vec<Direction>,
 }
 
@@ -126,8 +131,18 @@ pub fn steer(
                 }
             }
         }
+        let mut read_in = vec![0usize; basis.len()];
+        for (d, _) in &on_side {
+            read_in[basis.exit_patch(d).0] += 1;
+        }
         for (o, lambda) in lambdas.iter().enumerate() {
-            let error = u.patch_error_per_sr(o) * lambda;
+            // Ranked by what one more reading there takes off the total's squared error: a
+            // patch's squared error falls as one over its readings, so the next one takes off
+            // about that square over their number. The largest flux error first would crowd
+            // the readings where the patches are widest (near the normal), not where they
+            // lower the total most.
+            let flux_error = u.patch_error_per_sr(o) * lambda;
+            let error = flux_error * flux_error / read_in[o].max(1) as f64;
             let at = match widest[o] {
                 Some((_, (x, y))) => from_disk(x, y, exit_side),
                 // No triangle's centroid in the patch: the readings leave it open; its centre.
@@ -136,37 +151,32 @@ pub fn steer(
             candidates.push((error, at));
         }
     }
-    candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let mut exits: Vec<Direction> = Vec::with_capacity(batch);
-    for (error, d) in candidates {
-        if exits.len() >= batch || error <= 0.0 {
-            break;
-        }
+    // The readable candidates: not on a reading, nor proposed before.
+    let mut open: Vec<(f64, Direction)> = Vec::with_capacity(candidates.len());
+    for (gain, d) in candidates {
         let near = |e: &Direction| e.angle_to_deg(&d) < MIN_SEPARATION_DEG;
-        if readings.iter().any(|(e, _)| near(e))
-            || tried.iter().any(near)
-            || exits.iter().any(near)
-            || d.abs_cos_theta() < 1e-3
+        if gain > 0.0
+            && d.abs_cos_theta() >= 1e-3
+            && !readings.iter().any(|(e, _)| near(e))
+            && !tried.iter().any(near)
+            && !open.iter().any(|(_, e)| near(e))
         {
-            continue;
+            open.push((gain, d));
         }
-        exits.push(d);
     }
-    // Read them in the order of a short path from the last reading: a batch spread over a
-    // hemisphere costs the detector's moves as much as its readings.
-    let mut ordered: Vec<Direction> = Vec::with_capacity(exits.len());
+    // A path from the last reading, each next exit the one of most gain per cost (a reading
+    // and the detector's move to it): a batch spread over both hemispheres costs the moves as
+    // much as its readings, and the ring grid a fixed plan reads costs it a fraction.
+    let mut ordered: Vec<Direction> = Vec::with_capacity(batch);
     let mut at = readings.last().map(|r| r.0);
-    while !exits.is_empty() {
-        let k = match at {
-            Some(a) => (0..exits.len())
-                .min_by(|&i, &j| {
-                    a.angle_to_deg(&exits[i])
-                        .total_cmp(&a.angle_to_deg(&exits[j]))
-                })
-                .unwrap_or(0),
-            None => 0,
+    while ordered.len() < batch && !open.is_empty() {
+        let per_cost = |(gain, d): &(f64, Direction)| {
+            gain / (1.0 + at.map_or(0.0, |a| a.angle_to_deg(d)) / TRAVEL_DEG_PER_READING)
         };
-        let d = exits.swap_remove(k);
+        let k = (0..open.len())
+            .max_by(|&i, &j| per_cost(&open[i]).total_cmp(&per_cost(&open[j])))
+            .unwrap_or(0);
+        let (_, d) = open.swap_remove(k);
         at = Some(d);
         ordered.push(d);
     }
