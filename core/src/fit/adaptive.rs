@@ -31,7 +31,8 @@ pub struct Steering {
     /// The largest estimated error of a hemispherical total the incidence lights (one per exit
     /// side read).
     pub estimated_error: f64,
-    /// Where to measure next, in the order of a short path.
+    /// Where to measure next, in the order to read them (each the one of most gain per
+    /// reading and move from the one before).
     pub exits: Vec<Direction>,
 }
 

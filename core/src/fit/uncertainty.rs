@@ -20,9 +20,9 @@
 //!   readings, and its variance the sum of the squared weights times each reading's variance.
 //!
 //! A fitted peak adds the difference between its flux and what it adds to the readings'
-//! integral, in the patch its direction falls into. The hemispherical total's error adds the patches'
-//! interpolation errors (one sign, mostly) and its own noise (each reading's weight in the total
-//! times its noise, in quadrature).
+//! integral, in the patch its direction falls into. The hemispherical total's error adds the
+//! patches' interpolation errors (one sign, mostly) and its own noise (each reading's weight in
+//! the total times its noise, in quadrature).
 
 use super::grid::{DiskTriangulation, from_disk};
 use super::scan::{ScanModel, specular, triangulation_total};
