@@ -8,7 +8,7 @@
 use super::grid::from_disk;
 use super::peak::PeakSettings;
 use super::scan::{Scale, build_scan_triangulated};
-use super::uncertainty::{NoiseModel, estimate};
+use super::uncertainty::{CellPatches, NoiseModel, estimate};
 use crate::component::Component;
 use crate::geom::{Direction, Side};
 use crate::klems::KlemsBasis;
@@ -111,7 +111,7 @@ pub fn steer(
             component,
             crate::band::SpectralBand::Visible,
             noise,
-            &basis,
+            (&basis, &CellPatches::new(&basis, exit_side)),
         );
         estimated_error = estimated_error.max(u.total_error(&basis));
         // The largest triangle whose centroid lies in each patch.

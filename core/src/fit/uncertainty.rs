@@ -235,18 +235,39 @@ pub(crate) fn misses<const N: usize>(tri: &DiskTriangulation<N>, ch: usize) -> V
         .collect()
 }
 
+/// Each cell's Klems exit patch on one side, the raster's cells in order (`None` beyond the
+/// disk): the same for every scan of that side, so found once per fit, not once per scan.
+pub(crate) struct CellPatches(Vec<Option<usize>>);
+
+impl CellPatches {
+    pub(crate) fn new(basis: &KlemsBasis, side: Side) -> CellPatches {
+        let w = 2.0 / CELLS as f64;
+        let centre = |k: usize| -1.0 + (k as f64 + 0.5) * w;
+        let mut patches = Vec::with_capacity(CELLS * CELLS);
+        for j in 0..CELLS {
+            let v = centre(j);
+            for i in 0..CELLS {
+                let u = centre(i);
+                patches.push(
+                    (u * u + v * v <= 1.0).then(|| basis.exit_patch(&from_disk(u, v, side)).0),
+                );
+            }
+        }
+        CellPatches(patches)
+    }
+}
+
 /// The uncertainty of one scan's model from its triangulation (channel 1: the residual, channel
-/// 2: the reading, as [`super::scan::build_scan`] makes them).
+/// 2: the reading, as [`super::scan::build_scan`] makes them); `cells` of its exit side.
 pub(crate) fn estimate(
     tri: &DiskTriangulation<3>,
     model: &ScanModel,
     component: Component,
     band: SpectralBand,
     noise: &NoiseModel,
-    basis: &KlemsBasis,
+    (basis, cells): (&KlemsBasis, &CellPatches),
 ) -> ScanUncertainty {
     use spade::Triangulation;
-    let side = component.exit_side();
     let miss = misses(tri, 1);
     // A reading more than twice what its neighbours predict stands on a feature narrower than
     // the spacing (a Gaussian of sigma under 0.85 spacings): between the readings the model
@@ -273,28 +294,30 @@ pub(crate) fn estimate(
     let patches = basis.len();
     let mut weight = vec![0.0; patches];
     let mut bias = vec![0.0; patches];
-    // Per patch, each vertex's weight in the patch's mean (summed over the patch's cells).
-    let mut share: Vec<std::collections::HashMap<usize, f64>> =
-        vec![std::collections::HashMap::new(); patches];
+    // Per patch, each vertex's weight in the patch's mean (summed over the patch's cells). A
+    // patch holds a few dozen vertices, and the raster's next cell mostly the last ones: a
+    // search from the end finds them sooner than a hash does.
+    let mut share: Vec<Vec<(usize, f64)>> = vec![Vec::new(); patches];
     let w = 2.0 / CELLS as f64;
     let centre = |k: usize| -1.0 + (k as f64 + 0.5) * w;
-    let mut add = |u: f64, v: f64, terms: &[(usize, f64)]| {
-        let r2 = u * u + v * v;
-        let o = basis.exit_patch(&from_disk(u, v, side)).0;
-        let cell = 1.0 - r2; // |cos theta| on equal-solid-angle cells
+    let mut add = |o: usize, u: f64, v: f64, terms: &[(usize, f64)]| {
+        let cell = 1.0 - (u * u + v * v); // |cos theta| on equal-solid-angle cells
         weight[o] += cell;
         for &(k, l) in terms {
             bias[o] += cell * l * bias_at[k];
-            *share[o].entry(k).or_insert(0.0) += cell * l;
+            match share[o].iter_mut().rev().find(|e| e.0 == k) {
+                Some(e) => e.1 += cell * l,
+                None => share[o].push((k, cell * l)),
+            }
         }
     };
     for j in 0..CELLS {
         let v = centre(j);
         for i in 0..CELLS {
             let u = centre(i);
-            if u * u + v * v > 1.0 {
+            let Some(o) = cells.0[j * CELLS + i] else {
                 continue;
-            }
+            };
             let p = spade::Point2::new(u, v);
             match tri.locate(p) {
                 spade::PositionInTriangulation::OnFace(f) => {
@@ -308,6 +331,7 @@ pub(crate) fn estimate(
                     let l1 = ((pb.x - u) * (pc.y - v) - (pc.x - u) * (pb.y - v)) / det;
                     let l2 = ((pc.x - u) * (pa.y - v) - (pa.x - u) * (pc.y - v)) / det;
                     add(
+                        o,
                         u,
                         v,
                         &[
@@ -321,7 +345,7 @@ pub(crate) fn estimate(
                 // the rim's value out): the nearest reading stands for the cell.
                 _ => {
                     if let Some(n) = tri.nearest_neighbor(p) {
-                        add(u, v, &[(n.fix().index(), 1.0)]);
+                        add(o, u, v, &[(n.fix().index(), 1.0)]);
                     }
                 }
             }
