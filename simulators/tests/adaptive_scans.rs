@@ -7,7 +7,7 @@ use gonio_core::component::Component;
 use gonio_core::fit::{FitSettings, fit};
 use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
 use gonio_drivers::gonio::scan::{Adaptive, Refinement};
-use gonio_sim::virtual_sample::plan::{ScanTime, VirtualScan, scan_sample_timed};
+use gonio_sim::virtual_sample::plan::{ScanTime, VirtualScan, named_set, scan_sample_timed};
 use gonio_sim::virtual_sample::truth::{score_klems, true_klems};
 use gonio_sim::virtual_sample::*;
 
@@ -130,30 +130,12 @@ fn an_adaptive_scan_stops_at_its_target_or_its_budget() {
 
 #[test]
 fn adaptive_and_fixed_plans_side_by_side() {
-    type Preset = fn(Vec<Component>, f64) -> VirtualScan;
-    let sets: [(&str, RollerShadeFabric, Preset); 3] = [
-        (
-            "iso6",
-            RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-            VirtualScan::isotropic6,
-        ),
-        (
-            "glossy6",
-            RollerShadeFabric::glossy(),
-            VirtualScan::isotropic6,
-        ),
-        (
-            "narrow6",
-            RollerShadeFabric::narrow_star(StarSymmetry::Isotropic),
-            VirtualScan::isotropic6,
-        ),
-    ];
     eprintln!(
         "| set | plan | readings | instrument h | Klems max dT tf / rf in range | estimated (fit, largest) |"
     );
     eprintln!("|---|---|---:|---:|---|---:|");
-    for (name, sample, preset) in sets {
-        let fixed = preset(COMPONENTS.to_vec(), sample.beam_fwhm_deg);
+    for name in ["iso6", "glossy6", "narrow6"] {
+        let (sample, fixed) = named_set(name, COMPONENTS.to_vec()).unwrap();
         let f = run(&sample, &fixed);
         // Steered to the fixed plan's own estimate, with at most half its readings; and the
         // same half spent whatever the estimate (what half the readings buy), in batches of

@@ -14,7 +14,7 @@ use gonio_core::fit::uncertainty::ScanUncertainty;
 use gonio_core::fit::{FitSettings, Interpolant, fit};
 use gonio_core::geom::Direction;
 use gonio_core::klems::{KlemsBasis, PatchIndex, patch_quadrature};
-use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample};
+use gonio_sim::virtual_sample::plan::{SET_NAMES, VirtualScan, named_set, scan_sample};
 use gonio_sim::virtual_sample::truth::true_total;
 use gonio_sim::virtual_sample::*;
 
@@ -114,42 +114,9 @@ const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::In
 
 #[test]
 fn estimated_errors_agree_with_the_true_errors_on_every_virtual_sample() {
-    type Preset = fn(Vec<Component>, f64) -> VirtualScan;
-    let sets: [(&'static str, RollerShadeFabric, Preset); 6] = [
-        (
-            "iso6",
-            RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-            VirtualScan::isotropic6,
-        ),
-        (
-            "quad21",
-            RollerShadeFabric::with_star(StarSymmetry::Quadrilateral),
-            VirtualScan::quadrilateral21,
-        ),
-        (
-            "aniso41",
-            RollerShadeFabric::with_star(StarSymmetry::Anisotropic),
-            VirtualScan::anisotropic41,
-        ),
-        (
-            "glossy6",
-            RollerShadeFabric::glossy(),
-            VirtualScan::isotropic6,
-        ),
-        (
-            "narrow6",
-            RollerShadeFabric::narrow_star(StarSymmetry::Isotropic),
-            VirtualScan::isotropic6,
-        ),
-        (
-            "narrow41",
-            RollerShadeFabric::narrow_star(StarSymmetry::Anisotropic),
-            VirtualScan::anisotropic41,
-        ),
-    ];
     let mut rows = Vec::new();
-    for (name, sample, preset) in sets {
-        let plan = preset(COMPONENTS.to_vec(), sample.beam_fwhm_deg);
+    for name in SET_NAMES {
+        let (sample, plan) = named_set(name, COMPONENTS.to_vec()).unwrap();
         rows.push(judge(name, &sample, &plan));
     }
     eprintln!(

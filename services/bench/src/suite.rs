@@ -13,9 +13,11 @@ use gonio_core::geom::Direction;
 use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, generate_klems};
 use gonio_core::pabopto::ValueFormat;
 use gonio_core::xml::{ScatteringData, read_bsdf_xml};
-use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample, write_pabopto_set};
+use gonio_sim::virtual_sample::plan::{
+    SET_NAMES, VirtualScan, named_set, scan_sample, write_pabopto_set,
+};
 use gonio_sim::virtual_sample::truth::{KlemsScore, score_klems, true_klems};
-use gonio_sim::virtual_sample::{AnalyticBsdf, RollerShadeFabric, StarSymmetry};
+use gonio_sim::virtual_sample::{AnalyticBsdf, RollerShadeFabric};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -129,34 +131,12 @@ fn set_of(
             ),
         ),
     };
-    type Preset = fn(Vec<Component>, f64) -> VirtualScan;
-    let (sample, scan): (RollerShadeFabric, Preset) = match base {
-        "iso6" => (
-            RollerShadeFabric::with_star(StarSymmetry::Isotropic),
-            VirtualScan::isotropic6,
-        ),
-        "quad21" => (
-            RollerShadeFabric::with_star(StarSymmetry::Quadrilateral),
-            VirtualScan::quadrilateral21,
-        ),
-        "aniso41" => (
-            RollerShadeFabric::with_star(StarSymmetry::Anisotropic),
-            VirtualScan::anisotropic41,
-        ),
-        "glossy6" => (RollerShadeFabric::glossy(), VirtualScan::isotropic6),
-        "narrow6" => (
-            RollerShadeFabric::narrow_star(StarSymmetry::Isotropic),
-            VirtualScan::isotropic6,
-        ),
-        "narrow41" => (
-            RollerShadeFabric::narrow_star(StarSymmetry::Anisotropic),
-            VirtualScan::anisotropic41,
-        ),
-        other => bail!(
-            "unknown set {other:?}: iso6, quad21, aniso41, glossy6, narrow6 or narrow41 (with :STEP for another first-pass step)"
-        ),
-    };
-    let mut plan = scan(comps, sample.beam_fwhm_deg);
+    let (sample, mut plan) = named_set(base, comps).with_context(|| {
+        format!(
+            "unknown set {base:?}: {} (with :STEP for another first-pass step)",
+            SET_NAMES.join(", ")
+        )
+    })?;
     if let Some(step) = step {
         plan = plan.with_step_deg(step);
     }

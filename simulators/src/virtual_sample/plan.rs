@@ -5,7 +5,7 @@
 //! a named seed. Only the kinematics are left out: a virtual sample is read everywhere, the
 //! lamp's shadow included.
 
-use super::{AnalyticBsdf, component_between};
+use super::{AnalyticBsdf, RollerShadeFabric, StarSymmetry, component_between};
 use crate::noise::SplitMix64;
 use gonio_core::band::SpectralBand;
 use gonio_core::component::Component;
@@ -142,6 +142,47 @@ impl VirtualScan {
 pub const SECONDS_PER_READING: f64 = 0.5;
 pub const DETECTOR_DEG_PER_S: f64 = 20.0;
 pub const SECONDS_PER_INCIDENCE: f64 = 10.0;
+
+/// The bench's named sets, each a virtual fabric and the preset it is scanned with: the
+/// isotropic, quadrilateral and anisotropic stars, the glossy fabric, the narrow stars.
+pub const SET_NAMES: [&str; 6] = [
+    "iso6", "quad21", "aniso41", "glossy6", "narrow6", "narrow41",
+];
+
+/// The named set `name` (one of [`SET_NAMES`]): its fabric, and the scan of `components` at the
+/// default step with refinement for the fabric's beam.
+pub fn named_set(
+    name: &str,
+    components: Vec<Component>,
+) -> Option<(RollerShadeFabric, VirtualScan)> {
+    type Preset = fn(Vec<Component>, f64) -> VirtualScan;
+    let (sample, preset): (RollerShadeFabric, Preset) = match name {
+        "iso6" => (
+            RollerShadeFabric::with_star(StarSymmetry::Isotropic),
+            VirtualScan::isotropic6,
+        ),
+        "quad21" => (
+            RollerShadeFabric::with_star(StarSymmetry::Quadrilateral),
+            VirtualScan::quadrilateral21,
+        ),
+        "aniso41" => (
+            RollerShadeFabric::with_star(StarSymmetry::Anisotropic),
+            VirtualScan::anisotropic41,
+        ),
+        "glossy6" => (RollerShadeFabric::glossy(), VirtualScan::isotropic6),
+        "narrow6" => (
+            RollerShadeFabric::narrow_star(StarSymmetry::Isotropic),
+            VirtualScan::isotropic6,
+        ),
+        "narrow41" => (
+            RollerShadeFabric::narrow_star(StarSymmetry::Anisotropic),
+            VirtualScan::anisotropic41,
+        ),
+        _ => return None,
+    };
+    let plan = preset(components, sample.beam_fwhm_deg);
+    Some((sample, plan))
+}
 
 /// A virtual scan's readings and its instrument time.
 #[derive(Debug, Clone, PartialEq)]
