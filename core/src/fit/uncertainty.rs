@@ -383,7 +383,9 @@ pub(crate) fn estimate(
     if let Some(peak) = model.peak {
         let o = basis.exit_patch(&specular(component, &model.incident)).0;
         let lambda = basis.lambda_sr(PatchIndex(o));
-        let in_readings = triangulation_total(tri, 2) - triangulation_total(tri, 1);
+        // The readings' integral is the model's measured total (channel 2 of this
+        // triangulation); the residual's, channel 1.
+        let in_readings = model.measured_total - triangulation_total(tri, 1);
         bias_per_sr[o] += ((peak.fraction - in_readings) / lambda) as f32;
     }
     ScanUncertainty {
