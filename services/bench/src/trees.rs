@@ -12,7 +12,7 @@ use gonio_core::peak::{ComponentView, analyse_through};
 
 use gonio_core::xml::{ScatteringData, read_bsdf_xml};
 use gonio_sim::virtual_sample::AnalyticBsdf;
-use gonio_sim::virtual_sample::truth::true_total;
+use gonio_sim::virtual_sample::truth::score_totals;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -159,26 +159,6 @@ impl Renderer {
     }
 }
 
-/// Incidences on the incident side of `c`: theta 0 to 85 by 5 deg, azimuths by 30 deg.
-fn incidences(c: Component) -> Vec<Direction> {
-    let side = c.incident_side();
-    let mut out = Vec::new();
-    for t in (0..=17).map(|i| i as f64 * 5.0) {
-        for p in (0..12).map(|i| i as f64 * 30.0) {
-            if t == 0.0 && p > 0.0 {
-                continue;
-            }
-            let d = Direction::from_angles_deg(t, p).expect("in range");
-            out.push(if d.side() == Some(side) {
-                d
-            } else {
-                d.flip_side()
-            });
-        }
-    }
-    out
-}
-
 /// Scores a tree file against the truth.
 pub fn score(
     (set, tool, log2_res): (&str, &'static str, u8),
@@ -198,16 +178,8 @@ pub fn score(
             bail!("{}: no Visible {c} tree", xml.display());
         };
         values += t.leaf_and_value_counts().1;
-        let (mut inr, mut beyond) = (0.0f64, 0.0f64);
-        for inc in incidences(c) {
-            let e = (t.hemispherical_total(&inc) - true_total(sample, c, &inc)).abs();
-            if inc.abs_cos_theta() >= 75f64.to_radians().cos() - 1e-12 {
-                inr = inr.max(e);
-            } else {
-                beyond = beyond.max(e);
-            }
-        }
-        totals.push((c, inr, beyond));
+        let (in_range, beyond) = score_totals(sample, c, |inc| t.hemispherical_total(inc), 75.0);
+        totals.push((c, in_range, beyond));
     }
     let tf = components[0];
     let view = ComponentView::of(&doc, tf).with_context(|| format!("no {tf}"))?;

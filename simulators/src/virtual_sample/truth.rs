@@ -144,3 +144,46 @@ pub fn score_klems(
     }
     s
 }
+
+/// The incidences a file's hemispherical totals are judged at, on the incident side of `c`:
+/// theta 0 to 85 degrees by 5, azimuths by 30 (one at the normal).
+pub fn total_incidences(c: Component) -> Vec<Direction> {
+    let side = c.incident_side();
+    let mut out = Vec::new();
+    for t in (0..=17).map(|i| i as f64 * 5.0) {
+        for p in (0..12).map(|i| i as f64 * 30.0) {
+            if t == 0.0 && p > 0.0 {
+                continue;
+            }
+            let d = Direction::from_angles_deg(t, p).expect("in range");
+            out.push(if d.side() == Some(side) {
+                d
+            } else {
+                d.flip_side()
+            });
+        }
+    }
+    out
+}
+
+/// The largest |total - true total| of a file's component `c` over [`total_incidences`]: within
+/// `max_measured_theta_deg` of the normal, and beyond it. `total` is the file's total for an
+/// incidence (a tree's, say).
+pub fn score_totals(
+    sample: &dyn AnalyticBsdf,
+    c: Component,
+    total: impl Fn(&Direction) -> f64,
+    max_measured_theta_deg: f64,
+) -> (f64, f64) {
+    let limit = max_measured_theta_deg.to_radians().cos() - 1e-12;
+    let (mut in_range, mut beyond) = (0.0f64, 0.0f64);
+    for inc in total_incidences(c) {
+        let e = (total(&inc) - true_total(sample, c, &inc)).abs();
+        if inc.abs_cos_theta() >= limit {
+            in_range = in_range.max(e);
+        } else {
+            beyond = beyond.max(e);
+        }
+    }
+    (in_range, beyond)
+}
