@@ -1,33 +1,48 @@
 //! Adaptive scans of the virtual samples: the scan engine's steering (`fit::adaptive::steer`)
 //! after a coarser first pass and a smaller peak refinement, against today's fixed plan
 //! (5-degree first pass, 31 x 31 refinement): readings, instrument time (the virtual scan's
-//! time model) and the Klems tables' errors against the truth.
+//! time model) and the errors of the Klems tables and the k = 6 trees against the truth, with
+//! the lab's noise and without it (the same exits, read exactly).
 
 use gonio_core::component::Component;
-use gonio_core::fit::{FitSettings, fit};
+use gonio_core::fit::{FitSettings, Model, fit};
+use gonio_core::geom::{Direction, Side};
 use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
+use gonio_core::measure::MeasurementSet;
+use gonio_core::scene::{PlanSettings, Scene, propose_plan};
+use gonio_core::ttree::{TensorTree, TreeSettings, generate_tree};
 use gonio_drivers::gonio::scan::{Adaptive, Refinement};
-use gonio_sim::virtual_sample::plan::{ScanTime, VirtualScan, named_set, scan_sample_timed};
-use gonio_sim::virtual_sample::truth::{score_klems, true_klems};
+use gonio_sim::virtual_sample::plan::{
+    SET_NAMES, ScanTime, VirtualScan, named_set, scan_sample_timed,
+};
+use gonio_sim::virtual_sample::truth::{score_klems, score_totals, true_klems, true_total};
 use gonio_sim::virtual_sample::*;
 
 const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::InteriorReflection];
+/// Incidences this far from the normal are the plans' own range; the files' errors are judged
+/// within it.
+const MEASURED_THETA_DEG: f64 = 75.0;
 
 struct Outcome {
     time: ScanTime,
-    /// Per component, the largest in-range total error of its Klems table.
+    /// Per component, the largest in-range total error of its Klems table...
     klems: Vec<f64>,
+    /// ...of its k = 6 tree...
+    tree: Vec<f64>,
+    /// ...and of its Klems table fitted from the same exits read without noise: what the
+    /// plan's placement of its readings leaves.
+    klems_noiseless: Vec<f64>,
     /// The fit's largest estimated error of a hemispherical total.
     estimated: f64,
     /// Readings per incidence (both components).
     per_incidence: Vec<usize>,
+    model: Model,
 }
 
-fn run(sample: &RollerShadeFabric, plan: &VirtualScan) -> Outcome {
-    let (set, time) = scan_sample_timed(sample, plan);
-    let (model, reports) = fit(&set, &FitSettings::default()).unwrap();
+/// Per component, the largest in-range total error of the model's Klems table.
+fn klems_errors(sample: &RollerShadeFabric, model: &Model, components: &[Component]) -> Vec<f64> {
     let basis = KlemsBasis::full();
-    let klems = COMPONENTS
+    components
         .iter()
         .map(|&c| {
             let (k, _) = generate_klems(
@@ -35,9 +50,55 @@ fn run(sample: &RollerShadeFabric, plan: &VirtualScan) -> Outcome {
                 &basis,
                 &KlemsSettings::default(),
             );
-            score_klems(&k, &true_klems(sample, c, &basis), 75.0).max_total_error_in_range
+            score_klems(&k, &true_klems(sample, c, &basis), MEASURED_THETA_DEG)
+                .max_total_error_in_range
         })
-        .collect();
+        .collect()
+}
+
+/// The model's k = 6 tree of component `c`.
+fn tree_of(model: &Model, c: Component) -> TensorTree {
+    let settings = TreeSettings {
+        log2_res: 6,
+        ..TreeSettings::default()
+    };
+    generate_tree(model.interpolant(c).unwrap(), &settings).0
+}
+
+/// The same readings, each the sample's value as the detector sees it without noise.
+fn read_exactly(sample: &RollerShadeFabric, set: &MeasurementSet) -> MeasurementSet {
+    let mut exact = set.clone();
+    for s in &mut exact.scans {
+        let inc = Direction::from_angles_deg(s.theta_in_deg, s.phi_in_deg).unwrap();
+        for p in &mut s.points {
+            let exit = Direction::from_angles_deg(p.theta_out_deg, p.phi_out_deg).unwrap();
+            p.bsdf_per_sr = sample.measured_per_sr(s.component, &inc, &exit);
+        }
+    }
+    exact
+}
+
+fn run(sample: &RollerShadeFabric, plan: &VirtualScan, with_files: bool) -> Outcome {
+    let (set, time) = scan_sample_timed(sample, plan);
+    let (model, reports) = fit(&set, &FitSettings::default()).unwrap();
+    let components = &plan.components;
+    let (klems, tree, klems_noiseless) = if with_files {
+        let tree = components
+            .iter()
+            .map(|&c| {
+                let t = tree_of(&model, c);
+                score_totals(sample, c, |i| t.hemispherical_total(i), MEASURED_THETA_DEG).0
+            })
+            .collect();
+        let exact = fit(&read_exactly(sample, &set), &FitSettings::default()).unwrap();
+        (
+            klems_errors(sample, &model, components),
+            tree,
+            klems_errors(sample, &exact.0, components),
+        )
+    } else {
+        Default::default()
+    };
     let estimated = reports
         .iter()
         .flat_map(|r| r.scans.iter().filter_map(|s| s.total_error_estimate))
@@ -60,8 +121,11 @@ fn run(sample: &RollerShadeFabric, plan: &VirtualScan) -> Outcome {
     Outcome {
         time,
         klems,
+        tree,
+        klems_noiseless,
         estimated,
         per_incidence,
+        model,
     }
 }
 
@@ -98,6 +162,7 @@ fn an_adaptive_scan_stops_at_its_target_or_its_budget() {
     let met = run(
         &sample,
         &adaptive(fixed.clone(), sample.beam_fwhm_deg, 1.5e-3, budget, 16),
+        false,
     );
     assert!(
         met.per_incidence.iter().all(|&n| n < budget),
@@ -114,6 +179,7 @@ fn an_adaptive_scan_stops_at_its_target_or_its_budget() {
     let spent = run(
         &sample,
         &adaptive(fixed, sample.beam_fwhm_deg, 1e-6, 900, 16),
+        false,
     );
     assert!(
         spent.per_incidence.iter().all(|&n| n == 900),
@@ -131,12 +197,12 @@ fn an_adaptive_scan_stops_at_its_target_or_its_budget() {
 #[test]
 fn adaptive_and_fixed_plans_side_by_side() {
     eprintln!(
-        "| set | plan | readings | instrument h | Klems max dT tf / rf in range | estimated (fit, largest) |"
+        "| set | plan | readings | instrument h | Klems max dT tf / rf | k = 6 tree max dT tf / rf | Klems without noise tf / rf | estimated (fit, largest) |"
     );
-    eprintln!("|---|---|---:|---:|---|---:|");
-    for name in ["iso6", "glossy6", "narrow6"] {
+    eprintln!("|---|---|---:|---:|---|---|---|---:|");
+    for name in SET_NAMES {
         let (sample, fixed) = named_set(name, COMPONENTS.to_vec()).unwrap();
-        let f = run(&sample, &fixed);
+        let f = run(&sample, &fixed, true);
         // Steered to the fixed plan's own estimate, with at most half its readings; and the
         // same half spent whatever the estimate (what half the readings buy), in batches of
         // 64: a scan that spends its budget need not stop to estimate often, and the larger
@@ -145,27 +211,49 @@ fn adaptive_and_fixed_plans_side_by_side() {
         let a = run(
             &sample,
             &adaptive(fixed.clone(), sample.beam_fwhm_deg, f.estimated, most, 16),
+            true,
         );
         let half = run(
             &sample,
             &adaptive(fixed, sample.beam_fwhm_deg, 0.0, most, 64),
+            true,
         );
+        let pair = |v: &[f64]| format!("{:.4} / {:.4}", v[0], v[1]);
         for (plan, o) in [
             ("fixed", &f),
             ("adaptive", &a),
             ("adaptive, half spent", &half),
         ] {
             eprintln!(
-                "| {name} | {plan} | {} | {:.2} | {:.4} / {:.4} | {:.4} |",
+                "| {name} | {plan} | {} | {:.2} | {} | {} | {} | {:.4} |",
                 o.time.readings,
                 o.time.seconds / 3600.0,
-                o.klems[0],
-                o.klems[1],
+                pair(&o.klems),
+                pair(&o.tree),
+                pair(&o.klems_noiseless),
                 o.estimated
             );
         }
         assert!(a.time.readings <= half.time.readings, "{name}");
         assert!(2 * half.time.readings <= f.time.readings, "{name}");
+        // The transmission trees' errors are where the incidences are interpolated, for every
+        // plan alike: half the readings keep them.
+        assert!(
+            half.tree[0] <= 1.25 * f.tree[0] + 2e-4,
+            "{name}: tree {:?} against {:?}",
+            half.tree,
+            f.tree
+        );
+        // Where the fixed plan's placement leaves the error (the fine weave's star arms, 0.6
+        // degrees wide between 5-degree rings), half the readings, placed, leave less.
+        if name.starts_with("narrow") {
+            assert!(
+                half.klems_noiseless[0] < f.klems_noiseless[0],
+                "{name}: {:?} against {:?}",
+                half.klems_noiseless,
+                f.klems_noiseless
+            );
+        }
         // Each plan's fit says how wrong it is: the true error of its Klems totals stays
         // within twice the largest estimate (the estimates' own test holds them closer).
         for o in [&f, &a, &half] {
@@ -177,6 +265,91 @@ fn adaptive_and_fixed_plans_side_by_side() {
                 o.klems,
                 o.estimated
             );
+        }
+    }
+}
+
+/// The incidences a scene needs (the south office's: 23 of the 41-direction plan's), each
+/// scanned adaptively: the two savings multiply. Judged where the scene's sun is, by the k = 6
+/// trees' totals of light from outside.
+#[test]
+fn a_scene_profile_and_adaptive_steering_multiply_their_savings() {
+    let outside = vec![Component::ExteriorToInterior, Component::ExteriorReflection];
+    let sample = RollerShadeFabric::with_star(StarSymmetry::Anisotropic);
+    let full = VirtualScan::anisotropic41(outside.clone(), sample.beam_fwhm_deg);
+    let scene = Scene::from_toml_str(include_str!("../../docs/scenes/south-office.toml")).unwrap();
+    let proposal = propose_plan(
+        &scene,
+        Side::Back,
+        &PlanSettings {
+            theta_step_deg: Some(15.0),
+            ..PlanSettings::default()
+        },
+        &[],
+    )
+    .unwrap();
+    let mut for_scene = full.clone();
+    for_scene.plan.incident = proposal.incident_deg.clone();
+    // Every 8th of the scene's sun directions the plans measure within (the rest are
+    // extrapolated by every plan alike).
+    let limit = MEASURED_THETA_DEG.to_radians().cos() - 1e-9;
+    let suns: Vec<Direction> = scene
+        .incident_directions(outside[0])
+        .into_iter()
+        .filter(|d| d.abs_cos_theta() >= limit)
+        .step_by(8)
+        .collect();
+    let truth: Vec<Vec<f64>> = outside
+        .iter()
+        .map(|&c| suns.iter().map(|d| true_total(&sample, c, d)).collect())
+        .collect();
+    let at_the_suns = |plan: &VirtualScan| {
+        let o = run(&sample, plan, false);
+        let errors: Vec<f64> = outside
+            .iter()
+            .zip(&truth)
+            .map(|(&c, truth)| {
+                let t = tree_of(&o.model, c);
+                suns.iter()
+                    .zip(truth)
+                    .map(|(d, want)| (t.hemispherical_total(d) - want).abs())
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        (o, errors)
+    };
+    let (f, f_err) = at_the_suns(&full);
+    let most = f.time.readings / (2 * f.per_incidence.len());
+    let (s, s_err) = at_the_suns(&for_scene);
+    let (a, a_err) = at_the_suns(&adaptive(for_scene, sample.beam_fwhm_deg, 0.0, most, 64));
+    eprintln!(
+        "{} sun directions within {MEASURED_THETA_DEG} deg judged",
+        suns.len()
+    );
+    eprintln!(
+        "| plan | incidences | readings | instrument h | k = 6 tree max dT tb / rb at the suns |"
+    );
+    eprintln!("|---|---:|---:|---:|---|");
+    for (plan, o, e) in [
+        ("fixed, 41 incidences", &f, &f_err),
+        ("fixed, the scene's", &s, &s_err),
+        ("adaptive (half spent), the scene's", &a, &a_err),
+    ] {
+        eprintln!(
+            "| {plan} | {} | {} | {:.2} | {:.4} / {:.4} |",
+            o.per_incidence.len(),
+            o.time.readings,
+            o.time.seconds / 3600.0,
+            e[0],
+            e[1]
+        );
+    }
+    assert!(s.per_incidence.len() < f.per_incidence.len());
+    assert!(a.time.seconds < s.time.seconds && s.time.seconds < f.time.seconds);
+    // Where the sun is, the scene's plans hold the full plan's errors.
+    for e in [&s_err, &a_err] {
+        for (got, full) in e.iter().zip(&f_err) {
+            assert!(*got <= 1.25 * full + 1e-4, "{e:?} against {f_err:?}");
         }
     }
 }
