@@ -21,9 +21,10 @@ const STEERING_GRID: usize = 64;
 /// (degrees): what the axes resolve.
 const MIN_SEPARATION_DEG: f64 = 0.05;
 
-/// The detector's move that costs as much instrument time as one reading, degrees: 10 on the
-/// virtual lab's time model (0.5 s a reading, 20 degrees a second); a lab's axes may differ.
-pub const TRAVEL_DEG_PER_READING: f64 = 10.0;
+/// The detector's move that costs as much instrument time as one reading (its settle and read),
+/// degrees, when the instrument states none: 10, as on the virtual lab's time model (0.5 s a
+/// reading, 20 degrees a second).
+pub const DEFAULT_TRAVEL_DEG_PER_READING: f64 = 10.0;
 
 /// What the model of the readings so far says.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,13 +65,15 @@ pub fn noise_of(readings: &[(Direction, f64)]) -> NoiseModel {
 
 /// The estimate and up to `batch` new exit directions for the readings (exit, BSDF) of one
 /// incident direction. Directions in `tried` (proposed before and not read: out of reach or
-/// range) are not proposed again.
+/// range) are not proposed again. `travel_deg_per_reading` is the instrument's: the detector's
+/// move that takes as long as one reading, which the path between the exits weighs.
 pub fn steer(
     incident: &Direction,
     readings: &[(Direction, f64)],
     noise: &NoiseModel,
     batch: usize,
     tried: &[Direction],
+    travel_deg_per_reading: f64,
 ) -> Steering {
     let Some(lit) = incident.side() else {
         return Steering {
@@ -172,7 +175,7 @@ pub fn steer(
     let mut at = readings.last().map(|r| r.0);
     while ordered.len() < batch && !open.is_empty() {
         let per_cost = |(gain, d): &(f64, Direction)| {
-            gain / (1.0 + at.map_or(0.0, |a| a.angle_to_deg(d)) / TRAVEL_DEG_PER_READING)
+            gain / (1.0 + at.map_or(0.0, |a| a.angle_to_deg(d)) / travel_deg_per_reading)
         };
         let k = (0..open.len())
             .max_by(|&i, &j| per_cost(&open[i]).total_cmp(&per_cost(&open[j])))
@@ -225,7 +228,14 @@ mod tests {
             .into_iter()
             .map(|d| (d, f(&d)))
             .collect();
-        let first = steer(&incident, &readings, &noise, 8, &[]);
+        let first = steer(
+            &incident,
+            &readings,
+            &noise,
+            8,
+            &[],
+            DEFAULT_TRAVEL_DEG_PER_READING,
+        );
         assert_eq!(first.exits.len(), 8);
         assert!(
             first
@@ -244,7 +254,14 @@ mod tests {
         let mut proposals = first.exits;
         for _ in 0..6 {
             readings.extend(proposals.iter().map(|d| (*d, f(d))));
-            let next = steer(&incident, &readings, &noise, 16, &[]);
+            let next = steer(
+                &incident,
+                &readings,
+                &noise,
+                16,
+                &[],
+                DEFAULT_TRAVEL_DEG_PER_READING,
+            );
             proposals = next.exits;
             last = next.estimated_error;
         }
@@ -261,11 +278,59 @@ mod tests {
                     .all(|(e, _)| e.angle_to_deg(d) >= MIN_SEPARATION_DEG)
             );
         }
-        let again = steer(&incident, &readings, &noise, 16, &proposals);
+        let again = steer(
+            &incident,
+            &readings,
+            &noise,
+            16,
+            &proposals,
+            DEFAULT_TRAVEL_DEG_PER_READING,
+        );
         assert!(again.exits.iter().all(|d| {
             proposals
                 .iter()
                 .all(|p| p.angle_to_deg(d) >= MIN_SEPARATION_DEG)
         }));
+    }
+
+    #[test]
+    fn a_dearer_move_shortens_the_detectors_path() {
+        // A uniform sample read on a 15-degree grid on both sides: every patch's gain is its
+        // noise, and the exits worth most lie all over both hemispheres.
+        let f = |_: &Direction| 0.3 / std::f64::consts::PI;
+        let incident = Direction::from_angles_deg(30.0, 180.0).unwrap();
+        let noise = NoiseModel {
+            relative: 0.02,
+            floor_per_sr: 1e-4,
+            stated: true,
+        };
+        let readings: Vec<(Direction, f64)> = [Side::Front, Side::Back]
+            .into_iter()
+            .flat_map(|s| ring_grid(15.0, s))
+            .map(|d| (d, f(&d)))
+            .collect();
+        let path = |travel_deg_per_reading: f64| {
+            let s = steer(
+                &incident,
+                &readings,
+                &noise,
+                32,
+                &[],
+                travel_deg_per_reading,
+            );
+            assert_eq!(s.exits.len(), 32);
+            let mut at = readings.last().unwrap().0;
+            s.exits
+                .iter()
+                .map(|d| {
+                    let a = at.angle_to_deg(d);
+                    at = *d;
+                    a
+                })
+                .sum::<f64>()
+        };
+        let (free, dear) = (path(1e9), path(1.0));
+        eprintln!("path with free moves {free:.0} deg, with dear ones {dear:.0} deg");
+        assert!(dear < 0.5 * free, "{dear} against {free}");
     }
 }

@@ -185,4 +185,28 @@ mod tests {
         assert_eq!(s.instruments[0].settings.sim_speed, 500.0);
         assert!(Settings::from_toml("lisen = \"x\"", "gonio.toml").is_err());
     }
+
+    #[test]
+    fn the_deployed_example_parses_with_each_goniophotometers_travel() {
+        use crate::instruments::InstrumentKind;
+        let s = Settings::from_toml(
+            include_str!("../../../deploy/gonio.toml"),
+            "deploy/gonio.toml",
+        )
+        .unwrap();
+        let travel: Vec<f64> = s
+            .instruments
+            .iter()
+            .filter(|i| i.kind == InstrumentKind::Goniophotometer)
+            .map(|i| i.travel_deg_per_reading())
+            .collect();
+        // The simulated one states none (the virtual lab's 10 degrees); the lab's its own.
+        assert_eq!(
+            travel,
+            [
+                gonio_core::fit::adaptive::DEFAULT_TRAVEL_DEG_PER_READING,
+                15.0
+            ]
+        );
+    }
 }

@@ -279,7 +279,14 @@ pub fn scan_sample_timed(
                     })
                     .collect();
                 let room = a.max_points.saturating_sub(readings.len() + tried.len());
-                let s = steer(&inc, &readings, &noise, a.batch.min(room), &tried);
+                let s = steer(
+                    &inc,
+                    &readings,
+                    &noise,
+                    a.batch.min(room),
+                    &tried,
+                    SECONDS_PER_READING * DETECTOR_DEG_PER_S,
+                );
                 if s.estimated_error <= a.target_error || s.exits.is_empty() || room == 0 {
                     break;
                 }

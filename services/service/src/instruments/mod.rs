@@ -64,6 +64,10 @@ pub struct InstrumentSettings {
     pub retries: u32,
     /// For estimates: move, settle and read time of one point.
     pub seconds_per_point: Option<f64>,
+    /// For adaptive scans: the detector's move, degrees, that takes as long as one reading's
+    /// settle and read (the axes' speed times that time). The steering weighs each next exit's
+    /// gain against the move to it; none: 10 degrees.
+    pub travel_deg_per_reading: Option<f64>,
     /// sim:// only: the simulated clock runs this many times faster than the wall clock.
     pub sim_speed: f64,
     /// sim:// only: the seed of the simulated noise.
@@ -98,6 +102,7 @@ impl Default for InstrumentSettings {
             reply_timeout_ms: 500,
             retries: 2,
             seconds_per_point: None,
+            travel_deg_per_reading: None,
             sim_speed: 200.0,
             sim_seed: 1,
             sim_fault_after_points: None,
@@ -122,6 +127,13 @@ impl InstrumentConfig {
         self.settings
             .seconds_per_point
             .unwrap_or(DEFAULT_SECONDS_PER_POINT)
+    }
+
+    /// What the steering of adaptive scans weighs a move by ([`InstrumentSettings`]).
+    pub fn travel_deg_per_reading(&self) -> f64 {
+        self.settings
+            .travel_deg_per_reading
+            .unwrap_or(gonio_core::fit::adaptive::DEFAULT_TRAVEL_DEG_PER_READING)
     }
 
     pub fn is_simulated(&self) -> bool {

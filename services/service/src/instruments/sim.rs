@@ -100,6 +100,7 @@ pub async fn connect(
                 Device::Gonio(Box::new(EngineSource {
                     gonio,
                     hook: Some(Box::new(SimHarness { lab, fault })),
+                    travel_deg_per_reading: cfg.travel_deg_per_reading(),
                 })),
                 Simulators { port: None },
             ))

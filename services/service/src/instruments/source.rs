@@ -80,7 +80,7 @@ pub enum Streamed {
 /// What an adaptive scan steers by: the readings so far as the fit's model takes them, and
 /// the instrument's noise as the first steering estimates it from them.
 fn steering(
-    noise: &mut Option<gonio_core::fit::uncertainty::NoiseModel>,
+    (noise, travel_deg_per_reading): (&mut Option<gonio_core::fit::uncertainty::NoiseModel>, f64),
     incident: nalgebra::UnitVector3<f64>,
     readings: &[(nalgebra::UnitVector3<f64>, f64)],
     batch: usize,
@@ -101,7 +101,14 @@ fn steering(
         };
     };
     let noise = *noise.get_or_insert_with(|| adaptive::noise_of(&readings));
-    let s = adaptive::steer(&incident, &readings, &noise, batch, &tried);
+    let s = adaptive::steer(
+        &incident,
+        &readings,
+        &noise,
+        batch,
+        &tried,
+        travel_deg_per_reading,
+    );
     gonio_drivers::gonio::scan::Steering {
         estimated_error: s.estimated_error,
         exits: s
@@ -139,6 +146,8 @@ pub trait PointHook: Send + std::fmt::Debug {
 pub struct EngineSource<A, D, P> {
     pub gonio: gonio_drivers::gonio::Goniophotometer<A, D, P>,
     pub hook: Option<Box<dyn PointHook>>,
+    /// The instrument's move worth one reading, for the steering of adaptive scans.
+    pub travel_deg_per_reading: f64,
 }
 
 impl<A, D, P> ScanSource for EngineSource<A, D, P>
@@ -216,7 +225,8 @@ where
             })
             .collect();
         let mut noise = None;
-        let mut steer = |i, r: &[_], b, t: &[_]| steering(&mut noise, i, r, b, t);
+        let travel = self.travel_deg_per_reading;
+        let mut steer = |i, r: &[_], b, t: &[_]| steering((&mut noise, travel), i, r, b, t);
         let steer: Option<&mut gonio_drivers::gonio::scan::Steer<'_>> =
             one.adaptive.is_some().then_some(&mut steer);
         let mut hook = self.hook.as_mut();
@@ -411,7 +421,11 @@ pub(super) async fn connect_serial(
         InstrumentKind::Goniophotometer => {
             let gonio = connect_serial_gonio(cfg, t).await?;
             Ok((
-                Device::Gonio(Box::new(EngineSource { gonio, hook: None })),
+                Device::Gonio(Box::new(EngineSource {
+                    gonio,
+                    hook: None,
+                    travel_deg_per_reading: cfg.travel_deg_per_reading(),
+                })),
                 Simulators::default(),
             ))
         }
