@@ -353,3 +353,58 @@ fn a_scene_profile_and_adaptive_steering_multiply_their_savings() {
         }
     }
 }
+
+/// Error against instrument time, both plans: today's fixed plan with coarser first passes
+/// (its own way to spend less time), and adaptive plans spending smaller budgets.
+#[test]
+fn error_against_instrument_time_for_both_plans() {
+    eprintln!(
+        "| set | plan | readings | instrument h | Klems max dT tf / rf | k = 6 tree max dT tf / rf |"
+    );
+    eprintln!("|---|---|---:|---:|---|---|");
+    for name in ["iso6", "glossy6", "narrow6"] {
+        let (sample, fixed) = named_set(name, COMPONENTS.to_vec()).unwrap();
+        let f = run(&sample, &fixed, true);
+        let per_incidence = f.time.readings / f.per_incidence.len();
+        let mut rows = vec![("fixed, 5-degree first pass".to_string(), f)];
+        for step in [7.5, 10.0] {
+            let o = run(&sample, &fixed.clone().with_step_deg(step), true);
+            rows.push((format!("fixed, {step}-degree first pass"), o));
+        }
+        // 35 % of the readings take about half the time (the steered ones cost their moves).
+        for pct in [35, 50] {
+            let plan = adaptive(
+                fixed.clone(),
+                sample.beam_fwhm_deg,
+                0.0,
+                per_incidence * pct / 100,
+                64,
+            );
+            rows.push((
+                format!("adaptive, {pct} % of the readings"),
+                run(&sample, &plan, true),
+            ));
+        }
+        let pair = |v: &[f64]| format!("{:.4} / {:.4}", v[0], v[1]);
+        for (plan, o) in &rows {
+            eprintln!(
+                "| {name} | {plan} | {} | {:.2} | {} | {} |",
+                o.time.readings,
+                o.time.seconds / 3600.0,
+                pair(&o.klems),
+                pair(&o.tree)
+            );
+        }
+        // In no more time than today's plan at a 10-degree first pass, the adaptive one's
+        // worse Klems total is the better.
+        let worst = |o: &Outcome| o.klems.iter().copied().fold(0.0, f64::max);
+        let (coarse, steered) = (&rows[2].1, &rows[3].1);
+        assert!(steered.time.seconds <= coarse.time.seconds, "{name}");
+        assert!(
+            worst(steered) < worst(coarse),
+            "{name}: {:?} against {:?}",
+            steered.klems,
+            coarse.klems
+        );
+    }
+}
