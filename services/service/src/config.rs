@@ -151,6 +151,14 @@ pub enum ConfigError {
     },
     #[error("{path}: instrument id {id:?} appears twice")]
     DuplicateInstrument { path: String, id: String },
+    #[error(
+        "{path}: instrument {id:?}: travel_deg_per_reading = {value}: expected degrees above 0"
+    )]
+    BadTravel {
+        path: String,
+        id: String,
+        value: f64,
+    },
 }
 
 impl Settings {
@@ -165,6 +173,17 @@ impl Settings {
             return Err(ConfigError::DuplicateInstrument {
                 path: path.into(),
                 id: w[0].into(),
+            });
+        }
+        // The steering divides each move by it.
+        if let Some((id, value)) = s.instruments.iter().find_map(|i| {
+            let t = i.settings.travel_deg_per_reading?;
+            (!(t.is_finite() && t > 0.0)).then(|| (i.id.clone(), t))
+        }) {
+            return Err(ConfigError::BadTravel {
+                path: path.into(),
+                id,
+                value,
             });
         }
         Ok(s)
@@ -200,6 +219,13 @@ mod tests {
             .filter(|i| i.kind == InstrumentKind::Goniophotometer)
             .map(|i| i.travel_deg_per_reading())
             .collect();
+        let zero = "[[instrument]]\nid = \"g\"\nkind = \"goniophotometer\"\nport = \"sim://goniophotometer\"\nsettings = { travel_deg_per_reading = 0.0 }\n";
+        assert_eq!(
+            Settings::from_toml(zero, "gonio.toml")
+                .unwrap_err()
+                .to_string(),
+            "gonio.toml: instrument \"g\": travel_deg_per_reading = 0: expected degrees above 0"
+        );
         // The simulated one states none (the virtual lab's 10 degrees); the lab's its own.
         assert_eq!(
             travel,
