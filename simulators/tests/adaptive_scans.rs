@@ -2,7 +2,8 @@
 //! after a coarser first pass and a smaller peak refinement, against today's fixed plan
 //! (5-degree first pass, 31 x 31 refinement): readings, instrument time (the virtual scan's
 //! time model) and the errors of the Klems tables and the k = 6 trees against the truth, with
-//! the lab's noise and without it (the same exits, read exactly).
+//! the lab's noise and without it (the same exits, read exactly); error against instrument
+//! time for both plans; and a scene profile's incidences scanned adaptively.
 
 use gonio_core::component::Component;
 use gonio_core::fit::{FitSettings, Model, fit};
