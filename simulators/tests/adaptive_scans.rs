@@ -8,7 +8,7 @@
 use gonio_core::component::Component;
 use gonio_core::fit::{FitSettings, Model, fit};
 use gonio_core::geom::{Direction, Side};
-use gonio_core::klems::{KlemsBasis, KlemsSettings, generate_klems};
+use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, generate_klems};
 use gonio_core::measure::MeasurementSet;
 use gonio_core::scene::{PlanSettings, Scene, propose_plan};
 use gonio_core::ttree::{TensorTree, TreeSettings, generate_tree};
@@ -16,7 +16,9 @@ use gonio_drivers::gonio::scan::{Adaptive, Refinement};
 use gonio_sim::virtual_sample::plan::{
     SET_NAMES, ScanTime, VirtualScan, named_set, scan_sample_timed,
 };
-use gonio_sim::virtual_sample::truth::{score_klems, score_totals, true_klems, true_total};
+use gonio_sim::virtual_sample::truth::{
+    score_klems, score_totals, true_klems, true_total, true_totals_at_incidences,
+};
 use gonio_sim::virtual_sample::*;
 
 const COMPONENTS: [Component; 2] = [Component::InteriorToExterior, Component::InteriorReflection];
@@ -40,21 +42,58 @@ struct Outcome {
     model: Model,
 }
 
-/// Per component, the largest in-range total error of the model's Klems table.
-fn klems_errors(sample: &RollerShadeFabric, model: &Model, components: &[Component]) -> Vec<f64> {
-    let basis = KlemsBasis::full();
-    components
-        .iter()
-        .map(|&c| {
-            let (k, _) = generate_klems(
-                model.interpolant(c).unwrap(),
-                &basis,
-                &KlemsSettings::default(),
-            );
-            score_klems(&k, &true_klems(sample, c, &basis), MEASURED_THETA_DEG)
-                .max_total_error_in_range
-        })
-        .collect()
+/// A sample's truth for its files of some components, computed once for every plan scored
+/// against it: per component, the Klems table and the totals at the judging incidences.
+struct Truth {
+    components: Vec<Component>,
+    klems: Vec<KlemsMatrix>,
+    totals: Vec<Vec<(Direction, f64)>>,
+}
+
+impl Truth {
+    fn of(sample: &RollerShadeFabric, components: &[Component]) -> Truth {
+        let basis = KlemsBasis::full();
+        Truth {
+            components: components.to_vec(),
+            klems: components
+                .iter()
+                .map(|&c| true_klems(sample, c, &basis))
+                .collect(),
+            totals: components
+                .iter()
+                .map(|&c| true_totals_at_incidences(sample, c))
+                .collect(),
+        }
+    }
+
+    /// Per component, the largest in-range total error of the model's Klems table.
+    fn klems_errors(&self, model: &Model) -> Vec<f64> {
+        let basis = KlemsBasis::full();
+        self.components
+            .iter()
+            .zip(&self.klems)
+            .map(|(&c, truth)| {
+                let (k, _) = generate_klems(
+                    model.interpolant(c).unwrap(),
+                    &basis,
+                    &KlemsSettings::default(),
+                );
+                score_klems(&k, truth, MEASURED_THETA_DEG).max_total_error_in_range
+            })
+            .collect()
+    }
+
+    /// Per component, the largest in-range total error of the model's k = 6 tree.
+    fn tree_errors(&self, model: &Model) -> Vec<f64> {
+        self.components
+            .iter()
+            .zip(&self.totals)
+            .map(|(&c, truth)| {
+                let t = tree_of(model, c);
+                score_totals(truth, |i| t.hemispherical_total(i), MEASURED_THETA_DEG).0
+            })
+            .collect()
+    }
 }
 
 /// The model's k = 6 tree of component `c`.
@@ -79,26 +118,21 @@ fn read_exactly(sample: &RollerShadeFabric, set: &MeasurementSet) -> Measurement
     exact
 }
 
-fn run(sample: &RollerShadeFabric, plan: &VirtualScan, with_files: bool) -> Outcome {
+/// Scans and fits `plan`; with `truth` (of the plan's components), scores its files.
+fn run(sample: &RollerShadeFabric, plan: &VirtualScan, truth: Option<&Truth>) -> Outcome {
     let (set, time) = scan_sample_timed(sample, plan);
     let (model, reports) = fit(&set, &FitSettings::default()).unwrap();
-    let components = &plan.components;
-    let (klems, tree, klems_noiseless) = if with_files {
-        let tree = components
-            .iter()
-            .map(|&c| {
-                let t = tree_of(&model, c);
-                score_totals(sample, c, |i| t.hemispherical_total(i), MEASURED_THETA_DEG).0
-            })
-            .collect();
-        let exact = fit(&read_exactly(sample, &set), &FitSettings::default()).unwrap();
-        (
-            klems_errors(sample, &model, components),
-            tree,
-            klems_errors(sample, &exact.0, components),
-        )
-    } else {
-        Default::default()
+    let (klems, tree, klems_noiseless) = match truth {
+        Some(truth) => {
+            assert_eq!(truth.components, plan.components);
+            let exact = fit(&read_exactly(sample, &set), &FitSettings::default()).unwrap();
+            (
+                truth.klems_errors(&model),
+                truth.tree_errors(&model),
+                truth.klems_errors(&exact.0),
+            )
+        }
+        None => Default::default(),
     };
     let estimated = reports
         .iter()
@@ -163,7 +197,7 @@ fn an_adaptive_scan_stops_at_its_target_or_its_budget() {
     let met = run(
         &sample,
         &adaptive(fixed.clone(), sample.beam_fwhm_deg, 1.5e-3, budget, 16),
-        false,
+        None,
     );
     assert!(
         met.per_incidence.iter().all(|&n| n < budget),
@@ -180,7 +214,7 @@ fn an_adaptive_scan_stops_at_its_target_or_its_budget() {
     let spent = run(
         &sample,
         &adaptive(fixed, sample.beam_fwhm_deg, 1e-6, 900, 16),
-        false,
+        None,
     );
     assert!(
         spent.per_incidence.iter().all(|&n| n == 900),
@@ -203,7 +237,8 @@ fn adaptive_and_fixed_plans_side_by_side() {
     eprintln!("|---|---|---:|---:|---|---|---|---:|");
     for name in SET_NAMES {
         let (sample, fixed) = named_set(name, COMPONENTS.to_vec()).unwrap();
-        let f = run(&sample, &fixed, true);
+        let truth = Truth::of(&sample, &COMPONENTS);
+        let f = run(&sample, &fixed, Some(&truth));
         // Steered to the fixed plan's own estimate, with at most half its readings; and the
         // same half spent whatever the estimate (what half the readings buy), in batches of
         // 64: a scan that spends its budget need not stop to estimate often, and the larger
@@ -212,12 +247,12 @@ fn adaptive_and_fixed_plans_side_by_side() {
         let a = run(
             &sample,
             &adaptive(fixed.clone(), sample.beam_fwhm_deg, f.estimated, most, 16),
-            true,
+            Some(&truth),
         );
         let half = run(
             &sample,
             &adaptive(fixed, sample.beam_fwhm_deg, 0.0, most, 64),
-            true,
+            Some(&truth),
         );
         let pair = |v: &[f64]| format!("{:.4} / {:.4}", v[0], v[1]);
         for (plan, o) in [
@@ -300,21 +335,22 @@ fn a_scene_profile_and_adaptive_steering_multiply_their_savings() {
         .filter(|d| d.abs_cos_theta() >= limit)
         .step_by(8)
         .collect();
-    let truth: Vec<Vec<f64>> = outside
+    let truth: Vec<Vec<(Direction, f64)>> = outside
         .iter()
-        .map(|&c| suns.iter().map(|d| true_total(&sample, c, d)).collect())
+        .map(|&c| {
+            suns.iter()
+                .map(|d| (*d, true_total(&sample, c, d)))
+                .collect()
+        })
         .collect();
     let at_the_suns = |plan: &VirtualScan| {
-        let o = run(&sample, plan, false);
+        let o = run(&sample, plan, None);
         let errors: Vec<f64> = outside
             .iter()
             .zip(&truth)
             .map(|(&c, truth)| {
                 let t = tree_of(&o.model, c);
-                suns.iter()
-                    .zip(truth)
-                    .map(|(d, want)| (t.hemispherical_total(d) - want).abs())
-                    .fold(0.0, f64::max)
+                score_totals(truth, |d| t.hemispherical_total(d), MEASURED_THETA_DEG).0
             })
             .collect();
         (o, errors)
@@ -365,11 +401,12 @@ fn error_against_instrument_time_for_both_plans() {
     eprintln!("|---|---|---:|---:|---|---|");
     for name in ["iso6", "glossy6", "narrow6"] {
         let (sample, fixed) = named_set(name, COMPONENTS.to_vec()).unwrap();
-        let f = run(&sample, &fixed, true);
+        let truth = Truth::of(&sample, &COMPONENTS);
+        let f = run(&sample, &fixed, Some(&truth));
         let per_incidence = f.time.readings / f.per_incidence.len();
         let mut rows = vec![("fixed, 5-degree first pass".to_string(), f)];
         for step in [7.5, 10.0] {
-            let o = run(&sample, &fixed.clone().with_step_deg(step), true);
+            let o = run(&sample, &fixed.clone().with_step_deg(step), Some(&truth));
             rows.push((format!("fixed, {step}-degree first pass"), o));
         }
         // 35 % of the readings take about half the time (the steered ones cost their moves).
@@ -383,7 +420,7 @@ fn error_against_instrument_time_for_both_plans() {
             );
             rows.push((
                 format!("adaptive, {pct} % of the readings"),
-                run(&sample, &plan, true),
+                run(&sample, &plan, Some(&truth)),
             ));
         }
         let pair = |v: &[f64]| format!("{:.4} / {:.4}", v[0], v[1]);

@@ -16,7 +16,9 @@ use gonio_core::xml::{ScatteringData, read_bsdf_xml};
 use gonio_sim::virtual_sample::plan::{
     SET_NAMES, VirtualScan, named_set, scan_sample, write_pabopto_set,
 };
-use gonio_sim::virtual_sample::truth::{KlemsScore, score_klems, true_klems};
+use gonio_sim::virtual_sample::truth::{
+    KlemsScore, score_klems, true_klems, true_totals_at_incidences,
+};
 use gonio_sim::virtual_sample::{AnalyticBsdf, RollerShadeFabric};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -233,6 +235,15 @@ pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
             .iter()
             .map(|&c| (c, true_klems(&sample, c, &basis)))
             .collect();
+        // The trees' totals are judged at the same incidences for every tree of the set.
+        let tree_truths: Vec<(Component, Vec<(Direction, f64)>)> = if args.ttree.is_empty() {
+            Vec::new()
+        } else {
+            components
+                .iter()
+                .map(|&c| (c, true_totals_at_incidences(&sample, c)))
+                .collect()
+        };
         bar.suspend(|| {
             eprintln!(
                 "{name}: {} scans, {} readings",
@@ -305,7 +316,7 @@ pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
                 &out,
                 timing,
                 &sample,
-                components,
+                &tree_truths,
                 &through_incidences,
                 renderer.as_ref(),
             )?;
@@ -340,7 +351,7 @@ pub fn run(args: BenchArgs, json: bool) -> anyhow::Result<ExitCode> {
                         // pabopto2bsdf is part of Radiance's path to a tree as to a Klems table.
                         (t_p + t, Some(m_p.max(m.unwrap_or(0.0)))),
                         &sample,
-                        components,
+                        &tree_truths,
                         &through_incidences,
                         renderer.as_ref(),
                     )?);

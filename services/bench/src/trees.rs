@@ -159,13 +159,14 @@ impl Renderer {
     }
 }
 
-/// Scores a tree file against the truth.
+/// Scores a tree file against the truth: `true_totals` are the set's components (the
+/// transmission first) with their totals at the judging incidences, computed once per set.
 pub fn score(
     (set, tool, log2_res): (&str, &'static str, u8),
     xml: &Path,
     timing: (f64, Option<f64>),
     sample: &dyn AnalyticBsdf,
-    components: [Component; 2],
+    true_totals: &[(Component, Vec<(Direction, f64)>)],
     through_incidences: &[Direction],
     renderer: Option<&Renderer>,
 ) -> anyhow::Result<TreeRow> {
@@ -173,15 +174,15 @@ pub fn score(
     let doc = read_bsdf_xml(&text).with_context(|| format!("{}", xml.display()))?;
     let mut totals = Vec::new();
     let mut values = 0;
-    for c in components {
-        let Some(ScatteringData::Tree(t)) = doc.block("Visible", c).map(|b| &b.data) else {
+    for (c, truth) in true_totals {
+        let Some(ScatteringData::Tree(t)) = doc.block("Visible", *c).map(|b| &b.data) else {
             bail!("{}: no Visible {c} tree", xml.display());
         };
         values += t.leaf_and_value_counts().1;
-        let (in_range, beyond) = score_totals(sample, c, |inc| t.hemispherical_total(inc), 75.0);
-        totals.push((c, in_range, beyond));
+        let (in_range, beyond) = score_totals(truth, |inc| t.hemispherical_total(inc), 75.0);
+        totals.push((*c, in_range, beyond));
     }
-    let tf = components[0];
+    let tf = true_totals.first().context("no component to score")?.0;
     let view = ComponentView::of(&doc, tf).with_context(|| format!("no {tf}"))?;
     let emulated: Vec<Option<f64>> = through_incidences
         .iter()

@@ -166,19 +166,27 @@ pub fn total_incidences(c: Component) -> Vec<Direction> {
     out
 }
 
-/// The largest |total - true total| of a file's component `c` over [`total_incidences`]: within
-/// `max_measured_theta_deg` of the normal, and beyond it. `total` is the file's total for an
-/// incidence (a tree's, say).
+/// A component's true totals at [`total_incidences`]: computed once per sample, to score every
+/// file made of it.
+pub fn true_totals_at_incidences(sample: &dyn AnalyticBsdf, c: Component) -> Vec<(Direction, f64)> {
+    total_incidences(c)
+        .into_iter()
+        .map(|inc| (inc, true_total(sample, c, &inc)))
+        .collect()
+}
+
+/// The largest |total - true total| of a file's component against `truth` (from
+/// [`true_totals_at_incidences`]): within `max_measured_theta_deg` of the normal, and beyond
+/// it. `total` is the file's total for an incidence (a tree's, say).
 pub fn score_totals(
-    sample: &dyn AnalyticBsdf,
-    c: Component,
+    truth: &[(Direction, f64)],
     total: impl Fn(&Direction) -> f64,
     max_measured_theta_deg: f64,
 ) -> (f64, f64) {
     let limit = max_measured_theta_deg.to_radians().cos() - 1e-12;
     let (mut in_range, mut beyond) = (0.0f64, 0.0f64);
-    for inc in total_incidences(c) {
-        let e = (total(&inc) - true_total(sample, c, &inc)).abs();
+    for (inc, want) in truth {
+        let e = (total(inc) - want).abs();
         if inc.abs_cos_theta() >= limit {
             in_range = in_range.max(e);
         } else {
