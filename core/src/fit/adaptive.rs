@@ -114,7 +114,7 @@ pub fn steer(
             component,
             crate::band::SpectralBand::Visible,
             noise,
-            (&basis, &CellPatches::new(&basis, exit_side)),
+            (&basis, CellPatches::full(exit_side)),
         );
         estimated_error = estimated_error.max(u.total_error(&basis));
         // The largest triangle whose centroid lies in each patch.

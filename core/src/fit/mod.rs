@@ -749,12 +749,12 @@ pub fn fit(
                 uncertainty::NoiseModel::estimated(&misses, floor)
             });
             let basis = crate::klems::KlemsBasis::full();
-            let cells = uncertainty::CellPatches::new(&basis, component.exit_side());
+            let cells = uncertainty::CellPatches::full(component.exit_side());
             let u: Vec<uncertainty::ScanUncertainty> = triangulations
                 .par_iter()
                 .zip(&built)
                 .map(|(tri, m)| {
-                    uncertainty::estimate(tri, m, component, band, &noise, (&basis, &cells))
+                    uncertainty::estimate(tri, m, component, band, &noise, (&basis, cells))
                 })
                 .collect();
             (Some(noise), u)

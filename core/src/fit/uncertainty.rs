@@ -240,7 +240,24 @@ pub(crate) fn misses<const N: usize>(tri: &DiskTriangulation<N>, ch: usize) -> V
 pub(crate) struct CellPatches(Vec<Option<usize>>);
 
 impl CellPatches {
-    pub(crate) fn new(basis: &KlemsBasis, side: Side) -> CellPatches {
+    /// The full Klems basis's cells of `side`, found once per process: every fit and every
+    /// steering call of an adaptive scan reads the same.
+    pub(crate) fn full(side: Side) -> &'static CellPatches {
+        static FULL: std::sync::OnceLock<[CellPatches; 2]> = std::sync::OnceLock::new();
+        let [front, back] = FULL.get_or_init(|| {
+            let basis = KlemsBasis::full();
+            [
+                CellPatches::new(&basis, Side::Front),
+                CellPatches::new(&basis, Side::Back),
+            ]
+        });
+        match side {
+            Side::Front => front,
+            Side::Back => back,
+        }
+    }
+
+    fn new(basis: &KlemsBasis, side: Side) -> CellPatches {
         let w = 2.0 / CELLS as f64;
         let centre = |k: usize| -1.0 + (k as f64 + 0.5) * w;
         let mut patches = Vec::with_capacity(CELLS * CELLS);
