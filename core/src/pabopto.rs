@@ -106,6 +106,9 @@ pub struct Calibration {
     pub beam_current_a: f64,
     pub dark_current_a: f64,
     pub detector_solid_angle_sr: f64,
+    /// The dark readings' standard deviation, if the calibration measured it: the noise a
+    /// reading of nothing carries, which the readings' negative side is judged against.
+    pub dark_noise_a: Option<f64>,
 }
 
 impl Calibration {
@@ -134,9 +137,11 @@ impl Calibration {
             / ((self.beam_current_a - self.dark_current_a) * self.detector_solid_angle_sr)
     }
 
-    /// The header lines a calibrated file carries (kept as metadata through the fit).
-    fn metadata(&self) -> Vec<(String, String)> {
-        vec![
+    /// The header lines a calibrated file carries (kept as metadata through the fit). The dark
+    /// noise goes as a current and as BSDF at a normal exit (`dark_noise_per_sr`, what
+    /// `fit::ingest::StatedFloor` reads).
+    pub fn metadata(&self) -> Vec<(String, String)> {
+        let mut out = vec![
             ("calibration".into(), self.name.clone()),
             (
                 "beam_current_a".into(),
@@ -150,7 +155,15 @@ impl Calibration {
                 "detector_solid_angle_sr".into(),
                 format!("{:e}", self.detector_solid_angle_sr),
             ),
-        ]
+        ];
+        if let Some(noise) = self.dark_noise_a.filter(|n| n.is_finite() && *n > 0.0) {
+            out.push(("dark_noise_a".into(), format!("{noise:e}")));
+            out.push((
+                "dark_noise_per_sr".into(),
+                format!("{:e}", self.dsf(self.dark_current_a + noise)),
+            ));
+        }
+        out
     }
 }
 

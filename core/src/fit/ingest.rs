@@ -59,6 +59,7 @@ pub enum MeasurementFault {
     BelowNoiseFloor {
         theta_in_deg: f64,
         phi_in_deg: f64,
+        /// The reading furthest below zero in units of its floor, and that floor at its exit.
         lowest_per_sr: f64,
         floor_per_sr: f64,
     },
@@ -69,23 +70,64 @@ pub enum MeasurementFault {
 /// thousand).
 pub const NEGATIVE_SIGMAS: f64 = 6.0;
 
-/// The fault of a scan's readings below the stated noise floor's negative side. Only a stated
-/// noise model judges it: one estimated from the negative readings themselves would grow with
-/// the very offset it should find.
+/// What the scans state of the noise a reading of nothing carries, for judging readings below
+/// zero: a floor in BSDF, the same at every exit (`noise_floor_per_sr` in their metadata), and
+/// the detector's dark noise as BSDF at a normal exit (`dark_noise_per_sr`, from a calibration's
+/// dark readings). A current's noise becomes BSDF divided by |cos theta_o|, so a grazing reading
+/// carries more of the second. Only a stated floor judges: one estimated from the negative
+/// readings themselves would grow with the very offset it should find.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StatedFloor {
+    pub floor_per_sr: f64,
+    pub dark_noise_per_sr: f64,
+}
+
+/// The smallest |cos theta_o| a reading's dark noise is scaled by: the scan engine reads no
+/// exit closer to grazing than this.
+const GRAZING_COS: f64 = 1e-3;
+
+impl StatedFloor {
+    /// What `metadata` states; `None` when it states neither part, or both as zero.
+    pub fn of(metadata: &[(String, String)]) -> Option<StatedFloor> {
+        let get = |key: &str| -> f64 {
+            metadata
+                .iter()
+                .find(|(k, _)| k == key)
+                .and_then(|(_, v)| v.parse().ok())
+                .filter(|v: &f64| v.is_finite() && *v >= 0.0)
+                .unwrap_or(0.0)
+        };
+        let floor = StatedFloor {
+            floor_per_sr: get("noise_floor_per_sr"),
+            dark_noise_per_sr: get("dark_noise_per_sr"),
+        };
+        (floor.floor_per_sr > 0.0 || floor.dark_noise_per_sr > 0.0).then_some(floor)
+    }
+
+    /// The noise, BSDF, of a reading of nothing at `exit`.
+    pub fn at(&self, exit: &Direction) -> f64 {
+        self.floor_per_sr
+            .hypot(self.dark_noise_per_sr / exit.z().abs().max(GRAZING_COS))
+    }
+}
+
+/// The fault of a scan's readings below the stated noise floor's negative side: the reading
+/// furthest below zero in units of its own floor, if that is more than [`NEGATIVE_SIGMAS`].
 pub fn negative_fault(
     (theta_in_deg, phi_in_deg): (f64, f64),
     readings: &[(Direction, f64)],
-    noise: &crate::fit::uncertainty::NoiseModel,
+    floor: &StatedFloor,
 ) -> Option<MeasurementFault> {
-    if !noise.stated || noise.floor_per_sr <= 0.0 {
-        return None;
-    }
-    let lowest = readings.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
-    (lowest < -NEGATIVE_SIGMAS * noise.floor_per_sr).then_some(MeasurementFault::BelowNoiseFloor {
+    let (lowest, at) = readings
+        .iter()
+        .map(|(d, v)| (*v, floor.at(d)))
+        .filter(|(v, f)| *f > 0.0 && v.is_finite())
+        .min_by(|a, b| (a.0 / a.1).total_cmp(&(b.0 / b.1)))?;
+    (lowest < -NEGATIVE_SIGMAS * at).then_some(MeasurementFault::BelowNoiseFloor {
         theta_in_deg,
         phi_in_deg,
         lowest_per_sr: lowest,
-        floor_per_sr: noise.floor_per_sr,
+        floor_per_sr: at,
     })
 }
 
@@ -203,10 +245,12 @@ pub fn check_set(set: &MeasurementSet) -> Vec<ScanCheck> {
             let faults = if s.band.is_colour_channel() {
                 Vec::new()
             } else {
-                let stated = crate::fit::uncertainty::NoiseModel::stated(&s.metadata);
                 total_faults(angles, readings_total, total)
                     .into_iter()
-                    .chain(stated.and_then(|n| negative_fault(angles, &readings, &n)))
+                    .chain(
+                        StatedFloor::of(&s.metadata)
+                            .and_then(|f| negative_fault(angles, &readings, &f)),
+                    )
                     .collect()
             };
             Some(ScanCheck {
@@ -452,6 +496,34 @@ mod tests {
             t += step;
         }
         out
+    }
+
+    #[test]
+    fn a_detectors_dark_noise_judges_grazing_readings_by_their_own_floor() {
+        let meta = |k: &str, v: &str| vec![(k.to_string(), v.to_string())];
+        let dark = StatedFloor::of(&meta("dark_noise_per_sr", "1e-5")).unwrap();
+        assert_eq!(StatedFloor::of(&meta("dark_noise_per_sr", "0")), None);
+        assert_eq!(StatedFloor::of(&meta("noise_relative", "0.02")), None);
+        let normal = Direction::FRONT_NORMAL;
+        let grazing = Direction::from_angles_deg(84.0, 0.0).unwrap();
+        assert!((dark.at(&normal) - 1e-5).abs() < 1e-18);
+        // cos 84 degrees is 0.105: the same current's noise is 9.6 times the BSDF there.
+        assert!((dark.at(&grazing) / 1e-5 - 1.0 / 84f64.to_radians().cos()).abs() < 1e-9);
+        // -3e-4 / sr is 30 floors below zero at the normal, 3.1 at 84 degrees: noise there.
+        let angles = (0.0, 0.0);
+        assert_eq!(negative_fault(angles, &[(grazing, -3e-4)], &dark), None);
+        let Some(MeasurementFault::BelowNoiseFloor {
+            lowest_per_sr,
+            floor_per_sr,
+            ..
+        }) = negative_fault(angles, &[(grazing, -3e-4), (normal, -3e-4)], &dark)
+        else {
+            panic!("-3e-4 / sr at the normal is a fault")
+        };
+        assert_eq!((lowest_per_sr, floor_per_sr), (-3e-4, dark.at(&normal)));
+        // A floor the same everywhere (a virtual sample's) judges both alike.
+        let flat = StatedFloor::of(&meta("noise_floor_per_sr", "1e-5")).unwrap();
+        assert!(negative_fault(angles, &[(grazing, -3e-4)], &flat).is_some());
     }
 
     #[test]

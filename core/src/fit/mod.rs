@@ -883,12 +883,17 @@ pub fn fit(
                         r.model_total,
                     )
                 });
-                let below = noise.iter().flat_map(|n| {
+                let stated_floor = set
+                    .scans
+                    .iter()
+                    .find(|s| s.band == band && s.component == component)
+                    .and_then(|s| ingest::StatedFloor::of(&s.metadata));
+                let below = stated_floor.iter().flat_map(|f| {
                     readings
                         .iter()
                         .zip(&scan_reports)
                         .filter_map(|((_, pts), r)| {
-                            ingest::negative_fault((r.theta_in_deg, r.phi_in_deg), pts, n)
+                            ingest::negative_fault((r.theta_in_deg, r.phi_in_deg), pts, f)
                         })
                 });
                 totals.chain(below).collect()

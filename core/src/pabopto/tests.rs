@@ -305,6 +305,7 @@ fn raw_currents_calibrate_to_the_bsdf_they_were_read_from() {
         beam_current_a: 12.5e-6,
         dark_current_a: 2e-9,
         detector_solid_angle_sr: 2.4e-4,
+        dark_noise_a: None,
     };
     cal.check().unwrap();
     // I = I_dark + (I_beam - I_dark) x Omega x BSDF x |cos theta_out|, in microamperes.
@@ -344,6 +345,22 @@ fn raw_currents_calibrate_to_the_bsdf_they_were_read_from() {
             "detector_solid_angle_sr"
         ]
     );
+    // A measured dark noise goes along, as a current and as BSDF at a normal exit.
+    let noisy = Calibration {
+        dark_noise_a: Some(3e-13),
+        ..cal.clone()
+    };
+    let meta = read_pabopto_calibrated(&reflection, Path::new("raw.txt"), &noisy)
+        .unwrap()
+        .scan
+        .metadata;
+    let floor = crate::fit::ingest::StatedFloor::of(&meta).unwrap();
+    let per_sr = 3e-13 / ((12.5e-6 - 2e-9) * 2.4e-4);
+    assert!(
+        (floor.dark_noise_per_sr / per_sr - 1.0).abs() < 1e-6,
+        "{meta:?}"
+    );
+    assert_eq!(floor.floor_per_sr, 0.0);
     // Written out, it is a DSF file that names its calibration and reads back the same.
     let mut out = Vec::new();
     write_pabopto(None, &s, ValueFormat::Dsf, &mut out).unwrap();

@@ -33,6 +33,10 @@ pub struct CalibrateArgs {
     /// The dark current (lamp shuttered), in amperes.
     #[arg(long, default_value_t = 0.0)]
     dark_current_a: f64,
+    /// The dark readings' standard deviation, in amperes: readings further below zero than
+    /// six times this (as BSDF at their exit) are reported as a measurement fault.
+    #[arg(long)]
+    dark_noise_a: Option<f64>,
     /// The detector's solid angle seen from the sample, in steradians.
     #[arg(long, required_unless_present = "from_scan")]
     detector_solid_angle_sr: Option<f64>,
@@ -72,6 +76,7 @@ fn from_scan_record(path: &std::path::Path) -> anyhow::Result<Calibration> {
         beam_current_a: num("beam_current_a")?,
         dark_current_a: num("dark_current_a")?,
         detector_solid_angle_sr: num("detector_solid_angle_sr")?,
+        dark_noise_a: c["dark_noise_a"].as_f64(),
     })
 }
 
@@ -83,6 +88,7 @@ pub fn run(args: CalibrateArgs, out: Output) -> anyhow::Result<ExitCode> {
             beam_current_a: args.beam_current_a.unwrap_or(f64::NAN),
             dark_current_a: args.dark_current_a,
             detector_solid_angle_sr: args.detector_solid_angle_sr.unwrap_or(f64::NAN),
+            dark_noise_a: args.dark_noise_a,
         },
     };
     if let Err(why) = cal.check() {
