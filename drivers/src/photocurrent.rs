@@ -8,6 +8,9 @@ pub struct CurrentReading {
     pub current_a: f64,
     /// Full scale of the range used, in amperes (`None` when the meter does not say).
     pub range_full_scale_a: Option<f64>,
+    /// The smallest step the meter reports on that range, in amperes (`None` when unknown): a
+    /// reading of nothing is uncertain by at least this, however quiet the detector.
+    pub resolution_a: Option<f64>,
 }
 
 /// `+1.2345E-07` style: sign, mantissa with `decimals` decimals, `E`, signed two-digit exponent.

@@ -71,6 +71,7 @@ impl Detector for FnDetector {
         Ok(CurrentReading {
             current_a,
             range_full_scale_a: Some(2e-6),
+            resolution_a: None,
         })
     }
 }

@@ -123,6 +123,9 @@ pub struct Scene {
     last_pose: Mutex<(u64, u64)>,
     /// Lamp output relative to its nominal, settable while the lab runs (an ageing lamp).
     lamp_output: Mutex<f64>,
+    /// The detector's offset now: the config's until set (an amplifier zeroed again, stray
+    /// light let in after a calibration).
+    dark_current_a: Mutex<f64>,
 }
 
 impl std::fmt::Debug for Scene {
@@ -144,6 +147,13 @@ impl Scene {
     pub fn set_lamp_output(&self, relative: f64) {
         if let Ok(mut o) = self.lamp_output.lock() {
             *o = relative;
+        }
+    }
+
+    /// Sets the detector's offset (what it reads without light), in A.
+    pub fn set_dark_current_a(&self, current_a: f64) {
+        if let Ok(mut d) = self.dark_current_a.lock() {
+            *d = current_a;
         }
     }
 
@@ -241,8 +251,12 @@ impl Scene {
         };
         let mut rng =
             SplitMix64::new(self.config.seed ^ key ^ repeat.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let dark = self
+            .dark_current_a
+            .lock()
+            .map_or(self.config.dark_current_a, |d| *d);
         let noisy = ideal * (1.0 + self.config.noise_relative * rng.normal())
-            + self.config.dark_current_a
+            + dark
             + self.config.noise_floor_a * rng.normal();
         noisy.max(0.0)
     }
@@ -311,6 +325,7 @@ impl Lab {
             sample,
             last_pose: Mutex::new((0, 0)),
             lamp_output: Mutex::new(1.0),
+            dark_current_a: Mutex::new(config.dark_current_a),
         });
         let zaber = SimPort::spawn(ZaberSim::new(axes), clock, dir.join("zaber")).await?;
         let s = Arc::clone(&scene);

@@ -103,8 +103,8 @@ impl P9710Sim {
                         Some(r) if !over && r >= self.range => {}
                         _ => return Response::after(b"?16\n".to_vec(), delay),
                     }
-                    // 4.5 digits of the range: quantise to full scale / 20000.
-                    let step = codec::range_full_scale_a(self.range) / 20_000.0;
+                    // 4.5 digits of the range.
+                    let step = codec::range_full_scale_a(self.range) / codec::COUNTS_PER_RANGE;
                     answers.push((format_scientific((i / step).round() * step, 4), spaced));
                 }
                 ("GR", None) => answers.push((self.range.to_string(), spaced)),

@@ -63,6 +63,17 @@ pub struct SolidAngleEstimate {
     pub readings: usize,
 }
 
+/// The dark readings: their mean is subtracted from every reading, their spread is the noise a
+/// reading of nothing carries (the floor the readings' negative side is judged against).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DarkCurrent {
+    pub current_a: f64,
+    /// The readings' standard deviation, with the meter's resolution; `None` from a single
+    /// reading.
+    pub noise_a: Option<f64>,
+    pub readings: usize,
+}
+
 /// The median estimate from a standard of reflectance `reflectance`; `None` without readings.
 pub fn solid_angle_from_standard(
     readings: &[StandardReading],
@@ -91,26 +102,40 @@ pub fn solid_angle_from_standard(
 }
 
 impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
-    /// The dark current: the mean of `readings` readings with the sample out of the beam and the
-    /// detector turned away from it. The sample goes back into the beam after.
-    pub async fn measure_dark(&mut self, readings: usize) -> Result<f64, ScanError> {
+    /// The dark current: `readings` readings with the sample out of the beam and the detector
+    /// turned away from it, their mean and spread. The sample goes back into the beam after.
+    pub async fn measure_dark(&mut self, readings: usize) -> Result<DarkCurrent, ScanError> {
         if let Some(s) = &self.axes.sample_slide {
             s.axis.start_move(s.out_of_beam_mm).await?;
             s.axis.wait().await?;
         }
         self.move_detector(DARK_POSE).await?;
         tokio::time::sleep(self.options.settle).await;
-        let mut sum = 0.0;
+        let mut each = Vec::with_capacity(readings.max(1));
+        let mut resolution: f64 = 0.0;
         for _ in 0..readings.max(1) {
-            sum += self.detector.read_current().await?.current_a;
+            let r = self.detector.read_current().await?;
+            each.push(r.current_a);
+            resolution = resolution.max(r.resolution_a.unwrap_or(0.0));
         }
         if let Some(s) = &self.axes.sample_slide {
             s.axis.start_move(s.in_beam_mm).await?;
             s.axis.wait().await?;
         }
-        let dark = sum / readings.max(1) as f64;
-        tracing::info!(dark_current_a = dark, readings, "dark current");
-        Ok(dark)
+        let n = each.len() as f64;
+        let mean = each.iter().sum::<f64>() / n;
+        // A quiet detector's readings can all round to one step: the step's own uncertainty
+        // (uniform, step / sqrt 12) is then what a reading of nothing carries.
+        let noise = (each.len() > 1).then(|| {
+            let spread = (each.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+            spread.hypot(resolution / 12f64.sqrt())
+        });
+        tracing::info!(dark_current_a = mean, dark_noise_a = ?noise, readings, "dark current");
+        Ok(DarkCurrent {
+            current_a: mean,
+            noise_a: noise,
+            readings: each.len(),
+        })
     }
 
     /// Reads the mounted standard at normal incidence at `exits_deg`, against the reference

@@ -502,6 +502,7 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
                 CurrentReading {
                     current_a: bsdf * cos_out / ctx.norm + self.options.dark_current_a,
                     range_full_scale_a: None,
+                    resolution_a: None,
                 },
                 bsdf,
             ),

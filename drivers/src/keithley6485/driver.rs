@@ -103,6 +103,7 @@ impl<T: Transport> Keithley6485<T> {
                     Reading::Current { current_a } => Ok(Verdict::Done(CurrentReading {
                         current_a,
                         range_full_scale_a: None,
+                        resolution_a: None,
                     })),
                     Reading::Overflow => Err(ReplyError::OverRange),
                     Reading::Invalid => Err(ReplyError::Device(codec::error_code(

@@ -15,6 +15,10 @@ pub const MAX_LINE: usize = 100;
 /// Range 0 = 2 mA full scale .. range 7 = 200 pA: 8 decades.
 pub const RANGES: u8 = 8;
 
+/// Steps of a range: the answer's five significant digits (`+x.xxxxE+xx`) over a full scale
+/// that begins with 2, 4 1/2 digits.
+pub const COUNTS_PER_RANGE: f64 = 20_000.0;
+
 pub fn range_full_scale_a(range: u8) -> f64 {
     2e-3 * 10f64.powi(-i32::from(range))
 }

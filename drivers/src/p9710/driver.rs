@@ -106,9 +106,11 @@ impl<T: Transport> P9710<T> {
         self.line_with(&[Command::MeasureCurrent, Command::GetRange], |a| {
             let current_a = codec::parse_current(&a[0])?;
             let range = codec::parse_range(&a[1])?;
+            let full_scale = codec::range_full_scale_a(range);
             Ok(CurrentReading {
                 current_a,
-                range_full_scale_a: Some(codec::range_full_scale_a(range)),
+                range_full_scale_a: Some(full_scale),
+                resolution_a: Some(full_scale / codec::COUNTS_PER_RANGE),
             })
         })
         .await

@@ -575,6 +575,45 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
         "{checks}"
     );
     eprintln!("the miscalibrated scan's checks: {checks}");
+    // The calibration read the detector's dark noise too: its dark readings' spread, with the
+    // meter's resolution (4e-10 A reads on the 2 nA range, in steps of 1e-13 A, coarser than
+    // the lab's 2e-14 A of noise).
+    let noise = cal["dark_noise_a"].as_f64().unwrap();
+    assert!(noise > 2.8e-14 && noise < 1e-13, "{cal}");
+    // The detector zeroed again after the good calibration: the calibration takes off an
+    // offset that is no longer there, every reading is 4e-10 A low, and the record says so.
+    lab.scene.set_dark_current_a(0.0);
+    let id = op
+        .post(
+            "/v1/scans",
+            &json!({"instrument": "gonio-serial", "plan": small_plan(),
+                    "calibration_scan_id": cal_id}),
+        )
+        .await
+        .unwrap()["scan"]["id"]
+        .as_i64()
+        .unwrap();
+    let scan = wait_state(&op, id, ScanState::Completed).await;
+    let checks = &scan["checks"];
+    let below: Vec<&Value> = checks["scans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|c| c["faults"].as_array().unwrap())
+        .filter(|f| f["kind"] == "below_noise_floor")
+        .collect();
+    assert_eq!(below.len(), 4, "every side of both incidences: {checks}");
+    // The floor is the dark noise as BSDF at the reading's exit: noise / (beam x solid angle)
+    // at a normal exit, more towards grazing.
+    let at_normal = noise / (1e-5 * lab.config.detector_solid_angle_sr());
+    for f in &below {
+        let (lowest, floor) = (
+            f["lowest_per_sr"].as_f64().unwrap(),
+            f["floor_per_sr"].as_f64().unwrap(),
+        );
+        assert!(floor >= 0.99 * at_normal && lowest < -1e3 * floor, "{f}");
+    }
+    eprintln!("the scan after the detector was zeroed again: {}", below[0]);
     svc.stop().await;
     drop(lab);
 }

@@ -43,6 +43,11 @@ pub struct Calibration {
     pub beam_current_a: Option<f64>,
     /// Subtracted from every reading, the beam's included.
     pub dark_current_a: f64,
+    /// The dark readings' standard deviation: the noise a reading of nothing carries, which
+    /// the readings' negative side is judged against (`dark_noise_per_sr` in the scans'
+    /// metadata). None from a single dark reading, or where no dark current was read.
+    #[serde(default)]
+    pub dark_noise_a: Option<f64>,
     pub detector_solid_angle_sr: f64,
     /// How the solid angle was found, in words.
     pub solid_angle_from: String,
@@ -89,23 +94,36 @@ impl Calibration {
 pub struct CalibrationReadings {
     pub beam_current_a: f64,
     pub dark_current_a: f64,
+    pub dark_noise_a: Option<f64>,
     pub standard: Vec<gonio_drivers::gonio::calibration::StandardReading>,
 }
 
+/// What a simulated lab knows exactly of its own detector, in place of a calibration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KnownDetector {
+    pub solid_angle_sr: f64,
+    pub dark_current_a: f64,
+    /// The detector's noise without light (its standard deviation).
+    pub dark_noise_a: f64,
+    /// The unobstructed beam's current.
+    pub beam_current_a: f64,
+}
+
 /// What an instrument states without a calibration scan, if anything: gonio.toml's solid angle,
-/// or a simulated lab's own numbers (`simulated`: its solid angle and dark current).
+/// or a simulated lab's own numbers (`simulated`).
 pub fn stated(
     cfg: &InstrumentConfig,
     band: SpectralBand,
-    simulated: Option<(f64, f64)>,
+    simulated: Option<KnownDetector>,
 ) -> Option<Calibration> {
-    let base = |source, sr, dark, from: &str| Calibration {
+    let base = |source, sr, from: &str| Calibration {
         source,
         calibration_scan_id: None,
         instrument_id: cfg.id.clone(),
         band,
         beam_current_a: None,
-        dark_current_a: dark,
+        dark_current_a: 0.0,
+        dark_noise_a: None,
         detector_solid_angle_sr: sr,
         solid_angle_from: from.into(),
         standard: None,
@@ -120,15 +138,16 @@ pub fn stated(
         return Some(base(
             CalibrationSource::GonioToml,
             sr,
-            0.0,
             "stated in gonio.toml (settings.detector_solid_angle_sr)",
         ));
     }
-    simulated.map(|(sr, dark)| {
-        base(
+    simulated.map(|k| Calibration {
+        beam_current_a: Some(k.beam_current_a),
+        dark_current_a: k.dark_current_a,
+        dark_noise_a: Some(k.dark_noise_a),
+        ..base(
             CalibrationSource::SimulatedLab,
-            sr,
-            dark,
+            k.solid_angle_sr,
             "the simulated lab's detector (known exactly)",
         )
     })
@@ -141,7 +160,7 @@ pub fn from_readings(
     scan_id: i64,
     plan: &CalibrationPlan,
     r: &CalibrationReadings,
-    simulated: Option<(f64, f64)>,
+    simulated: Option<KnownDetector>,
 ) -> Result<Calibration, String> {
     let (sr, from, spread, n) = match &plan.standard {
         Some(s) => {
@@ -185,6 +204,7 @@ pub fn from_readings(
         band: plan.band,
         beam_current_a: Some(r.beam_current_a),
         dark_current_a: r.dark_current_a,
+        dark_noise_a: r.dark_noise_a,
         detector_solid_angle_sr: sr,
         solid_angle_from: from,
         standard: plan.standard.clone(),
@@ -301,7 +321,7 @@ pub async fn resolve(
     cfg: &InstrumentConfig,
     scan: &ScanRecord,
     band: SpectralBand,
-    simulated: Option<(f64, f64)>,
+    simulated: Option<KnownDetector>,
 ) -> Result<Calibration, String> {
     if let Some(c) = scan.calibration.as_ref().and_then(Calibration::from_json) {
         return Ok(c);
@@ -369,8 +389,18 @@ mod tests {
             ),
             (CalibrationSource::GonioToml, 2.4e-4, 0.0)
         );
-        let sim = stated(&serial(None), SpectralBand::Solar, Some((2.3e-4, 1e-12))).unwrap();
+        let known = KnownDetector {
+            solid_angle_sr: 2.3e-4,
+            dark_current_a: 1e-12,
+            dark_noise_a: 2e-14,
+            beam_current_a: 1e-5,
+        };
+        let sim = stated(&serial(None), SpectralBand::Solar, Some(known)).unwrap();
         assert_eq!(sim.source, CalibrationSource::SimulatedLab);
+        assert_eq!(
+            (sim.dark_current_a, sim.dark_noise_a, sim.beam_current_a),
+            (1e-12, Some(2e-14), Some(1e-5))
+        );
         let e = what_to_do(&serial(None), SpectralBand::Solar);
         assert!(
             e.contains("gonio-lab")
@@ -396,6 +426,7 @@ mod tests {
         let r = CalibrationReadings {
             beam_current_a: 1e-5,
             dark_current_a: 1e-10,
+            dark_noise_a: Some(2e-14),
             standard: vec![StandardReading {
                 theta_out_deg: 30.0,
                 phi_out_deg: 45.0,
@@ -408,6 +439,11 @@ mod tests {
         assert_eq!(c.calibration_scan_id, Some(12));
         assert!(c.name().contains("calibration scan 12"), "{}", c.name());
         assert_eq!(Calibration::from_json(&c.to_json()), Some(c.clone()));
+        assert_eq!(c.dark_noise_a, Some(2e-14));
+        // A record written before the dark noise was kept still reads, without it.
+        let mut older = c.to_json();
+        older.as_object_mut().unwrap().remove("dark_noise_a");
+        assert_eq!(Calibration::from_json(&older).unwrap().dark_noise_a, None);
         // No standard and nothing stated: it says what is missing.
         let bare = CalibrationPlan {
             standard: None,

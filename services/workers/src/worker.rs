@@ -338,19 +338,27 @@ pub fn calibration_name(c: &serde_json::Value) -> String {
 }
 
 /// The calibration a scan's readings were normalised with, as pab-opto's calibration header
-/// lines (`calibration`, `beam_current_a`, `dark_current_a`, `detector_solid_angle_sr`), which
-/// the fit keeps in the model's metadata.
+/// lines (`calibration`, `beam_current_a`, `dark_current_a`, `detector_solid_angle_sr`, and the
+/// dark noise where it was measured), which the fit keeps in the model's metadata.
 fn calibration_metadata(scan: &gonio_store::ScanRecord) -> Vec<(String, String)> {
     let Some(c) = &scan.calibration else {
         return Vec::new();
     };
+    let num = |key: &str| c[key].as_f64();
+    if let (Some(beam), Some(sr)) = (num("beam_current_a"), num("detector_solid_angle_sr")) {
+        return gonio_core::pabopto::Calibration {
+            name: calibration_name(c),
+            beam_current_a: beam,
+            dark_current_a: num("dark_current_a").unwrap_or(0.0),
+            detector_solid_angle_sr: sr,
+            dark_noise_a: num("dark_noise_a"),
+        }
+        .metadata();
+    }
+    // Stated in gonio.toml: no beam of its own.
     let mut out = vec![("calibration".to_string(), calibration_name(c))];
-    for key in [
-        "beam_current_a",
-        "dark_current_a",
-        "detector_solid_angle_sr",
-    ] {
-        if let Some(v) = c[key].as_f64() {
+    for key in ["dark_current_a", "detector_solid_angle_sr"] {
+        if let Some(v) = num(key) {
             out.push((key.to_string(), format!("{v:e}")));
         }
     }

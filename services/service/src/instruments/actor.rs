@@ -7,7 +7,7 @@
 
 use super::source::{Device, MeterSource, ScanSource, Simulators, SourceFault, Streamed};
 use super::{ActorCommand, InstrumentConfig};
-use crate::calibration::Calibration;
+use crate::calibration::{Calibration, KnownDetector};
 use crate::events::EventHub;
 use crate::plan::{BsdfPlan, CalibrationPlan, MeterLogPlan, PlanSpec};
 use futures::FutureExt;
@@ -304,7 +304,7 @@ async fn run_calibration<S: ScanSource>(
 /// The calibration a BSDF scan's run normalises with, written on the scan by its first run.
 async fn calibration_of(
     run: &Run<'_>,
-    simulated: Option<(f64, f64)>,
+    simulated: Option<KnownDetector>,
     plan: &BsdfPlan,
     claim: &Claim,
     config: &InstrumentConfig,

@@ -8,6 +8,7 @@ use super::source::{
     Device, EngineSource, PointHook, Simulators, SourceFault, illuminance_meter, luminance_meter,
 };
 use super::{InstrumentConfig, InstrumentKind};
+use crate::calibration::KnownDetector;
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_sim::lab::{Lab as SimLab, LabConfig, connect_goniophotometer};
 use gonio_sim::{Fault, SimClock, SimPort};
@@ -45,11 +46,14 @@ impl PointHook for SimHarness {
         }));
     }
 
-    fn known_calibration(&self) -> Option<(f64, f64)> {
-        Some((
-            self.lab.config.detector_solid_angle_sr(),
-            self.lab.config.dark_current_a,
-        ))
+    fn known_calibration(&self) -> Option<KnownDetector> {
+        let c = &self.lab.config;
+        Some(KnownDetector {
+            solid_angle_sr: c.detector_solid_angle_sr(),
+            dark_current_a: c.dark_current_a,
+            dark_noise_a: c.noise_floor_a,
+            beam_current_a: c.beam_current_a,
+        })
     }
 
     /// Counts a point the scan took, and fires the injected fault when its time has come.

@@ -6,7 +6,7 @@
 //! `super::connect` picks one or the other.
 
 use super::{InstrumentConfig, InstrumentKind};
-use crate::calibration::{Calibration, CalibrationReadings};
+use crate::calibration::{Calibration, CalibrationReadings, KnownDetector};
 use crate::plan::{BsdfPlan, CalibrationPlan};
 use gonio_drivers::exchange::ExchangeTiming;
 use gonio_drivers::gonio::{ScanError, ScanEvent};
@@ -42,15 +42,15 @@ pub trait ScanSource: Send {
         &mut self,
         calibration: &Calibration,
     ) -> impl Future<Output = Result<(), SourceFault>> + Send;
-    /// A calibration: the beam, the mean of `plan.dark_readings` dark readings and, with a
+    /// A calibration: the beam, the mean and spread of `plan.dark_readings` dark readings and, with a
     /// standard mounted, its readings at normal incidence.
     fn calibrate(
         &mut self,
         plan: &CalibrationPlan,
     ) -> impl Future<Output = Result<CalibrationReadings, SourceFault>> + Send;
-    /// What a simulated lab knows of its own detector (solid angle, dark current); `None` for
-    /// real hardware, which must be calibrated.
-    fn simulated_calibration(&self) -> Option<(f64, f64)>;
+    /// What a simulated lab knows of its own detector; `None` for real hardware, which must be
+    /// calibrated.
+    fn simulated_calibration(&self) -> Option<KnownDetector>;
     /// Measures incident direction `index` of `plan`, every point sent to `out` as it is read
     /// (an adaptive plan's estimates too). `stored` are the points an interrupted run of this
     /// direction stored: taken again as they were, not measured again.
@@ -137,8 +137,8 @@ pub trait PointHook: Send + std::fmt::Debug {
     /// A calibration mounts a diffuse standard of this reflectance (`None`: takes it off again).
     /// A real one is mounted by the operator, who gave its reflectance in the plan.
     fn mount_standard(&mut self, reflectance: Option<f64>);
-    /// A simulated lab's own detector: its solid angle and dark current.
-    fn known_calibration(&self) -> Option<(f64, f64)>;
+    /// A simulated lab's own detector.
+    fn known_calibration(&self) -> Option<KnownDetector>;
 }
 
 /// The drivers' goniophotometer, whatever its axes and detector.
@@ -182,7 +182,10 @@ where
                 }
                 let r = self
                     .gonio
-                    .read_standard(&gonio_drivers::gonio::calibration::STANDARD_EXITS_DEG, dark)
+                    .read_standard(
+                        &gonio_drivers::gonio::calibration::STANDARD_EXITS_DEG,
+                        dark.current_a,
+                    )
                     .await;
                 if let Some(h) = self.hook.as_mut() {
                     h.mount_standard(None);
@@ -192,12 +195,13 @@ where
         };
         Ok(CalibrationReadings {
             beam_current_a: beam.current_a,
-            dark_current_a: dark,
+            dark_current_a: dark.current_a,
+            dark_noise_a: dark.noise_a,
             standard,
         })
     }
 
-    fn simulated_calibration(&self) -> Option<(f64, f64)> {
+    fn simulated_calibration(&self) -> Option<KnownDetector> {
         self.hook.as_ref().and_then(|h| h.known_calibration())
     }
 
