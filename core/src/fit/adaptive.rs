@@ -184,9 +184,36 @@ pub fn steer(
         at = Some(d);
         ordered.push(d);
     }
+    shorten_path(readings.last().map(|r| r.0), &mut ordered);
     Steering {
         estimated_error,
         exits: ordered,
+    }
+}
+
+/// Shortens the path through `path` from `start` by 2-opt moves: a stretch is read in reverse
+/// where that shortens the detector's moves. The exits are the same, so is what they estimate.
+fn shorten_path(start: Option<Direction>, path: &mut [Direction]) {
+    let Some(start) = start else {
+        return;
+    };
+    let n = path.len();
+    let d = |a: &Direction, b: &Direction| a.angle_to_deg(b);
+    let mut improved = true;
+    while improved {
+        improved = false;
+        for i in 0..n {
+            let before = if i == 0 { start } else { path[i - 1] };
+            for j in i + 1..n {
+                let after = path.get(j + 1);
+                let old = d(&before, &path[i]) + after.map_or(0.0, |a| d(&path[j], a));
+                let new = d(&before, &path[j]) + after.map_or(0.0, |a| d(&path[i], a));
+                if new < old - 1e-9 {
+                    path[i..=j].reverse();
+                    improved = true;
+                }
+            }
+        }
     }
 }
 
@@ -332,5 +359,41 @@ mod tests {
         let (free, dear) = (path(1e9), path(1.0));
         eprintln!("path with free moves {free:.0} deg, with dear ones {dear:.0} deg");
         assert!(dear < 0.5 * free, "{dear} against {free}");
+    }
+
+    #[test]
+    fn a_batch_is_read_in_a_shorter_order_and_nothing_else_changes() {
+        // A ring of 24 exits at 40 degrees, taken every 7th around: a star, 24 legs of about
+        // 60 degrees. The ring in its order is legs of 9.6 degrees.
+        let ring = |k: usize| Direction::from_angles_deg(40.0, k as f64 * 15.0).unwrap();
+        let start = Direction::FRONT_NORMAL;
+        let mut path: Vec<Direction> = (0..24).map(|k| ring(k * 7 % 24)).collect();
+        let length = |p: &[Direction]| {
+            let mut at = start;
+            p.iter()
+                .map(|d| {
+                    let a = at.angle_to_deg(d);
+                    at = *d;
+                    a
+                })
+                .sum::<f64>()
+        };
+        let before = length(&path);
+        let mut set: Vec<Direction> = path.clone();
+        shorten_path(Some(start), &mut path);
+        let after = length(&path);
+        eprintln!("{before:.0} deg, then {after:.0} deg");
+        assert!(after < 0.3 * before, "{after} against {before}");
+        // The same exits, the first leg still from the start.
+        let key = |d: &Direction| (d.phi_deg() * 1e6).round() as i64;
+        set.sort_by_key(key);
+        let mut read = path.clone();
+        read.sort_by_key(key);
+        assert_eq!(set, read);
+        // Around the ring once: 40 degrees out, 23 legs of 15 degrees' azimuth at 40 degrees.
+        assert!(
+            after < 40.0 + 23.0 * 15.0 * 40f64.to_radians().sin() + 1.0,
+            "{after}"
+        );
     }
 }
