@@ -42,8 +42,8 @@ pub trait ScanSource: Send {
         &mut self,
         calibration: &Calibration,
     ) -> impl Future<Output = Result<(), SourceFault>> + Send;
-    /// A calibration: the beam, the mean and spread of `plan.dark_readings` dark readings and, with a
-    /// standard mounted, its readings at normal incidence.
+    /// A calibration: the beam, the mean and spread of `plan.dark_readings` dark readings and,
+    /// with a standard mounted, its readings at normal incidence.
     fn calibrate(
         &mut self,
         plan: &CalibrationPlan,
