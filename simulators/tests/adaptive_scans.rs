@@ -6,6 +6,7 @@
 //! time for both plans; and a scene profile's incidences scanned adaptively.
 
 use gonio_core::component::Component;
+use gonio_core::fit::adaptive::STEERED_POINT_COST;
 use gonio_core::fit::{FitSettings, Model, fit};
 use gonio_core::geom::{Direction, Side};
 use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, generate_klems};
@@ -399,6 +400,7 @@ fn error_against_instrument_time_for_both_plans() {
         "| set | plan | readings | instrument h | Klems max dT tf / rf | k = 6 tree max dT tf / rf |"
     );
     eprintln!("|---|---|---:|---:|---|---|");
+    let mut costs = Vec::new();
     for name in ["iso6", "glossy6", "narrow6"] {
         let (sample, fixed) = named_set(name, COMPONENTS.to_vec()).unwrap();
         let truth = Truth::of(&sample, &COMPONENTS);
@@ -444,5 +446,22 @@ fn error_against_instrument_time_for_both_plans() {
             steered.klems,
             coarse.klems
         );
+        // The dry run books a steered point as STEERED_POINT_COST of the instrument's average
+        // point: the readings the 50 % budget adds to the 35 % one (steered, after the same
+        // first pass) cost no more than that against the fixed plan's average.
+        let (low, high, today) = (&rows[3].1, &rows[4].1, &rows[0].1);
+        let steered_s = (high.time.seconds - low.time.seconds)
+            / (high.time.readings - low.time.readings) as f64;
+        let average_s = today.time.seconds / today.time.readings as f64;
+        costs.push(format!(
+            "{name}: a steered reading takes {steered_s:.2} s, the fixed plan's average {average_s:.2} s"
+        ));
+        assert!(
+            steered_s <= STEERED_POINT_COST * average_s,
+            "{name}: {steered_s} s against {average_s} s"
+        );
+    }
+    for c in costs {
+        eprintln!("{c}");
     }
 }

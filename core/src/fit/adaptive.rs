@@ -63,6 +63,13 @@ pub fn noise_of(readings: &[(Direction, f64)]) -> NoiseModel {
     NoiseModel::estimated(&misses, floor)
 }
 
+/// What a steered point is booked at, in first-pass points: its leg is about one reading's
+/// worth of the detector's move (the steering takes a longer one only where its gain pays for
+/// it), where a first-pass point moves a short step along its ring. The virtual lab's steered
+/// readings cost 1.5 to 1.6 times its fixed plan's average (the adaptive scans test checks
+/// the booking holds there).
+pub const STEERED_POINT_COST: f64 = 2.0;
+
 /// The estimate and up to `batch` new exit directions for the readings (exit, BSDF) of one
 /// incident direction. Directions in `tried` (proposed before and not read: out of reach or
 /// range) are not proposed again. `travel_deg_per_reading` is the instrument's: the detector's

@@ -262,7 +262,9 @@ pub struct DryRun {
     pub unreachable_points: usize,
     /// The first pass's time.
     pub estimate_s: f64,
-    /// With every refinement and adaptive point the plan allows: the time to book.
+    /// With every refinement and adaptive point the plan allows: the time to book. A steered
+    /// point is booked as two first-pass points (`gonio_core::fit::adaptive::STEERED_POINT_COST`:
+    /// the detector's moves between them are longer).
     pub estimate_max_s: f64,
     /// Limit violations that refuse the plan (an incident direction the sample axes cannot set).
     pub violations: Vec<FieldError>,
@@ -563,7 +565,10 @@ impl PlanSpec {
                     adaptive_points_max: adaptive,
                     unreachable_points: unreachable,
                     estimate_s: first,
-                    estimate_max_s: first + (refinement + adaptive) as f64 * seconds_per_point,
+                    estimate_max_s: first
+                        + (refinement as f64
+                            + adaptive as f64 * gonio_core::fit::adaptive::STEERED_POINT_COST)
+                            * seconds_per_point,
                     violations,
                 }
             }
@@ -665,5 +670,23 @@ mod tests {
         );
         assert!(d.violations.is_empty());
         assert!(d.estimate_s > 0.0);
+    }
+
+    #[test]
+    fn dry_run_books_steered_points_dearer_than_the_first_pass() {
+        let mut p = plan(10.0);
+        if let PlanSpec::Bsdf(b) = &mut p {
+            b.adaptive = Some(Adaptive {
+                target_error: 0.001,
+                max_points: 2000,
+                batch: 64,
+            });
+        }
+        let d = p.dry_run("/plan", &Kinematics::default(), 0.5);
+        assert!(d.adaptive_points_max > 0, "{d:?}");
+        let expected = d.estimate_s
+            + 0.5 * d.refinement_points_max as f64
+            + 2.0 * 0.5 * d.adaptive_points_max as f64;
+        assert!((d.estimate_max_s - expected).abs() < 1e-9, "{d:?}");
     }
 }
