@@ -89,14 +89,7 @@ const GRAZING_COS: f64 = 1e-3;
 impl StatedFloor {
     /// What `metadata` states; `None` when it states neither part, or both as zero.
     pub fn of(metadata: &[(String, String)]) -> Option<StatedFloor> {
-        let get = |key: &str| -> f64 {
-            metadata
-                .iter()
-                .find(|(k, _)| k == key)
-                .and_then(|(_, v)| v.parse().ok())
-                .filter(|v: &f64| v.is_finite() && *v >= 0.0)
-                .unwrap_or(0.0)
-        };
+        let get = |key: &str| crate::fit::uncertainty::stated_noise(metadata, key).unwrap_or(0.0);
         let floor = StatedFloor {
             floor_per_sr: get("noise_floor_per_sr"),
             dark_noise_per_sr: get("dark_noise_per_sr"),

@@ -706,10 +706,13 @@ pub fn fit(
             floor,
             asinh: settings.asinh,
         };
+        // The beam, the noise and its floor, as the component's first scan states them.
+        let first_scan = set
+            .scans
+            .iter()
+            .find(|s| s.band == band && s.component == component);
         let beam_fwhm = settings.beam_fwhm_deg.or_else(|| {
-            set.scans
-                .iter()
-                .find(|s| s.band == band && s.component == component)
+            first_scan
                 .and_then(|s| s.metadata.iter().find(|(k, _)| k == "beam_fwhm_deg"))
                 .and_then(|(_, v)| v.parse().ok())
         });
@@ -732,11 +735,7 @@ pub fn fit(
         let (noise, scan_uncertainty) = if band.is_colour_channel() {
             (None, Vec::new())
         } else {
-            let stated = set
-                .scans
-                .iter()
-                .find(|s| s.band == band && s.component == component)
-                .and_then(|s| uncertainty::NoiseModel::stated(&s.metadata));
+            let stated = first_scan.and_then(|s| uncertainty::NoiseModel::stated(&s.metadata));
             let noise = stated.unwrap_or_else(|| {
                 let misses: Vec<(f64, f64)> = triangulations
                     .par_iter()
@@ -883,11 +882,7 @@ pub fn fit(
                         r.model_total,
                     )
                 });
-                let stated_floor = set
-                    .scans
-                    .iter()
-                    .find(|s| s.band == band && s.component == component)
-                    .and_then(|s| ingest::StatedFloor::of(&s.metadata));
+                let stated_floor = first_scan.and_then(|s| ingest::StatedFloor::of(&s.metadata));
                 let below = stated_floor.iter().flat_map(|f| {
                     readings
                         .iter()

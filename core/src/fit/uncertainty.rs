@@ -52,6 +52,15 @@ pub struct NoiseModel {
     pub stated: bool,
 }
 
+/// A noise figure the scans' metadata states under `key`: a finite number, 0 or more.
+pub(crate) fn stated_noise(metadata: &[(String, String)], key: &str) -> Option<f64> {
+    metadata
+        .iter()
+        .find(|(k, _)| k == key)
+        .and_then(|(_, v)| v.parse().ok())
+        .filter(|v: &f64| v.is_finite() && *v >= 0.0)
+}
+
 impl NoiseModel {
     pub fn sigma_per_sr(&self, f: f64) -> f64 {
         (self.relative * f).hypot(self.floor_per_sr)
@@ -59,16 +68,9 @@ impl NoiseModel {
 
     /// What the scans' metadata states, if both parts are there.
     pub fn stated(metadata: &[(String, String)]) -> Option<NoiseModel> {
-        let get = |key: &str| -> Option<f64> {
-            metadata
-                .iter()
-                .find(|(k, _)| k == key)
-                .and_then(|(_, v)| v.parse().ok())
-                .filter(|v: &f64| v.is_finite() && *v >= 0.0)
-        };
         Some(NoiseModel {
-            relative: get("noise_relative")?,
-            floor_per_sr: get("noise_floor_per_sr")?,
+            relative: stated_noise(metadata, "noise_relative")?,
+            floor_per_sr: stated_noise(metadata, "noise_floor_per_sr")?,
             stated: true,
         })
     }
