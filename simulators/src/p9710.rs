@@ -89,9 +89,7 @@ impl P9710Sim {
                 ("MA" | "MV", None) => {
                     let i = (self.source)(now + delay);
                     delay += self.integration;
-                    let needed = (0..RANGES)
-                        .rev()
-                        .find(|&r| i.abs() <= codec::range_full_scale_a(r));
+                    let needed = codec::range_holding(i);
                     let over = std::mem::take(&mut self.over_range_next);
                     match needed {
                         Some(r) if self.autorange && !over => {

@@ -71,7 +71,6 @@ pub struct DarkCurrent {
     /// The readings' standard deviation, with the meter's resolution; `None` from a single
     /// reading.
     pub noise_a: Option<f64>,
-    pub readings: usize,
 }
 
 /// The median estimate from a standard of reflectance `reflectance`; `None` without readings.
@@ -134,7 +133,6 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
         Ok(DarkCurrent {
             current_a: mean,
             noise_a: noise,
-            readings: each.len(),
         })
     }
 

@@ -23,6 +23,14 @@ pub fn range_full_scale_a(range: u8) -> f64 {
     2e-3 * 10f64.powi(-i32::from(range))
 }
 
+/// The most sensitive range that holds `current_a` (what autorange settles on); `None` above
+/// the least sensitive one's full scale.
+pub fn range_holding(current_a: f64) -> Option<u8> {
+    (0..RANGES)
+        .rev()
+        .find(|&r| current_a.abs() <= range_full_scale_a(r))
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub enum Command {
     /// `MA`: photocurrent in amperes.

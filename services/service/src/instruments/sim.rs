@@ -51,11 +51,9 @@ impl PointHook for SimHarness {
         // The lab's P-9710 reads its dark current on the range that holds it, in steps of that
         // range's resolution: a reading of nothing carries that rounding too.
         use gonio_drivers::p9710::codec;
-        let step = (0..codec::RANGES)
-            .rev()
-            .map(codec::range_full_scale_a)
-            .find(|full| c.dark_current_a.abs() <= *full)
-            .map_or(0.0, |full| full / codec::COUNTS_PER_RANGE);
+        let step = codec::range_holding(c.dark_current_a).map_or(0.0, |r| {
+            codec::range_full_scale_a(r) / codec::COUNTS_PER_RANGE
+        });
         Some(KnownDetector {
             solid_angle_sr: c.detector_solid_angle_sr(),
             dark_current_a: c.dark_current_a,
