@@ -216,17 +216,21 @@ async fn interrupt_then_resume(name: &str, how: Stop, plan: Value, kill_at: i64)
     assert_eq!(keys.len() as i64, done["points_done"].as_i64().unwrap());
 
     // The same plan, uninterrupted, measures exactly the same exit directions in the same order.
-    let again = c
+    let queued = c
         .post("/v1/scans", &json!({"instrument": "gonio-1", "plan": plan}))
         .await
-        .unwrap()["scan"]["id"]
-        .as_i64()
         .unwrap();
-    eventually("the reference scan completes", || async {
+    let again = queued["scan"]["id"].as_i64().unwrap();
+    let finished = eventually("the reference scan completes", || async {
         let s = c.get(&format!("/v1/scans/{again}")).await.ok()?;
-        (s["state"] == "completed").then_some(())
+        (s["state"] == "completed").then_some(s)
     })
     .await;
+    // A completed scan's total is what it holds, resumed or not: the total grows as steered
+    // batches are added and loses the exits out of the detector's reach.
+    for s in [&done, &finished] {
+        assert_eq!(s["points_total"], s["points_done"], "{s}");
+    }
     let reference = point_keys(&c.get(&format!("/v1/scans/{again}/data")).await.unwrap());
     assert_eq!(keys, reference, "no point lost");
     if adaptive {
@@ -263,6 +267,19 @@ async fn interrupt_then_resume(name: &str, how: Stop, plan: Value, kill_at: i64)
             (400..=480).contains(&keys.len()),
             "{} points of a budget of 480",
             keys.len()
+        );
+        // The first passes alone were the total when the scan was queued; the steered batches
+        // then grew it, chunk by chunk, in the progress events.
+        let first_passes = queued["scan"]["points_total"].as_i64().unwrap();
+        assert!(first_passes < keys.len() as i64, "{first_passes}");
+        let totals: Vec<i64> = events
+            .iter()
+            .filter(|e| e.kind == "progress")
+            .map(|e| e.payload["points_total"].as_i64().unwrap())
+            .collect();
+        assert!(
+            totals.iter().any(|&t| t > first_passes),
+            "{first_passes}: {totals:?}"
         );
         store.close().await;
     }

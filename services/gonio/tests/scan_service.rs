@@ -109,6 +109,8 @@ async fn submit_watch_export(db: &str, url: &str) {
     let n = data["bsdf_points"].as_array().unwrap().len() as i64;
     assert_eq!(n, scan["points_done"].as_i64().unwrap(), "{db}");
     assert!(n > 20, "{db}: {n} points");
+    // A completed scan's total is what it holds.
+    assert_eq!(scan["points_total"], scan["points_done"], "{db}");
     let files = op
         .get(&format!("/v1/scans/{id}/data/pabopto"))
         .await

@@ -143,9 +143,13 @@ impl Store {
     }
 
     /// Commits one chunk and moves the checkpoint past it, in one transaction, fenced: only the
-    /// run that owns the scan, and only the next chunk in sequence, is written. Returns the scan
-    /// after the write, whose `control` tells the actor what was requested meanwhile.
+    /// run that owns the scan, and only the next chunk in sequence, is written. `remaining`, the
+    /// points still to come where the run knows better than the plan did (a BSDF scan adds its
+    /// peaks' patches and steered batches, and reads nothing where the detector cannot reach),
+    /// makes the scan's total its points done and those. Returns the scan after the write,
+    /// whose `control` tells the actor what was requested meanwhile.
     #[tracing::instrument(skip(self, points, checkpoint), fields(points = points.len()))]
+    #[allow(clippy::too_many_arguments)]
     pub async fn append_chunk(
         &self,
         scan: i64,
@@ -154,13 +158,15 @@ impl Store {
         first_point: i64,
         points: &ChunkPoints,
         checkpoint: Option<&serde_json::Value>,
+        remaining: Option<i64>,
     ) -> StoreResult<ScanRecord> {
         let (blob, sha) = chunks::encode(points);
         let n = points.len() as i64;
         let mut tx = self.write().await?;
         let moved = sqlx::query(
             "UPDATE scans SET points_done = points_done + $4, chunks_done = chunks_done + 1, \
-             updated_ms = $5, checkpoint_json = $6 \
+             updated_ms = $5, checkpoint_json = $6, \
+             points_total = COALESCE(points_done + $4 + $7, points_total) \
              WHERE id = $1 AND current_run = $2 AND state = 'running' AND chunks_done = $3",
         )
         .bind(scan)
@@ -169,6 +175,7 @@ impl Store {
         .bind(n)
         .bind(now_ms())
         .bind(checkpoint.map(|c| c.to_string()))
+        .bind(remaining)
         .execute(&mut *tx)
         .await?
         .rows_affected();

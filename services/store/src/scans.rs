@@ -120,6 +120,10 @@ pub struct ScanRecord {
     pub state: ScanState,
     pub reason: Option<String>,
     pub queue_rank: i64,
+    /// The points the scan will hold: its first passes (or readings) when queued; as a BSDF
+    /// scan runs, its points done and the exits it still plans to visit (a peak's patch or a
+    /// steered batch adds to them; an exit out of the detector's reach gives no point). A
+    /// completed BSDF scan's is its `points_done`.
     pub points_total: i64,
     pub points_done: i64,
     /// Committed chunks: the checkpoint a resumed run starts from.

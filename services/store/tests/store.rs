@@ -141,14 +141,14 @@ async fn a_run_commits_chunks_with_checkpoints_and_fences_a_stale_run() {
             "{db}: one run per instrument"
         );
         store
-            .append_chunk(scan.id, claim.run_id, 0, 0, &bsdf_points(0, 8), None)
+            .append_chunk(scan.id, claim.run_id, 0, 0, &bsdf_points(0, 8), None, None)
             .await
             .unwrap();
         // A chunk out of sequence, or a second delivery of the same one, is refused.
         assert!(
             matches!(
                 store
-                    .append_chunk(scan.id, claim.run_id, 0, 0, &bsdf_points(0, 8), None)
+                    .append_chunk(scan.id, claim.run_id, 0, 0, &bsdf_points(0, 8), None, None)
                     .await,
                 Err(StoreError::Fenced { .. })
             ),
@@ -182,7 +182,7 @@ async fn a_run_commits_chunks_with_checkpoints_and_fences_a_stale_run() {
         assert!(
             matches!(
                 store
-                    .append_chunk(scan.id, claim.run_id, 1, 8, &bsdf_points(8, 8), None)
+                    .append_chunk(scan.id, claim.run_id, 1, 8, &bsdf_points(8, 8), None, None)
                     .await,
                 Err(StoreError::Fenced { .. })
             ),
@@ -190,14 +190,34 @@ async fn a_run_commits_chunks_with_checkpoints_and_fences_a_stale_run() {
         );
         let again = store.claim_next("g").await.unwrap().unwrap();
         assert_eq!((again.attempt, again.scan.chunks_done), (2, 1), "{db}");
-        store
-            .append_chunk(scan.id, again.run_id, 1, 8, &bsdf_points(8, 8), None)
+        // The run knows better than the plan how many points are still to come: a peak's
+        // patch adds 8, and then some of its exits turn out unreachable.
+        let grown = store
+            .append_chunk(
+                scan.id,
+                again.run_id,
+                1,
+                8,
+                &bsdf_points(8, 8),
+                None,
+                Some(8),
+            )
             .await
             .unwrap();
-        store
-            .append_chunk(scan.id, again.run_id, 2, 16, &bsdf_points(16, 4), None)
+        assert_eq!((grown.points_done, grown.points_total), (16, 24), "{db}");
+        let last = store
+            .append_chunk(
+                scan.id,
+                again.run_id,
+                2,
+                16,
+                &bsdf_points(16, 4),
+                None,
+                Some(0),
+            )
             .await
             .unwrap();
+        assert_eq!((last.points_done, last.points_total), (20, 20), "{db}");
         let done = store
             .finish_run(scan.id, again.run_id, ScanState::Completed, None)
             .await

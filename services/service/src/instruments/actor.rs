@@ -5,7 +5,7 @@
 //! every exit, panics included, ends the run in the store and puts the instrument in its safe
 //! state (axes parked, detector idle).
 
-use super::source::{Device, MeterSource, ScanSource, Simulators, SourceFault, Streamed};
+use super::source::{Device, MeterSource, ScanSource, Simulators, SourceFault, Streamed, Visits};
 use super::{ActorCommand, InstrumentConfig};
 use crate::calibration::{Calibration, KnownDetector};
 use crate::events::EventHub;
@@ -67,8 +67,14 @@ struct Run<'a> {
 }
 
 impl Run<'_> {
-    /// Commits a chunk with its checkpoint; a control requested meanwhile ends the run here.
-    async fn commit(&mut self, points: ChunkPoints, cp: serde_json::Value) -> Result<(), End> {
+    /// Commits a chunk with its checkpoint and, where the plan grows or shrinks as it runs, the
+    /// points still to come; a control requested meanwhile ends the run here.
+    async fn commit(
+        &mut self,
+        points: ChunkPoints,
+        cp: serde_json::Value,
+        remaining: Option<i64>,
+    ) -> Result<(), End> {
         let n = points.len() as i64;
         let rec = self
             .store
@@ -79,6 +85,7 @@ impl Run<'_> {
                 self.first_point,
                 &points,
                 Some(&cp),
+                remaining,
             )
             .await
             .map_err(End::from)?;
@@ -292,6 +299,7 @@ async fn run_calibration<S: ScanSource>(
             .commit(
                 ChunkPoints::Bsdf(points),
                 serde_json::json!({"calibrated": true}),
+                None,
             )
             .await
         {
@@ -408,8 +416,16 @@ async fn measure_bsdf<S: ScanSource>(
     if let Err(e) = src.prepare(&cal).await {
         return End::Fault(format!("preparing: {e}"));
     }
+    // The points still to come after a commit: the current direction's planned exits not yet
+    // visited (it adds its peaks' patches and steered batches as it goes, and an exit the
+    // detector cannot reach is visited without a point), and every later direction's first pass.
+    let later = |index: usize| ((plan.incident.len() - index - 1) * plan.first_pass_len()) as i64;
     for index in start..plan.incident.len() {
         let (tx, mut rx) = mpsc::unbounded_channel::<Streamed>();
+        let mut visits = Visits {
+            visited: 0,
+            planned: plan.first_pass_len(),
+        };
         // A resumed incident direction takes the points already stored again (its peaks and its
         // steering follow from them) without measuring them, and does not store them twice.
         let stored = if skip > 0 {
@@ -439,14 +455,19 @@ async fn measure_bsdf<S: ScanSource>(
                         }
                         run.hub.notify(run.scan);
                     }
-                    Some(Streamed::Point(_)) if to_skip > 0 => to_skip -= 1,
-                    Some(Streamed::Point(p)) => {
+                    Some(Streamed::Point(_, v)) if to_skip > 0 => {
+                        to_skip -= 1;
+                        visits = v;
+                    }
+                    Some(Streamed::Point(p, v)) => {
                         buffer.push(p);
+                        visits = v;
                         stored_in_incident += 1;
                         if buffer.len() >= plan.chunk_points {
                             let cp = BsdfCheckpoint { incident: index, points_in_incident: stored_in_incident, incident_complete: false };
                             let points = ChunkPoints::Bsdf(std::mem::take(&mut buffer));
-                            if let Err(end) = run.commit(points, checkpoint_json(cp)).await {
+                            let remaining = visits.remaining() as i64 + later(index);
+                            if let Err(end) = run.commit(points, checkpoint_json(cp), Some(remaining)).await {
                                 return end;
                             }
                         }
@@ -468,7 +489,15 @@ async fn measure_bsdf<S: ScanSource>(
         // chunk (possibly empty), so the checkpoint says it is complete.
         if complete || !buffer.is_empty() {
             let points = ChunkPoints::Bsdf(std::mem::take(&mut buffer));
-            if let Err(end) = run.commit(points, checkpoint_json(cp)).await {
+            let here = if complete {
+                0
+            } else {
+                visits.remaining() as i64
+            };
+            if let Err(end) = run
+                .commit(points, checkpoint_json(cp), Some(here + later(index)))
+                .await
+            {
                 return end;
             }
         }
@@ -516,7 +545,7 @@ async fn run_meter<M: MeterSource>(
                 if !buffer.is_empty() {
                     let points = ChunkPoints::Meter(std::mem::take(&mut buffer));
                     if let Err(end) = run
-                        .commit(points, serde_json::json!({ "readings": done }))
+                        .commit(points, serde_json::json!({ "readings": done }), None)
                         .await
                     {
                         return end;
@@ -533,7 +562,7 @@ async fn run_meter<M: MeterSource>(
         if buffer.len() >= plan.chunk_points || done == total {
             let points = ChunkPoints::Meter(std::mem::take(&mut buffer));
             if let Err(end) = run
-                .commit(points, serde_json::json!({ "readings": done }))
+                .commit(points, serde_json::json!({ "readings": done }), None)
                 .await
             {
                 return end;

@@ -68,13 +68,26 @@ pub trait ScanSource: Send {
 /// What a scan of one incident direction streams.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Streamed {
-    Point(BsdfPoint),
+    /// A point, with where the incident direction's scan stood after it.
+    Point(BsdfPoint, Visits),
     /// An adaptive plan's estimate after a batch: the largest estimated error of the
     /// direction's hemispherical totals, and the points read so far.
-    Estimate {
-        estimated_error: f64,
-        points: usize,
-    },
+    Estimate { estimated_error: f64, points: usize },
+}
+
+/// Exits an incident direction's scan has visited (read, or found unreachable) and plans to
+/// visit: its first pass, then its peaks' patches and its steered batches as they are added.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Visits {
+    pub visited: usize,
+    pub planned: usize,
+}
+
+impl Visits {
+    /// Exits still to visit.
+    pub fn remaining(&self) -> usize {
+        self.planned.saturating_sub(self.visited)
+    }
 }
 
 /// What an adaptive scan steers by: the readings so far as the fit's model takes them, and
@@ -236,23 +249,42 @@ where
         let mut hook = self.hook.as_mut();
         let replayed = replay.len();
         let mut streamed = 0usize;
-        self.gonio
+        // The engine reports where it stands right after each point: the two go out together.
+        let mut pending: Option<BsdfPoint> = None;
+        let mut visits = Visits {
+            visited: 0,
+            planned: plan.first_pass_len(),
+        };
+        let scanned = self
+            .gonio
             .scan_steered(&one, steer, &replay, |e| match e {
                 ScanEvent::Point(p) => {
-                    let _ = out.send(Streamed::Point(BsdfPoint {
+                    if let Some(earlier) = pending.take() {
+                        let _ = out.send(Streamed::Point(earlier, visits));
+                    }
+                    pending = Some(BsdfPoint {
                         incident_index: index as u32,
                         theta_in_deg: p.theta_in_deg,
                         phi_in_deg: p.phi_in_deg,
                         theta_out_deg: p.theta_out_deg,
                         phi_out_deg: p.phi_out_deg,
                         bsdf_per_sr: p.bsdf_per_sr,
-                    }));
+                    });
                     streamed += 1;
                     // A replayed point took no reading.
                     if streamed > replayed
                         && let Some(h) = hook.as_mut()
                     {
                         h.point_taken();
+                    }
+                }
+                ScanEvent::Progress { done, planned, .. } => {
+                    visits = Visits {
+                        visited: done,
+                        planned,
+                    };
+                    if let Some(p) = pending.take() {
+                        let _ = out.send(Streamed::Point(p, visits));
                     }
                 }
                 ScanEvent::Estimate {
@@ -265,9 +297,13 @@ where
                         points,
                     });
                 }
-                ScanEvent::Peaks { .. } | ScanEvent::Progress { .. } => {}
+                ScanEvent::Peaks { .. } => {}
             })
-            .await?;
+            .await;
+        if let Some(p) = pending {
+            let _ = out.send(Streamed::Point(p, visits));
+        }
+        scanned?;
         Ok(())
     }
 
