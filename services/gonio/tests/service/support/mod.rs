@@ -2,6 +2,8 @@
 //! GONIO_TEST_POSTGRES_URL is set, each test in its own database), and bounded waits.
 #![allow(dead_code)]
 
+pub mod webdriver;
+
 use gonio_store::Store;
 use std::time::Duration;
 

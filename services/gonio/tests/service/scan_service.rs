@@ -2,12 +2,10 @@
 //! PostgreSQL when GONIO_TEST_POSTGRES_URL is set): submit a scan to the simulated
 //! goniophotometer, watch it complete over SSE, export its data; controls, faults, the queue.
 
-mod support;
-
+use crate::support::*;
 use futures::StreamExt;
 use gonio_store::ScanState;
 use serde_json::{Value, json};
-use support::*;
 
 async fn sample(c: &gonio_client::Client) -> i64 {
     c.post(

@@ -8,12 +8,10 @@
 //! Without schemathesis the test is skipped with a note; with GONIO_REQUIRE_ORACLE=1 (as
 //! `.ci/run` sets) it fails.
 
-mod support;
-
+use crate::support::*;
 use gonio_service::config::Settings;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-use support::*;
 
 /// Test cases per operation and phase: enough for the fuzzer to reach every field's limits
 /// (the coverage phase tries each boundary regardless), small enough for CI.
@@ -53,7 +51,8 @@ async fn schemathesis_finds_nothing_on_postgres() {
     judge(&st, &db, &dir, "postgres").await;
 }
 
-/// The service's warnings and errors (a 500's cause) go to a log beside the reports.
+/// The service's warnings and errors (a 500's cause) go to a log beside the reports; it holds
+/// those of the tests that run beside this one in the binary too.
 fn log_to(path: &Path) {
     use std::sync::Once;
     static ONCE: Once = Once::new();

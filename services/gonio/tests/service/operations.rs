@@ -1,11 +1,9 @@
 //! The service as an operator runs it: a request id on every answer, clients too slow with their
 //! headers or their body cut off, and a stop that lets a running scan commit its chunk.
 
-mod support;
-
+use crate::support::*;
 use serde_json::json;
 use std::time::{Duration, Instant};
-use support::*;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 /// Tight bounds, so that a slow client shows within the test.

@@ -2,11 +2,9 @@
 //! `gonio scan submit|list|watch|pause|resume|abort` as a user runs them: real processes over
 //! loopback.
 
-mod support;
-
+use crate::support::*;
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Output, Stdio};
-use support::*;
 
 struct Server(Child);
 

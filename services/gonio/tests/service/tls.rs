@@ -1,10 +1,8 @@
 //! The service serves TLS itself from gonio.toml's `[tls]` (rustls), and its clients speak
 //! https: tested with a self-signed certificate made here for 127.0.0.1 and localhost.
 
-mod support;
-
+use crate::support::*;
 use std::process::Command;
-use support::*;
 
 /// A self-signed certificate and its key, as PEM files in `dir`.
 fn self_signed(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf) {

@@ -2,8 +2,7 @@
 //! an operator's retry of a failed job; generated files over HTTP (202, then 200 with a strong
 //! ETag, Content-Digest, 304), the certification gate, and `gonio demo` end to end.
 
-mod support;
-
+use crate::support::*;
 use gonio_core::component::Component;
 use gonio_core::fit::{FitSettings, fit};
 use gonio_sim::virtual_sample::plan::{VirtualScan, scan_sample};
@@ -11,7 +10,6 @@ use gonio_sim::virtual_sample::{RollerShadeFabric, StarSymmetry};
 use gonio_store::{NewBsdfFile, Store, StoreError, StoreOptions};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
-use support::*;
 
 /// A model of the virtual fabric fitted in this process, with the given metadata.
 fn fabric_model(metadata: &[(&str, &str)]) -> gonio_store::FittedModel {

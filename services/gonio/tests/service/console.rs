@@ -8,16 +8,12 @@
 //! Without Chromium and chromedriver the test is skipped with a note; with
 //! GONIO_REQUIRE_ORACLE=1 (as `.ci/run` sets, after installing them) it fails.
 
-mod support;
-#[path = "support/webdriver.rs"]
-mod webdriver;
-
+use crate::support::webdriver::{self, Browser};
+use crate::support::*;
 use gonio_service::config::Settings;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use support::*;
-use webdriver::Browser;
 
 fn screenshots() -> PathBuf {
     Path::new(env!("CARGO_TARGET_TMPDIR"))

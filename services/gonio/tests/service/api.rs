@@ -1,11 +1,9 @@
 //! The API's refusals: every endpoint checks its scope, and bad input gets a 4xx problem+json
 //! naming the field, with nothing written. Also cursor pages, the queue and the OpenAPI document.
 
-mod support;
-
+use crate::support::*;
 use reqwest::Method;
 use serde_json::{Value, json};
-use support::*;
 
 /// An instrument whose port does not exist: configured, but offline.
 const OFFLINE: &str = "[[instrument]]\nid = \"gonio-1\"\nkind = \"goniophotometer\"\nport = \"sim://goniophotometer\"\nsettings = { sim_speed = 2000.0 }\n\

@@ -4,12 +4,10 @@
 //! with SIGTERM instead, it lets the running chunk commit, exits 0, and the scan resumes the same
 //! way.
 
-mod support;
-
+use crate::support::*;
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
-use support::*;
 
 /// Kills the server when the test ends, however it ends.
 struct Server(Child);

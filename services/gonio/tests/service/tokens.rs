@@ -3,13 +3,11 @@
 //! creation, last use, expiry and state; a revoked token is refused at its next request, and an
 //! event stream opened with it ends.
 
-mod support;
-
+use crate::support::*;
 use futures::StreamExt;
 use reqwest::Method;
 use serde_json::json;
 use std::time::{Duration, Instant};
-use support::*;
 
 async fn status(svc: &Running, token: &str, path: &str) -> u16 {
     reqwest::Client::new()
