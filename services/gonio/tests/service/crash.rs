@@ -282,8 +282,11 @@ async fn interrupt_then_resume(name: &str, how: Stop, plan: Value, kill_at: i64)
         store.close().await;
     }
     eprintln!(
-        "{how:?} at {at_kill} of {} points (checkpoint {}); resumed and completed",
+        "{how:?} at {at_kill} of {} points (checkpoint {}); resumed and completed; points_total \
+         {} when queued, {} when completed",
         keys.len(),
-        left.chunks_done
+        left.chunks_done,
+        queued["scan"]["points_total"],
+        finished["points_total"]
     );
 }
