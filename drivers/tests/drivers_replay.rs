@@ -386,6 +386,10 @@ async fn keithley_zero_correction_session_reading_and_overflow() {
         (b"READ?\r", b"+9.9E37\n"),
         (b"CURR:NPLC 99\r", b""),
         (b"SYST:ERR?\r", b"-222,\"Parameter data out of range\"\n"),
+        (b"READ?\r", b"-3.00000E-14\n"),
+        (b"CURR:RANG 2e-7\r", b""),
+        (b"SYST:ERR?\r", b"0,\"No error\"\n"),
+        (b"READ?\r", b"+1.234567E-09\n"),
     ];
     let mut k = Keithley6485::new(
         strict(pairs, vec![ReplayFault::NoReply { exchange: 10 }]),
@@ -393,11 +397,14 @@ async fn keithley_zero_correction_session_reading_and_overflow() {
         timing(),
     );
     k.zero_correct_and_configure(1.0).await.unwrap();
+    let r = k.read_current().await.unwrap();
     assert_eq!(
-        k.read_current().await.unwrap().current_a,
-        1.234567e-9,
+        r.current_a, 1.234567e-9,
         "READ? repeated after the lost reply"
     );
+    // Under autorange the meter does not say its range: 1.23 nA is on the 2 nA range, where
+    // 5 1/2 digits are steps of 10 fA.
+    assert_eq!((r.range_full_scale_a, r.resolution_a), (None, Some(1e-14)));
     assert!(matches!(
         k.read_current().await,
         Err(DeviceFault::OverRange { .. })
@@ -410,6 +417,18 @@ async fn keithley_zero_correction_session_reading_and_overflow() {
         matches!(&e, DeviceFault::Device { code, .. } if code.code.starts_with("-222")),
         "{e}"
     );
+    // The refused NPLC leaves the range as it was; a fixed range gives its own resolution.
+    let dark = k.read_current().await.unwrap();
+    assert_eq!(dark.resolution_a, Some(1e-14), "{dark:?}");
+    k.set(&[gonio_drivers::keithley6485::codec::Command::Range(2e-7)])
+        .await
+        .unwrap();
+    let r = k.read_current().await.unwrap();
+    assert_eq!(
+        (r.current_a, r.range_full_scale_a),
+        (1.234567e-9, Some(2e-7))
+    );
+    assert!((r.resolution_a.unwrap() - 1e-12).abs() < 1e-24, "{r:?}");
     k.into_transport().finish().unwrap();
 }
 

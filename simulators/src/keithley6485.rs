@@ -104,11 +104,7 @@ impl Keithley6485Sim {
             ("CURR:RANG", Some(a)) => match parse_number(a).filter(|v| *v > 0.0 && *v <= 2.1e-2) {
                 Some(v) => {
                     self.auto_range = false;
-                    self.range_a = RANGES_A
-                        .iter()
-                        .copied()
-                        .find(|r| v <= *r * 1.0001)
-                        .unwrap_or(2e-2);
+                    self.range_a = codec::range_set_by(v);
                 }
                 None => self.queue(-222, "Parameter data out of range"),
             },
@@ -128,19 +124,14 @@ impl Keithley6485Sim {
                     i -= self.offset_a;
                 }
                 if self.auto_range {
-                    self.range_a = RANGES_A
-                        .iter()
-                        .copied()
-                        .find(|r| i.abs() <= *r * 1.05)
-                        .unwrap_or(2e-2);
+                    self.range_a = codec::range_holding(i).unwrap_or(RANGES_A[RANGES_A.len() - 1]);
                 }
-                let over =
-                    std::mem::take(&mut self.over_range_next) || i.abs() > self.range_a * 1.05;
+                let over = std::mem::take(&mut self.over_range_next)
+                    || i.abs() > self.range_a * codec::OVER_RANGE;
                 let reading = if over {
                     Reading::Overflow
                 } else {
-                    // 5.5 digits of the range.
-                    let step = self.range_a / 200_000.0;
+                    let step = self.range_a / codec::COUNTS_PER_RANGE;
                     Reading::Current {
                         current_a: (i / step).round() * step,
                     }

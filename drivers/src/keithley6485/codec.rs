@@ -23,6 +23,32 @@ pub const INVALID: f64 = 9.91e37;
 /// Full scales of the 8 current ranges, 2 nA .. 20 mA.
 pub const RANGES_A: [f64; 8] = [2e-9, 2e-8, 2e-7, 2e-6, 2e-5, 2e-4, 2e-3, 2e-2];
 
+/// Steps of a range's full scale: 5 1/2 digits (10 fA on the 2 nA range).
+pub const COUNTS_PER_RANGE: f64 = 200_000.0;
+
+/// A range reads up to 105 % of its full scale; autorange goes up beyond that.
+pub const OVER_RANGE: f64 = 1.05;
+
+/// The most sensitive range that holds `current_a` (the one autorange settles on: it
+/// down-ranges as soon as a reading fits a more sensitive range); `None` above the least
+/// sensitive one.
+pub fn range_holding(current_a: f64) -> Option<f64> {
+    RANGES_A
+        .iter()
+        .copied()
+        .find(|r| current_a.abs() <= r * OVER_RANGE)
+}
+
+/// The range `CURR:RANG v` sets: the most sensitive one whose full scale is `v` amperes or
+/// more (the least sensitive one above them all).
+pub fn range_set_by(v: f64) -> f64 {
+    RANGES_A
+        .iter()
+        .copied()
+        .find(|r| v <= r * (1.0 + 1e-4))
+        .unwrap_or(RANGES_A[RANGES_A.len() - 1])
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub enum Command {
     Identify,
@@ -229,5 +255,17 @@ mod tests {
     #[test]
     fn ranges_span_seven_decades() {
         const { assert!(RANGES_A[7] / RANGES_A[0] >= 1e7) };
+    }
+
+    #[test]
+    fn autorange_holds_a_current_up_to_105_percent_and_curr_rang_rounds_up() {
+        assert_eq!(range_holding(0.0), Some(2e-9));
+        assert_eq!(range_holding(-2.1e-9), Some(2e-9));
+        assert_eq!(range_holding(2.2e-9), Some(2e-8));
+        assert_eq!(range_holding(2.2e-2), None);
+        assert_eq!(range_set_by(2e-9), 2e-9);
+        assert_eq!(range_set_by(2.1e-9), 2e-8);
+        assert_eq!(range_set_by(1.0), 2e-2);
+        assert_eq!(RANGES_A[0] / COUNTS_PER_RANGE, 1e-14, "10 fA on 2 nA");
     }
 }

@@ -16,6 +16,53 @@ pub const DEFAULT_TIMING: ExchangeTiming = ExchangeTiming::new(Duration::from_mi
 #[derive(Debug)]
 pub struct Keithley6485<T> {
     link: Link<T>,
+    /// What the driver's own commands left the meter's range at: the meter does not say which
+    /// range a reading was taken on, and its resolution depends on it.
+    range: RangeState,
+}
+
+/// The range the meter reads on, as far as this driver has set it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum RangeState {
+    /// Not set since the driver connected, since `*RST`, or since a command that may not have
+    /// been taken.
+    Unknown,
+    /// `CURR:RANG`: this full scale.
+    Fixed(f64),
+    /// Autorange: a reading is on the most sensitive range that holds it.
+    Auto,
+}
+
+impl RangeState {
+    fn moved_by(cmd: &Command) -> bool {
+        matches!(
+            cmd,
+            Command::Reset | Command::Range(_) | Command::AutoRange(_)
+        )
+    }
+
+    fn after(self, cmd: &Command) -> RangeState {
+        match (cmd, self) {
+            (Command::Reset, _) => RangeState::Unknown,
+            (Command::Range(v), _) => RangeState::Fixed(codec::range_set_by(*v)),
+            (Command::AutoRange(true), _) => RangeState::Auto,
+            // Autorange off keeps whichever range it was on.
+            (Command::AutoRange(false), RangeState::Auto) => RangeState::Unknown,
+            (_, state) => state,
+        }
+    }
+
+    /// The full scale and the resolution a reading of `current_a` was taken with.
+    fn of_reading(self, current_a: f64) -> (Option<f64>, Option<f64>) {
+        match self {
+            RangeState::Unknown => (None, None),
+            RangeState::Fixed(r) => (Some(r), Some(r / codec::COUNTS_PER_RANGE)),
+            RangeState::Auto => (
+                None,
+                codec::range_holding(current_a).map(|r| r / codec::COUNTS_PER_RANGE),
+            ),
+        }
+    }
 }
 
 impl<T: Transport> Keithley6485<T> {
@@ -26,6 +73,7 @@ impl<T: Transport> Keithley6485<T> {
                 DeviceName(format!("Keithley 6485 {name}")),
                 timing,
             ),
+            range: RangeState::Unknown,
         }
     }
 
@@ -40,10 +88,21 @@ impl<T: Transport> Keithley6485<T> {
     /// Sends setting commands (no replies), then reads the error queue once.
     #[tracing::instrument(skip(self), fields(device = %self.link.device()), err)]
     pub async fn set(&mut self, cmds: &[Command]) -> Result<(), DeviceFault> {
+        // A group the meter refused in part may have left its range anywhere.
+        let moves_range = cmds.iter().any(RangeState::moved_by);
         for c in cmds {
-            self.link.send_only(&codec::encode(c)).await?;
+            let sent = self.link.send_only(&codec::encode(c)).await;
+            if sent.is_err() && moves_range {
+                self.range = RangeState::Unknown;
+            }
+            sent?;
+            self.range = self.range.after(c);
         }
-        self.check_errors().await
+        let checked = self.check_errors().await;
+        if checked.is_err() && moves_range {
+            self.range = RangeState::Unknown;
+        }
+        checked
     }
 
     /// `SYST:ERR?` until the queue is empty; the first error is the fault.
@@ -90,21 +149,27 @@ impl<T: Transport> Keithley6485<T> {
         .await
     }
 
-    /// One `READ?`; overflow is [`DeviceFault::OverRange`], invalid data a device error.
+    /// One `READ?`; overflow is [`DeviceFault::OverRange`], invalid data a device error. The
+    /// reading's range and resolution are those the driver's commands set (under autorange, of
+    /// the range that holds the reading); unknown before it has set any.
     #[tracing::instrument(skip(self), fields(device = %self.link.device()), err)]
     pub async fn read_current(&mut self) -> Result<CurrentReading, DeviceFault> {
         let req = codec::encode(&Command::Read);
+        let range = self.range;
         self.link
             .transact(
                 &req,
                 true,
                 line_end(codec::REPLY_END),
                 |line| match codec::decode_reading(line)? {
-                    Reading::Current { current_a } => Ok(Verdict::Done(CurrentReading {
-                        current_a,
-                        range_full_scale_a: None,
-                        resolution_a: None,
-                    })),
+                    Reading::Current { current_a } => {
+                        let (range_full_scale_a, resolution_a) = range.of_reading(current_a);
+                        Ok(Verdict::Done(CurrentReading {
+                            current_a,
+                            range_full_scale_a,
+                            resolution_a,
+                        }))
+                    }
                     Reading::Overflow => Err(ReplyError::OverRange),
                     Reading::Invalid => Err(ReplyError::Device(codec::error_code(
                         991,
