@@ -169,6 +169,18 @@ impl Store {
         row.map(|r| CertificateRecord::from_row(&r)).transpose()
     }
 
+    /// The ids of a model's files that carry a certificate: one query for a model's view.
+    pub async fn certified_files_of(&self, model_id: i64) -> StoreResult<Vec<i64>> {
+        let rows = sqlx::query(
+            "SELECT c.file_id AS file_id FROM certificates c \
+             JOIN bsdf_files f ON f.id = c.file_id WHERE f.model_id = $1 ORDER BY c.file_id",
+        )
+        .bind(model_id)
+        .fetch_all(&self.reader)
+        .await?;
+        rows.iter().map(|r| get(r, "file_id")).collect()
+    }
+
     pub async fn certificate_of(&self, file_id: i64) -> StoreResult<Option<CertificateRecord>> {
         self.find_one("file_id = $1", &[file_id.into()]).await
     }

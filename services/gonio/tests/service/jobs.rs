@@ -543,6 +543,25 @@ async fn files_are_served_once_generated_and_only_a_passing_gate_is_certified() 
     assert_eq!(s, 409);
     let listed = svc.client("read").get("/v1/certificates").await.unwrap();
     assert_eq!(listed.as_array().unwrap().len(), 1);
+    // The model's view marks its certified file, and only that one.
+    let view = svc
+        .client("read")
+        .get(&format!("/v1/models/{}", good.id))
+        .await
+        .unwrap();
+    let marked: Vec<(i64, bool)> = view["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            (
+                f["file"]["id"].as_i64().unwrap(),
+                f["certified"].as_bool().unwrap(),
+            )
+        })
+        .collect();
+    assert!(marked.contains(&(file_id, true)), "{view}");
+    assert!(marked.iter().all(|&(id, c)| c == (id == file_id)), "{view}");
     // The quarter-basis file of a model once generated, and what the reviewer's certify call
     // answers for it.
     let certify_quarter = |model: i64| {

@@ -200,15 +200,18 @@ pub async fn get_one(
         .get_model(id)
         .await?
         .ok_or(not_found("model", id))?;
-    let mut files = Vec::new();
-    for f in app.store.bsdf_files_of(id).await? {
-        let certified = app.store.certificate_of(f.id).await?.is_some();
-        files.push(FileView {
+    let certified = app.store.certified_files_of(id).await?;
+    let files = app
+        .store
+        .bsdf_files_of(id)
+        .await?
+        .into_iter()
+        .map(|f| FileView {
             href: format!("/v1/files/{}", f.id),
+            certified: certified.contains(&f.id),
             file: f,
-            certified,
-        });
-    }
+        })
+        .collect();
     Ok(Json(ModelView { model, files }))
 }
 
