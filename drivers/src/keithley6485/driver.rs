@@ -88,21 +88,18 @@ impl<T: Transport> Keithley6485<T> {
     /// Sends setting commands (no replies), then reads the error queue once.
     #[tracing::instrument(skip(self), fields(device = %self.link.device()), err)]
     pub async fn set(&mut self, cmds: &[Command]) -> Result<(), DeviceFault> {
-        // A group the meter refused in part may have left its range anywhere.
-        let moves_range = cmds.iter().any(RangeState::moved_by);
-        for c in cmds {
-            let sent = self.link.send_only(&codec::encode(c)).await;
-            if sent.is_err() && moves_range {
-                self.range = RangeState::Unknown;
-            }
-            sent?;
-            self.range = self.range.after(c);
-        }
-        let checked = self.check_errors().await;
-        if checked.is_err() && moves_range {
+        // The range the group sets holds once the meter has taken it all; until then (and for
+        // good if it refuses any part) it may be anywhere.
+        let before = self.range;
+        if cmds.iter().any(RangeState::moved_by) {
             self.range = RangeState::Unknown;
         }
-        checked
+        for c in cmds {
+            self.link.send_only(&codec::encode(c)).await?;
+        }
+        self.check_errors().await?;
+        self.range = cmds.iter().fold(before, RangeState::after);
+        Ok(())
     }
 
     /// `SYST:ERR?` until the queue is empty; the first error is the fault.

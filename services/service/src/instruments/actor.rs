@@ -419,12 +419,13 @@ async fn measure_bsdf<S: ScanSource>(
     // The points still to come after a commit: the current direction's planned exits not yet
     // visited (it adds its peaks' patches and steered batches as it goes, and an exit the
     // detector cannot reach is visited without a point), and every later direction's first pass.
-    let later = |index: usize| ((plan.incident.len() - index - 1) * plan.first_pass_len()) as i64;
+    let first_pass = plan.first_pass_len();
+    let later = |index: usize| ((plan.incident.len() - index - 1) * first_pass) as i64;
     for index in start..plan.incident.len() {
         let (tx, mut rx) = mpsc::unbounded_channel::<Streamed>();
         let mut visits = Visits {
             visited: 0,
-            planned: plan.first_pass_len(),
+            planned: first_pass,
         };
         // A resumed incident direction takes the points already stored again (its peaks and its
         // steering follow from them) without measuring them, and does not store them twice.
