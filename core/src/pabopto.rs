@@ -109,6 +109,10 @@ pub struct Calibration {
     /// The dark readings' standard deviation, if the calibration measured it: the noise a
     /// reading of nothing carries, which the readings' negative side is judged against.
     pub dark_noise_a: Option<f64>,
+    /// The beam readings' relative noise, if the calibration measured it: the part of every
+    /// reading's noise that scales with its value (`noise_relative`, what the fit's error
+    /// estimate takes as the instrument's, `fit::uncertainty::NoiseModel::stated`).
+    pub noise_relative: Option<f64>,
 }
 
 impl Calibration {
@@ -139,7 +143,7 @@ impl Calibration {
 
     /// The header lines a calibrated file carries (kept as metadata through the fit). The dark
     /// noise goes as a current and as BSDF at a normal exit (`dark_noise_per_sr`, what
-    /// `fit::ingest::StatedFloor` reads).
+    /// `fit::ingest::StatedFloor` reads), the beam's relative noise as it is.
     pub fn metadata(&self) -> Vec<(String, String)> {
         let mut out = vec![
             ("calibration".into(), self.name.clone()),
@@ -162,6 +166,9 @@ impl Calibration {
                 "dark_noise_per_sr".into(),
                 format!("{:e}", self.dsf(self.dark_current_a + noise)),
             ));
+        }
+        if let Some(relative) = self.noise_relative.filter(|n| n.is_finite() && *n >= 0.0) {
+            out.push(("noise_relative".into(), format!("{relative:e}")));
         }
         out
     }

@@ -146,3 +146,33 @@ fn estimated_errors_agree_with_the_true_errors_on_every_virtual_sample() {
         }
     }
 }
+
+/// A calibration that read the beam several times states the relative noise alone
+/// (`noise_relative`, no additive floor in 1/sr): the fit takes it, with the readings' own
+/// floor. Without it, the relative part estimated from the cross-validation misses holds the
+/// curvature between readings too, and reads high.
+#[test]
+fn a_stated_relative_noise_is_taken_as_it_is_and_an_estimated_one_reads_high() {
+    let (sample, plan) = named_set("iso6", COMPONENTS.to_vec()).unwrap();
+    let set = scan_sample(&sample, &plan);
+    let strip = |keep_relative: bool| {
+        let mut set = set.clone();
+        for s in &mut set.scans {
+            s.metadata.retain(|(k, _)| {
+                k != "noise_floor_per_sr" && (keep_relative || k != "noise_relative")
+            });
+        }
+        let (_, reports) = fit(&set, &FitSettings::default()).unwrap();
+        reports
+    };
+    for (stated, estimated) in strip(true).iter().zip(&strip(false)) {
+        let (s, e) = (stated.noise.unwrap(), estimated.noise.unwrap());
+        assert!(s.stated && s.relative == plan.noise_relative, "{s:?}");
+        assert_eq!(s.floor_per_sr, stated.floor_per_sr);
+        assert!(!e.stated && e.relative > plan.noise_relative, "{e:?}");
+        eprintln!(
+            "{:?}: stated {:.4}, estimated from the readings {:.4}",
+            stated.component, s.relative, e.relative
+        );
+    }
+}

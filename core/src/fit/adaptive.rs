@@ -37,11 +37,20 @@ pub struct Steering {
     pub exits: Vec<Direction>,
 }
 
-/// The instrument's noise as the readings of one incident direction show it, when nothing
-/// states it: the floor from the negative readings, the relative part from the readings'
-/// cross-validation on each exit side ([`NoiseModel::estimated`]).
-pub fn noise_of(readings: &[(Direction, f64)]) -> NoiseModel {
+/// The instrument's noise as the readings of one incident direction show it: the floor from
+/// the negative readings, the relative part as the instrument states it (`stated_relative`: a
+/// calibration's beam noise) or, when nothing does, from the readings' cross-validation on
+/// each exit side ([`NoiseModel::estimated`]), which the curvature a coarse first pass leaves
+/// between its readings inflates.
+pub fn noise_of(readings: &[(Direction, f64)], stated_relative: Option<f64>) -> NoiseModel {
     let floor = super::noise_floor(readings.iter().map(|r| r.1));
+    if let Some(relative) = stated_relative.filter(|r| r.is_finite() && *r >= 0.0) {
+        return NoiseModel {
+            relative,
+            floor_per_sr: floor,
+            stated: true,
+        };
+    }
     let mut misses: Vec<(f64, f64)> = Vec::new();
     for side in [Side::Front, Side::Back] {
         let pts: Vec<(f64, f64, [f64; 1])> = readings

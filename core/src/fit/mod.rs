@@ -735,7 +735,8 @@ pub fn fit(
         let (noise, scan_uncertainty) = if band.is_colour_channel() {
             (None, Vec::new())
         } else {
-            let stated = first_scan.and_then(|s| uncertainty::NoiseModel::stated(&s.metadata));
+            let stated =
+                first_scan.and_then(|s| uncertainty::NoiseModel::stated(&s.metadata, floor));
             let noise = stated.unwrap_or_else(|| {
                 let misses: Vec<(f64, f64)> = triangulations
                     .par_iter()

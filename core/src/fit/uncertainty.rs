@@ -47,8 +47,9 @@ const CELLS: usize = 128;
 pub struct NoiseModel {
     pub relative: f64,
     pub floor_per_sr: f64,
-    /// Stated by the scans (`noise_relative`, `noise_floor_per_sr` in their metadata), or
-    /// estimated from the readings.
+    /// The relative part stated by the scans (`noise_relative` in their metadata: a virtual
+    /// scan's, or a calibration's that read the beam several times), or estimated from the
+    /// readings.
     pub stated: bool,
 }
 
@@ -66,11 +67,14 @@ impl NoiseModel {
         (self.relative * f).hypot(self.floor_per_sr)
     }
 
-    /// What the scans' metadata states, if both parts are there.
-    pub fn stated(metadata: &[(String, String)]) -> Option<NoiseModel> {
+    /// What the scans' metadata states, if it states the relative part; the floor is the
+    /// stated `noise_floor_per_sr` or, when none is, `readings_floor` (the readings' own: a
+    /// calibration states its dark noise at a normal exit, which grows towards grazing, and
+    /// the readings' negative side shows it as it is).
+    pub fn stated(metadata: &[(String, String)], readings_floor: f64) -> Option<NoiseModel> {
         Some(NoiseModel {
             relative: stated_noise(metadata, "noise_relative")?,
-            floor_per_sr: stated_noise(metadata, "noise_floor_per_sr")?,
+            floor_per_sr: stated_noise(metadata, "noise_floor_per_sr").unwrap_or(readings_floor),
             stated: true,
         })
     }
@@ -491,10 +495,15 @@ mod tests {
             ("noise_relative".to_string(), "0.02".to_string()),
             ("noise_floor_per_sr".to_string(), "2e-4".to_string()),
         ];
-        let n = NoiseModel::stated(&meta).unwrap();
+        let n = NoiseModel::stated(&meta, 1.0).unwrap();
         assert!(n.stated);
         assert!((n.sigma_per_sr(0.0) - 2e-4).abs() < 1e-15);
         assert!((n.sigma_per_sr(1.0) - (0.02f64.powi(2) + 4e-8).sqrt()).abs() < 1e-15);
-        assert_eq!(NoiseModel::stated(&meta[..1]), None);
+        // The relative part alone: the floor is the readings'.
+        assert_eq!(
+            NoiseModel::stated(&meta[..1], 3e-5).unwrap().floor_per_sr,
+            3e-5
+        );
+        assert_eq!(NoiseModel::stated(&meta[1..], 3e-5), None);
     }
 }

@@ -306,6 +306,7 @@ fn raw_currents_calibrate_to_the_bsdf_they_were_read_from() {
         dark_current_a: 2e-9,
         detector_solid_angle_sr: 2.4e-4,
         dark_noise_a: None,
+        noise_relative: None,
     };
     cal.check().unwrap();
     // I = I_dark + (I_beam - I_dark) x Omega x BSDF x |cos theta_out|, in microamperes.
@@ -361,6 +362,20 @@ fn raw_currents_calibrate_to_the_bsdf_they_were_read_from() {
         "{meta:?}"
     );
     assert_eq!(floor.floor_per_sr, 0.0);
+    // So does the beam's relative noise, which the fit's error estimate takes as stated.
+    let meta = read_pabopto_calibrated(
+        &reflection,
+        Path::new("raw.txt"),
+        &Calibration {
+            noise_relative: Some(1.2e-3),
+            ..noisy.clone()
+        },
+    )
+    .unwrap()
+    .scan
+    .metadata;
+    let stated = crate::fit::uncertainty::NoiseModel::stated(&meta, 1e-4).unwrap();
+    assert!((stated.relative - 1.2e-3).abs() < 1e-15 && stated.floor_per_sr == 1e-4);
     // Written out, it is a DSF file that names its calibration and reads back the same.
     let mut out = Vec::new();
     write_pabopto(None, &s, ValueFormat::Dsf, &mut out).unwrap();

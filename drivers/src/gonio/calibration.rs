@@ -10,7 +10,7 @@
 //! and the median over several exit directions is the estimate, their spread its check (a
 //! standard that is not Lambertian, or a detector that sees more than the sample, spreads).
 
-use super::kinematics::{DetectorPose, from_angles_deg};
+use super::kinematics::{DetectorPose, THROUGH_BEAM, from_angles_deg};
 use super::{Goniophotometer, ScanError};
 use crate::fault::DeviceFault;
 use crate::instrument::{Detector, MotionAxis, Photometer};
@@ -71,6 +71,43 @@ pub struct DarkCurrent {
     /// The readings' standard deviation, with the meter's resolution; `None` from a single
     /// reading.
     pub noise_a: Option<f64>,
+}
+
+/// Repeated readings of the unobstructed beam: the part of a reading's noise that scales with
+/// the light it reads (the lamp's flicker, the detector's gain), which the readings of a
+/// sample carry in proportion to their values, where the dark noise stays what it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BeamNoise {
+    /// The readings' mean.
+    pub current_a: f64,
+    /// Their standard deviation over the beam less the dark current, the dark noise and the
+    /// meter's rounding on the beam's range taken off in quadrature.
+    pub relative: f64,
+    pub readings: usize,
+}
+
+/// The relative noise of repeated beam readings `currents` against `dark`, `resolution_a` the
+/// meter's step on their range; `None` from fewer than two readings or a beam not above the
+/// dark current.
+pub fn beam_noise(currents: &[f64], dark: &DarkCurrent, resolution_a: f64) -> Option<BeamNoise> {
+    if currents.len() < 2 {
+        return None;
+    }
+    let n = currents.len() as f64;
+    let mean = currents.iter().sum::<f64>() / n;
+    let beam = mean - dark.current_a;
+    if !(beam > 0.0 && beam.is_finite()) {
+        return None;
+    }
+    let variance = currents.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    // What a reading of nothing carries, and the rounding to the beam range's step: neither
+    // grows with the light.
+    let additive = dark.noise_a.unwrap_or(0.0).powi(2) + resolution_a.powi(2) / 12.0;
+    Some(BeamNoise {
+        current_a: mean,
+        relative: (variance - additive).max(0.0).sqrt() / beam,
+        readings: currents.len(),
+    })
 }
 
 /// The median estimate from a standard of reflectance `reflectance`; `None` without readings.
@@ -136,6 +173,39 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
         })
     }
 
+    /// The beam's relative noise: `readings` readings of it with the sample out and the
+    /// detector on its axis, against the dark current `dark` (measured first). The sample goes
+    /// back into the beam after.
+    pub async fn measure_beam_noise(
+        &mut self,
+        readings: usize,
+        dark: &DarkCurrent,
+    ) -> Result<Option<BeamNoise>, ScanError> {
+        if readings < 2 {
+            return Ok(None);
+        }
+        if let Some(s) = &self.axes.sample_slide {
+            s.axis.start_move(s.out_of_beam_mm).await?;
+            s.axis.wait().await?;
+        }
+        self.move_detector(THROUGH_BEAM).await?;
+        tokio::time::sleep(self.options.settle).await;
+        let mut each = Vec::with_capacity(readings);
+        let mut resolution: f64 = 0.0;
+        for _ in 0..readings {
+            let r = self.detector.read_current().await?;
+            each.push(r.current_a);
+            resolution = resolution.max(r.resolution_a.unwrap_or(0.0));
+        }
+        if let Some(s) = &self.axes.sample_slide {
+            s.axis.start_move(s.in_beam_mm).await?;
+            s.axis.wait().await?;
+        }
+        let noise = beam_noise(&each, dark, resolution);
+        tracing::info!(beam_noise_relative = ?noise.map(|n| n.relative), readings, "beam noise");
+        Ok(noise)
+    }
+
     /// Reads the mounted standard at normal incidence at `exits_deg`, against the reference
     /// (which must have been measured) and `dark_current_a`. Directions the detector cannot
     /// reach, or reads out of range, are left out.
@@ -199,6 +269,38 @@ mod tests {
             current_a: 0.0,
             relative_per_cos,
         }
+    }
+
+    #[test]
+    fn the_beams_relative_noise_leaves_out_the_dark_noise_and_the_rounding() {
+        let dark = DarkCurrent {
+            current_a: 1e-9,
+            noise_a: Some(3e-9),
+        };
+        // Readings at 1e-6 +- 5e-9 about a beam of 1e-6 - 1e-9: a spread of 5e-9 (n - 1 = 3),
+        // 3e-9 of it the dark noise and 1e-9 / sqrt 12 the rounding.
+        let s = 5e-9 * (3.0f64 / 4.0).sqrt();
+        let currents = [1e-6 + s, 1e-6 - s, 1e-6 + s, 1e-6 - s];
+        let n = beam_noise(&currents, &dark, 1e-9).unwrap();
+        let expected = (25e-18 - 9e-18 - 1e-18 / 12.0f64).sqrt() / (1e-6 - 1e-9);
+        assert!((n.relative / expected - 1.0).abs() < 1e-9, "{n:?}");
+        assert_eq!(n.readings, 4);
+        // All the spread is the dark's: nothing scales with the light.
+        assert_eq!(
+            beam_noise(
+                &currents,
+                &DarkCurrent {
+                    noise_a: Some(1e-8),
+                    ..dark
+                },
+                0.0
+            )
+            .unwrap()
+            .relative,
+            0.0
+        );
+        assert_eq!(beam_noise(&currents[..1], &dark, 0.0), None);
+        assert_eq!(beam_noise(&[1e-9, 1e-9], &dark, 0.0), None);
     }
 
     #[test]

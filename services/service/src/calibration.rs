@@ -48,6 +48,12 @@ pub struct Calibration {
     /// metadata). None from a single dark reading, or where no dark current was read.
     #[serde(default)]
     pub dark_noise_a: Option<f64>,
+    /// The beam readings' relative standard deviation, the dark noise taken off: the part of
+    /// a reading's noise that grows with its value, which the fit's error estimate and an
+    /// adaptive scan's steering take as the instrument's (`noise_relative` in the scans'
+    /// metadata). None from a single beam reading, or where the beam was not read.
+    #[serde(default)]
+    pub beam_noise_relative: Option<f64>,
     pub detector_solid_angle_sr: f64,
     /// How the solid angle was found, in words.
     pub solid_angle_from: String,
@@ -95,6 +101,7 @@ pub struct CalibrationReadings {
     pub beam_current_a: f64,
     pub dark_current_a: f64,
     pub dark_noise_a: Option<f64>,
+    pub beam_noise_relative: Option<f64>,
     pub standard: Vec<gonio_drivers::gonio::calibration::StandardReading>,
 }
 
@@ -105,6 +112,8 @@ pub struct KnownDetector {
     pub dark_current_a: f64,
     /// The detector's noise without light (its standard deviation).
     pub dark_noise_a: f64,
+    /// The noise that grows with the light, relative to the reading.
+    pub noise_relative: f64,
     /// The unobstructed beam's current.
     pub beam_current_a: f64,
 }
@@ -124,6 +133,7 @@ pub fn stated(
         beam_current_a: None,
         dark_current_a: 0.0,
         dark_noise_a: None,
+        beam_noise_relative: None,
         detector_solid_angle_sr: sr,
         solid_angle_from: from.into(),
         standard: None,
@@ -145,6 +155,7 @@ pub fn stated(
         beam_current_a: Some(k.beam_current_a),
         dark_current_a: k.dark_current_a,
         dark_noise_a: Some(k.dark_noise_a),
+        beam_noise_relative: Some(k.noise_relative),
         ..base(
             CalibrationSource::SimulatedLab,
             k.solid_angle_sr,
@@ -205,6 +216,7 @@ pub fn from_readings(
         beam_current_a: Some(r.beam_current_a),
         dark_current_a: r.dark_current_a,
         dark_noise_a: r.dark_noise_a,
+        beam_noise_relative: r.beam_noise_relative,
         detector_solid_angle_sr: sr,
         solid_angle_from: from,
         standard: plan.standard.clone(),
@@ -393,13 +405,19 @@ mod tests {
             solid_angle_sr: 2.3e-4,
             dark_current_a: 1e-12,
             dark_noise_a: 2e-14,
+            noise_relative: 1e-3,
             beam_current_a: 1e-5,
         };
         let sim = stated(&serial(None), SpectralBand::Solar, Some(known)).unwrap();
         assert_eq!(sim.source, CalibrationSource::SimulatedLab);
         assert_eq!(
-            (sim.dark_current_a, sim.dark_noise_a, sim.beam_current_a),
-            (1e-12, Some(2e-14), Some(1e-5))
+            (
+                sim.dark_current_a,
+                sim.dark_noise_a,
+                sim.beam_current_a,
+                sim.beam_noise_relative
+            ),
+            (1e-12, Some(2e-14), Some(1e-5), Some(1e-3))
         );
         let e = what_to_do(&serial(None), SpectralBand::Solar);
         assert!(
@@ -420,6 +438,7 @@ mod tests {
                 reflectance: 0.99,
             }),
             dark_readings: 8,
+            beam_readings: 16,
             band: SpectralBand::Visible,
         };
         let omega = 2.4e-4;
@@ -427,6 +446,7 @@ mod tests {
             beam_current_a: 1e-5,
             dark_current_a: 1e-10,
             dark_noise_a: Some(2e-14),
+            beam_noise_relative: Some(1.1e-3),
             standard: vec![StandardReading {
                 theta_out_deg: 30.0,
                 phi_out_deg: 45.0,
@@ -440,10 +460,17 @@ mod tests {
         assert!(c.name().contains("calibration scan 12"), "{}", c.name());
         assert_eq!(Calibration::from_json(&c.to_json()), Some(c.clone()));
         assert_eq!(c.dark_noise_a, Some(2e-14));
-        // A record written before the dark noise was kept still reads, without it.
+        assert_eq!(c.beam_noise_relative, Some(1.1e-3));
+        // A record written before the dark noise and the beam's noise were kept still reads,
+        // without them.
         let mut older = c.to_json();
         older.as_object_mut().unwrap().remove("dark_noise_a");
-        assert_eq!(Calibration::from_json(&older).unwrap().dark_noise_a, None);
+        older.as_object_mut().unwrap().remove("beam_noise_relative");
+        let older = Calibration::from_json(&older).unwrap();
+        assert_eq!(
+            (older.dark_noise_a, older.beam_noise_relative),
+            (None, None)
+        );
         // No standard and nothing stated: it says what is missing.
         let bare = CalibrationPlan {
             standard: None,

@@ -70,6 +70,10 @@ fn default_dark_readings() -> u32 {
     8
 }
 
+fn default_beam_readings() -> u32 {
+    16
+}
+
 /// A diffuse reflectance standard mounted for a calibration (a white Spectralon target).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -95,6 +99,12 @@ pub struct CalibrationPlan {
     #[serde(default = "default_dark_readings")]
     #[schema(minimum = 1, maximum = 1000)]
     pub dark_readings: u32,
+    /// Readings of the unobstructed beam after the dark readings: their spread, the dark noise
+    /// taken off, is the beam's relative noise, what the error estimates take as the
+    /// instrument's.
+    #[serde(default = "default_beam_readings")]
+    #[schema(minimum = 2, maximum = 1000)]
+    pub beam_readings: u32,
     /// The detector head calibrated; the BSDF scans of this band reference it.
     #[serde(default)]
     pub band: gonio_core::band::SpectralBand,
@@ -121,6 +131,12 @@ impl CalibrationPlan {
             errors.push(FieldError::new(
                 format!("{at}/dark_readings"),
                 format!("{} is outside 1..=1000", self.dark_readings),
+            ));
+        }
+        if !(2..=1000).contains(&self.beam_readings) {
+            errors.push(FieldError::new(
+                format!("{at}/beam_readings"),
+                format!("{} is outside 2..=1000", self.beam_readings),
             ));
         }
         if let Some(s) = &self.standard {
@@ -573,9 +589,12 @@ impl PlanSpec {
                 }
             }
             PlanSpec::Calibration(p) => {
-                // The reference and the dark readings, then the standard's points.
+                // The reference, the dark readings and the beam's again, then the standard's
+                // points.
                 let t =
-                    (1 + p.dark_readings as usize + p.standard_points()) as f64 * seconds_per_point;
+                    (1 + p.dark_readings as usize + p.beam_readings as usize + p.standard_points())
+                        as f64
+                        * seconds_per_point;
                 DryRun {
                     kind: "calibration".into(),
                     point_count: p.standard_points(),

@@ -339,7 +339,8 @@ pub fn calibration_name(c: &serde_json::Value) -> String {
 
 /// The calibration a scan's readings were normalised with, as pab-opto's calibration header
 /// lines (`calibration`, `beam_current_a`, `dark_current_a`, `detector_solid_angle_sr`, and the
-/// dark noise where it was measured), which the fit keeps in the model's metadata.
+/// dark noise and the beam's relative noise where they were measured), which the fit keeps in
+/// the model's metadata.
 fn calibration_metadata(scan: &gonio_store::ScanRecord) -> Vec<(String, String)> {
     let Some(c) = &scan.calibration else {
         return Vec::new();
@@ -352,6 +353,7 @@ fn calibration_metadata(scan: &gonio_store::ScanRecord) -> Vec<(String, String)>
             dark_current_a: num("dark_current_a").unwrap_or(0.0),
             detector_solid_angle_sr: sr,
             dark_noise_a: num("dark_noise_a"),
+            noise_relative: num("beam_noise_relative"),
         }
         .metadata();
     }

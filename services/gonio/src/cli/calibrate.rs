@@ -37,6 +37,10 @@ pub struct CalibrateArgs {
     /// six times this (as BSDF at their exit) are reported as a measurement fault.
     #[arg(long)]
     dark_noise_a: Option<f64>,
+    /// The readings' relative noise (a beam's repeated readings' standard deviation over
+    /// their mean): the fit's error estimate takes it as the instrument's.
+    #[arg(long)]
+    noise_relative: Option<f64>,
     /// The detector's solid angle seen from the sample, in steradians.
     #[arg(long, required_unless_present = "from_scan")]
     detector_solid_angle_sr: Option<f64>,
@@ -77,6 +81,7 @@ fn from_scan_record(path: &std::path::Path) -> anyhow::Result<Calibration> {
         dark_current_a: num("dark_current_a")?,
         detector_solid_angle_sr: num("detector_solid_angle_sr")?,
         dark_noise_a: c["dark_noise_a"].as_f64(),
+        noise_relative: c["beam_noise_relative"].as_f64(),
     })
 }
 
@@ -89,6 +94,7 @@ pub fn run(args: CalibrateArgs, out: Output) -> anyhow::Result<ExitCode> {
             dark_current_a: args.dark_current_a,
             detector_solid_angle_sr: args.detector_solid_angle_sr.unwrap_or(f64::NAN),
             dark_noise_a: args.dark_noise_a,
+            noise_relative: args.noise_relative,
         },
     };
     if let Err(why) = cal.check() {

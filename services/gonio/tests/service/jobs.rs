@@ -800,6 +800,13 @@ fn the_demo_runs_from_nothing_and_its_files_verify_offline_and_tampering_fails()
             .is_some_and(|n| n.starts_with("calibration scan")),
         "{model_meta}"
     );
+    // The calibration scans read the beam again and again: its relative noise (the lab's is
+    // 1e-3) is in the model's metadata, where the fit's error estimate takes it from.
+    let relative = model_meta["noise_relative"]
+        .as_str()
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(f64::NAN);
+    assert!(relative > 0.6e-3 && relative < 1.5e-3, "{model_meta}");
     let ok = run(args(&xml, &cert));
     assert_eq!(
         ok.status.code(),

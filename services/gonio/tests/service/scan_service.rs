@@ -451,6 +451,10 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
     assert!((dark / 4e-10 - 1.0).abs() < 0.01, "dark {dark}: {cal}");
     assert!(cal["standard_spread"].as_f64().unwrap() < 0.02, "{cal}");
     assert_eq!(cal["standard_readings"], 16, "{cal}");
+    // Sixteen readings of the beam state its relative noise: the lab's is 1e-3 (sixteen
+    // readings know a standard deviation to about 18 %).
+    let beam_noise = cal["beam_noise_relative"].as_f64().unwrap();
+    assert!(beam_noise > 0.6e-3 && beam_noise < 1.5e-3, "{cal}");
     // The standard's readings are the scan's points: reflectance / pi.
     let data = op.get(&format!("/v1/scans/{cal_id}/data")).await.unwrap();
     for p in data["bsdf_points"].as_array().unwrap() {

@@ -151,6 +151,11 @@ fn field_limits() -> Vec<(&'static str, &'static str, Value)> {
             json!({"minimum": 1, "maximum": 1000}),
         ),
         (
+            "CalibrationPlan",
+            "beam_readings",
+            json!({"minimum": 2, "maximum": 1000}),
+        ),
+        (
             "ReflectanceStandard",
             "reflectance",
             json!({"exclusiveMinimum": 0.0, "maximum": 1.0}),

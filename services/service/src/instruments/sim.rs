@@ -58,6 +58,7 @@ impl PointHook for SimHarness {
             solid_angle_sr: c.detector_solid_angle_sr(),
             dark_current_a: c.dark_current_a,
             dark_noise_a: c.noise_floor_a.hypot(step / 12f64.sqrt()),
+            noise_relative: c.noise_relative,
             beam_current_a: c.beam_current_a,
         })
     }
@@ -111,6 +112,7 @@ pub async fn connect(
                     gonio,
                     hook: Some(Box::new(SimHarness { lab, fault })),
                     travel_deg_per_reading: cfg.travel_deg_per_reading(),
+                    noise_relative: None,
                 })),
                 Simulators { port: None },
             ))

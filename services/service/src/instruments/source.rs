@@ -42,7 +42,8 @@ pub trait ScanSource: Send {
         &mut self,
         calibration: &Calibration,
     ) -> impl Future<Output = Result<(), SourceFault>> + Send;
-    /// A calibration: the beam, the mean and spread of `plan.dark_readings` dark readings and,
+    /// A calibration: the beam, the mean and spread of `plan.dark_readings` dark readings, the
+    /// relative spread of `plan.beam_readings` readings of the beam and,
     /// with a standard mounted, its readings at normal incidence.
     fn calibrate(
         &mut self,
@@ -91,9 +92,14 @@ impl Visits {
 }
 
 /// What an adaptive scan steers by: the readings so far as the fit's model takes them, and
-/// the instrument's noise as the first steering estimates it from them.
+/// the instrument's noise: its relative part as the calibration measured it on the beam, or,
+/// when it did not, as the first steering estimates it from the readings.
 fn steering(
-    (noise, travel_deg_per_reading): (&mut Option<gonio_core::fit::uncertainty::NoiseModel>, f64),
+    (noise, stated_relative, travel_deg_per_reading): (
+        &mut Option<gonio_core::fit::uncertainty::NoiseModel>,
+        Option<f64>,
+        f64,
+    ),
     incident: nalgebra::UnitVector3<f64>,
     readings: &[(nalgebra::UnitVector3<f64>, f64)],
     batch: usize,
@@ -113,7 +119,7 @@ fn steering(
             exits: Vec::new(),
         };
     };
-    let noise = *noise.get_or_insert_with(|| adaptive::noise_of(&readings));
+    let noise = *noise.get_or_insert_with(|| adaptive::noise_of(&readings, stated_relative));
     let s = adaptive::steer(
         &incident,
         &readings,
@@ -161,6 +167,9 @@ pub struct EngineSource<A, D, P> {
     pub hook: Option<Box<dyn PointHook>>,
     /// The instrument's move worth one reading, for the steering of adaptive scans.
     pub travel_deg_per_reading: f64,
+    /// The relative noise the run's calibration measured on the beam, which the steering
+    /// takes as the instrument's (set by `prepare`).
+    pub noise_relative: Option<f64>,
 }
 
 impl<A, D, P> ScanSource for EngineSource<A, D, P>
@@ -170,6 +179,7 @@ where
     P: Photometer + Sync,
 {
     async fn prepare(&mut self, calibration: &Calibration) -> Result<(), SourceFault> {
+        self.noise_relative = calibration.beam_noise_relative;
         self.gonio.options.detector_solid_angle_sr = calibration.detector_solid_angle_sr;
         self.gonio.options.dark_current_a = calibration.dark_current_a;
         self.gonio.home().await?;
@@ -187,6 +197,10 @@ where
         self.gonio.home().await?;
         let beam = self.gonio.measure_reference().await?;
         let dark = self.gonio.measure_dark(plan.dark_readings as usize).await?;
+        let beam_noise = self
+            .gonio
+            .measure_beam_noise(plan.beam_readings as usize, &dark)
+            .await?;
         let standard = match &plan.standard {
             None => Vec::new(),
             Some(s) => {
@@ -210,6 +224,7 @@ where
             beam_current_a: beam.current_a,
             dark_current_a: dark.current_a,
             dark_noise_a: dark.noise_a,
+            beam_noise_relative: beam_noise.map(|n| n.relative),
             standard,
         })
     }
@@ -242,8 +257,8 @@ where
             })
             .collect();
         let mut noise = None;
-        let travel = self.travel_deg_per_reading;
-        let mut steer = |i, r: &[_], b, t: &[_]| steering((&mut noise, travel), i, r, b, t);
+        let (travel, stated) = (self.travel_deg_per_reading, self.noise_relative);
+        let mut steer = |i, r: &[_], b, t: &[_]| steering((&mut noise, stated, travel), i, r, b, t);
         let steer: Option<&mut gonio_drivers::gonio::scan::Steer<'_>> =
             one.adaptive.is_some().then_some(&mut steer);
         let mut hook = self.hook.as_mut();
@@ -465,6 +480,7 @@ pub(super) async fn connect_serial(
                     gonio,
                     hook: None,
                     travel_deg_per_reading: cfg.travel_deg_per_reading(),
+                    noise_relative: None,
                 })),
                 Simulators::default(),
             ))
