@@ -96,6 +96,31 @@ impl<T: Transport> Axes<ZaberAxis<T>> {
     }
 }
 
+/// An exit this close to grazing (|cos theta_out| below it) is skipped: no BSDF follows from
+/// its reading.
+pub const GRAZING_COS: f64 = 1e-3;
+
+/// How many of the first-pass samples (probes included) of `plan` at incidence (`theta_in_deg`,
+/// `phi_in_deg`) the scan reads: those the detector can reach and that are not grazing, the
+/// ones it skips without a reading. A reading out of the meter's range is not foreseen. `None`
+/// where the sample axes cannot set the incidence.
+pub fn readable_first_pass(
+    kinematics: &Kinematics,
+    plan: &ScanPlan,
+    theta_in_deg: f64,
+    phi_in_deg: f64,
+) -> Option<usize> {
+    let pose = kinematics.sample_pose(theta_in_deg, phi_in_deg).ok()?;
+    Some(
+        scan::first_pass_samples(plan, Kinematics::incident(pose))
+            .iter()
+            .filter(|s| {
+                kinematics.detector_pose(pose, s.exit).is_ok() && s.exit.z.abs() >= GRAZING_COS
+            })
+            .count(),
+    )
+}
+
 /// The unobstructed-beam reference.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BeamReference {
@@ -155,7 +180,8 @@ pub struct IncidentResult {
     pub unmeasured: Vec<Sample>,
     /// Points dropped because the detector reported over or under range.
     pub out_of_range: usize,
-    /// Points dropped at grazing exit, where |cos theta_out| < 1e-3 and no BSDF follows.
+    /// Points dropped at grazing exit, where |cos theta_out| < [`GRAZING_COS`] and no BSDF
+    /// follows.
     pub grazing: usize,
 }
 
@@ -489,7 +515,7 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
             }
         };
         let cos_out = s.exit.z.abs();
-        if cos_out < 1e-3 {
+        if cos_out < GRAZING_COS {
             result.grazing += 1;
             if peak.is_none() && s.solid_angle_sr > 0.0 {
                 result.unmeasured.push(*s);

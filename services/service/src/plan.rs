@@ -273,8 +273,8 @@ pub struct DryRun {
     pub refinement_points_max: usize,
     /// Points an adaptive plan may add at most (every incident direction to `max_points`).
     pub adaptive_points_max: usize,
-    /// First-pass exit directions the detector cannot reach (lamp shadow, axis limits): they are
-    /// skipped and counted, not errors.
+    /// First-pass exit directions (probes included) the detector cannot reach (lamp shadow,
+    /// axis limits) or would read at grazing: they are skipped and counted, not errors.
     pub unreachable_points: usize,
     /// The first pass's time.
     pub estimate_s: f64,
@@ -324,6 +324,23 @@ impl BsdfPlan {
     /// Exit samples per incident direction in the first pass, with the two probes.
     pub fn first_pass_len(&self) -> usize {
         scan::first_pass(self.coverage, self.step_deg).len() + 2
+    }
+
+    /// Per incident direction, the first-pass samples the scan reads on `kinematics` (not out
+    /// of the detector's reach, not grazing); 0 where the sample axes cannot set it.
+    pub fn readable_first_passes(&self, kinematics: &Kinematics) -> Vec<usize> {
+        (0..self.incident.len())
+            .map(|i| {
+                let a = &self.incident[i];
+                gonio_drivers::gonio::readable_first_pass(
+                    kinematics,
+                    &self.scan_plan_of(i),
+                    a.theta_deg,
+                    a.phi_deg,
+                )
+                .unwrap_or(0)
+            })
+            .collect()
     }
 
     fn validate(&self, at: &str, errors: &mut Vec<FieldError>) {
@@ -554,23 +571,17 @@ impl PlanSpec {
         match self {
             PlanSpec::Bsdf(p) => {
                 let mut violations = Vec::new();
-                let mut unreachable = 0;
-                let first = scan::first_pass(p.coverage, p.step_deg);
                 for (i, a) in p.incident.iter().enumerate() {
-                    match kinematics.sample_pose(a.theta_deg, a.phi_deg) {
-                        Err(e) => violations.push(FieldError::new(
+                    if let Err(e) = kinematics.sample_pose(a.theta_deg, a.phi_deg) {
+                        violations.push(FieldError::new(
                             format!("{at}/bsdf/incident/{i}"),
                             e.to_string(),
-                        )),
-                        Ok(pose) => {
-                            unreachable += first
-                                .iter()
-                                .filter(|s| kinematics.detector_pose(pose, s.exit).is_err())
-                                .count();
-                        }
+                        ));
                     }
                 }
                 let points = self.point_count();
+                let readable: usize = p.readable_first_passes(kinematics).iter().sum();
+                let unreachable = points.saturating_sub(readable);
                 let refinement = p.refinement_points_max();
                 let adaptive = p.adaptive_points_max();
                 let first = (points - unreachable.min(points)) as f64 * seconds_per_point;

@@ -229,6 +229,11 @@ async fn interrupt_then_resume(name: &str, how: Stop, plan: Value, kill_at: i64)
     for s in [&done, &finished] {
         assert_eq!(s["points_total"], s["points_done"], "{s}");
     }
+    if !adaptive {
+        // A plan without steering: the dry run foresaw the exits the detector skips (out of
+        // its reach, or grazing), so the queued total was already what the scan holds.
+        assert_eq!(queued["scan"]["points_total"], finished["points_total"]);
+    }
     let reference = point_keys(&c.get(&format!("/v1/scans/{again}/data")).await.unwrap());
     assert_eq!(keys, reference, "no point lost");
     if adaptive {

@@ -63,7 +63,12 @@ async fn submit_watch_export(db: &str, url: &str) {
         .unwrap();
     assert_eq!(status, 202, "{db}: {created}");
     let id = created["scan"]["id"].as_i64().unwrap();
-    assert_eq!(created["scan"]["points_total"], dry["point_count"], "{db}");
+    // What it will read of its first passes: the dry run's points less those it skips.
+    assert_eq!(
+        created["scan"]["points_total"].as_i64(),
+        Some(dry["point_count"].as_i64().unwrap() - dry["unreachable_points"].as_i64().unwrap()),
+        "{db}: {dry}"
+    );
     // Watch over SSE until the stream ends (it ends when the scan is final).
     let mut events = svc.client("read").events(id, 0).await.unwrap();
     let mut seen = vec![];

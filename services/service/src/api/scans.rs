@@ -166,7 +166,9 @@ pub async fn create(
         plan_id: req.plan_id,
         kind: plan.kind().into(),
         plan: serde_json::to_value(&plan).map_err(|e| ApiError::Internal(e.to_string()))?,
-        points_total: dry.point_count as i64,
+        // What the scan will read of its plan as far as the dry run foresees: a BSDF scan's
+        // first passes less the exits it skips; its run then adds refinement and steering.
+        points_total: dry.point_count.saturating_sub(dry.unreachable_points) as i64,
         calibration_scan_id: req.calibration_scan_id,
     };
     let write = key.as_ref().map(|k| IdempotencyWrite {

@@ -418,9 +418,11 @@ async fn measure_bsdf<S: ScanSource>(
     }
     // The points still to come after a commit: the current direction's planned exits not yet
     // visited (it adds its peaks' patches and steered batches as it goes, and an exit the
-    // detector cannot reach is visited without a point), and every later direction's first pass.
+    // detector cannot reach is visited without a point), and every later direction's first
+    // pass, less the exits it will skip.
     let first_pass = plan.first_pass_len();
-    let later = |index: usize| ((plan.incident.len() - index - 1) * first_pass) as i64;
+    let readable = plan.readable_first_passes(&config.kinematics());
+    let later = |index: usize| readable[index + 1..].iter().sum::<usize>() as i64;
     for index in start..plan.incident.len() {
         let (tx, mut rx) = mpsc::unbounded_channel::<Streamed>();
         let mut visits = Visits {
