@@ -138,14 +138,19 @@ pub fn solid_angle_from_standard(
 }
 
 impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
-    /// The dark current: `readings` readings with the sample out of the beam and the detector
-    /// turned away from it, their mean and spread. The sample goes back into the beam after.
-    pub async fn measure_dark(&mut self, readings: usize) -> Result<DarkCurrent, ScanError> {
+    /// `readings` readings (at least one) with the sample slid out of the beam and the
+    /// detector at `pose`, and the coarsest step they were read in; the sample goes back into
+    /// the beam after.
+    async fn read_without_sample(
+        &mut self,
+        pose: DetectorPose,
+        readings: usize,
+    ) -> Result<(Vec<f64>, f64), ScanError> {
         if let Some(s) = &self.axes.sample_slide {
             s.axis.start_move(s.out_of_beam_mm).await?;
             s.axis.wait().await?;
         }
-        self.move_detector(DARK_POSE).await?;
+        self.move_detector(pose).await?;
         tokio::time::sleep(self.options.settle).await;
         let mut each = Vec::with_capacity(readings.max(1));
         let mut resolution: f64 = 0.0;
@@ -158,6 +163,13 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
             s.axis.start_move(s.in_beam_mm).await?;
             s.axis.wait().await?;
         }
+        Ok((each, resolution))
+    }
+
+    /// The dark current: `readings` readings with the sample out of the beam and the detector
+    /// turned away from it, their mean and spread. The sample goes back into the beam after.
+    pub async fn measure_dark(&mut self, readings: usize) -> Result<DarkCurrent, ScanError> {
+        let (each, resolution) = self.read_without_sample(DARK_POSE, readings).await?;
         let n = each.len() as f64;
         let mean = each.iter().sum::<f64>() / n;
         // A quiet detector's readings can all round to one step: the step's own uncertainty
@@ -184,23 +196,7 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
         if readings < 2 {
             return Ok(None);
         }
-        if let Some(s) = &self.axes.sample_slide {
-            s.axis.start_move(s.out_of_beam_mm).await?;
-            s.axis.wait().await?;
-        }
-        self.move_detector(THROUGH_BEAM).await?;
-        tokio::time::sleep(self.options.settle).await;
-        let mut each = Vec::with_capacity(readings);
-        let mut resolution: f64 = 0.0;
-        for _ in 0..readings {
-            let r = self.detector.read_current().await?;
-            each.push(r.current_a);
-            resolution = resolution.max(r.resolution_a.unwrap_or(0.0));
-        }
-        if let Some(s) = &self.axes.sample_slide {
-            s.axis.start_move(s.in_beam_mm).await?;
-            s.axis.wait().await?;
-        }
+        let (each, resolution) = self.read_without_sample(THROUGH_BEAM, readings).await?;
         let noise = beam_noise(&each, dark, resolution);
         tracing::info!(beam_noise_relative = ?noise.map(|n| n.relative), readings, "beam noise");
         Ok(noise)
