@@ -117,7 +117,7 @@ pub fn run(a: PlansArgs, out: Output) -> anyhow::Result<ExitCode> {
                     println!("{}", serde_json::to_string_pretty(&dry)?);
                 } else {
                     println!(
-                        "{}: {} points ({} unreachable, skipped), up to {} more refining peaks{}; about {} on {}, {} at most",
+                        "{}: {} points ({} out of reach or grazing, skipped), up to {} more refining peaks{}; about {} on {}, {} at most",
                         dry["kind"].as_str().unwrap_or(""),
                         dry["point_count"],
                         dry["unreachable_points"],
