@@ -1,5 +1,5 @@
-//! The `gonio` binary: exit codes, the JSON report against checkBSDF, `convert` round trips and
-//! `calibrate` of raw detector currents.
+//! The `gonio` binary: exit codes, the JSON report against checkBSDF, `convert` round trips,
+//! `calibrate` of raw detector currents and `fit`'s refusal of a scan that reads a corner.
 
 use gonio_tests::{Radiance, close, fixtures_dir, xml_fixtures};
 use std::path::{Path, PathBuf};
@@ -355,4 +355,49 @@ fn calibrate_turns_raw_currents_into_the_bsdf_they_measured_and_names_the_calibr
     ]);
     assert_ne!(bad.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("not above the dark current"));
+}
+
+/// A transmission scan of 91 readings within 3 degrees of the through direction, its values
+/// scaled by 1e30 (a calibration off by that much): refused by name with its coverage and gap;
+/// fitted when partial on purpose, with the total above 1 a measurement fault (exit 1) and the
+/// table's totals in exponent form, not thirty digits.
+#[test]
+fn fit_refuses_a_scan_of_a_corner_and_flags_its_scale_when_it_is_partial_on_purpose() {
+    let dir = scratch();
+    let scan = dir.join("through-corner.dat");
+    let mut text = String::from("#format: theta phi BSDF\n#intheta 0\n#inphi 0\n#upphi 90\n");
+    for a in 0..7 {
+        for b in 0..13 {
+            let off = 0.5 * a as f64;
+            let bsdf = 1e30 * (0.05 / std::f64::consts::PI + 50.0 * (-off * off / 2.0).exp());
+            text.push_str(&format!("{} {} {bsdf:e}\n", 180.0 - off, 30 * b));
+        }
+    }
+    std::fs::write(&scan, text).unwrap();
+    let model = dir.join("through-corner.json");
+    let (scan, model) = (scan.to_str().unwrap(), model.to_str().unwrap());
+
+    let refused = gonio(&["fit", "-o", model, scan]);
+    assert_eq!(refused.status.code(), Some(3));
+    let why = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        why.contains("scan 0 (Int->Ext Trans (tf), 0 deg, 0 deg): its readings cover 1.6 %")
+            && why.contains("the largest gap reaches 73 deg")
+            && why.contains("fit it as partial (--partial)"),
+        "{why}"
+    );
+
+    let partial = gonio(&["fit", "--partial", "-o", model, scan]);
+    let out = String::from_utf8_lossy(&partial.stdout);
+    assert_eq!(partial.status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("measurement fault: the scan at 0.0 deg, 0.0 deg integrates to 9.2136e28")
+            && out.contains("above 1: check the calibration"),
+        "{out}"
+    );
+    let row = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("0.00    0.00"))
+        .expect("the scan's row");
+    assert!(row.contains("e29") && row.len() < 120, "{row}");
 }

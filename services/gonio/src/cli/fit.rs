@@ -51,6 +51,17 @@ pub struct FitArgs {
     report: Option<PathBuf>,
 }
 
+/// A total, a peak's share or an error in the scan table: five decimals where it is a share
+/// of the light, as it should be; in exponent form where the readings' scale is far off (a
+/// calibration fault), which fixed decimals would print as thirty digits.
+fn table_number(v: f64) -> String {
+    if v.is_finite() && v.abs() < 1e4 {
+        format!("{v:.5}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
 fn parse_symmetry(s: &str) -> Result<Symmetry, String> {
     Symmetry::parse(s).ok_or_else(|| {
         format!("{s:?} is none of isotropic, quadrilateral, bilateral, bilateral-x, anisotropic")
@@ -192,16 +203,15 @@ pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
         for sc in &r.scans {
             say!(
                 out,
-                "  {:7.2} {:7.2} {:7} {:>10} {:>9} {:10.5} {:>9} {:10.5} {:>8.1}% {:8.1}",
+                "  {:7.2} {:7.2} {:7} {:>10} {:>9} {:>10} {:>9} {:>10} {:>8.1}% {:8.1}",
                 sc.theta_in_deg,
                 sc.phi_in_deg,
                 sc.points,
-                sc.peak_fraction.map_or("-".into(), |f| format!("{f:.5}")),
+                sc.peak_fraction.map_or("-".into(), table_number),
                 sc.peak_fwhm_deg.map_or("-".into(), |f| format!("{f:.2}")),
-                sc.model_total,
-                sc.total_error_estimate
-                    .map_or("-".into(), |e| format!("{e:.5}")),
-                sc.measured_total,
+                table_number(sc.model_total),
+                sc.total_error_estimate.map_or("-".into(), table_number),
+                table_number(sc.measured_total),
                 100.0 * sc.coverage.share,
                 sc.coverage.largest_gap_deg
             );
