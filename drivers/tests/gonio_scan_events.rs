@@ -265,6 +265,7 @@ async fn instrument() -> (
             settle: Duration::ZERO,
             detector_solid_angle_sr: 2.4e-4,
             dark_current_a: 0.0,
+            reference_readings: GonioOptions::REFERENCE_READINGS,
         },
     );
     g.home().await.unwrap();

@@ -498,6 +498,7 @@ async fn connect_with<D: Detector>(
         settle: Duration::ZERO,
         detector_solid_angle_sr: c.detector_solid_angle_sr(),
         dark_current_a: c.dark_current_a,
+        reference_readings: GonioOptions::REFERENCE_READINGS,
     };
     let mut g = Goniophotometer::new(c.kinematics.clone(), axes, detector, Some(monitor), options);
     g.home().await?;

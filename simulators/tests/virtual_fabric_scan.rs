@@ -150,3 +150,38 @@ async fn the_lamp_monitor_corrects_a_lamp_that_dimmed_after_the_reference() {
         .await
         .expect("scans within their bound");
 }
+
+/// Every reading of a scan is divided by the beam reference, so its noise is one scale error
+/// of the whole scan: the reference is the mean of sixteen readings and states the mean's
+/// standard error, a quarter of the lab's 1e-3.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_beam_reference_is_a_mean_and_states_its_standard_error() {
+    let run = async {
+        let dir =
+            std::env::temp_dir().join(format!("gonio-lab-reference-test-{}", std::process::id()));
+        let sample = Arc::new(RollerShadeFabric::lab_default());
+        let config = LabConfig {
+            speed: 1000.0,
+            ..LabConfig::default()
+        };
+        let beam_a = config.beam_current_a;
+        let lab = Lab::start(&dir, config, sample).await.unwrap();
+        let mut gonio: SimGonio = connect_goniophotometer(&lab, timing()).await.unwrap();
+        let mut each = Vec::new();
+        for _ in 0..3 {
+            let r = gonio.measure_reference().await.unwrap();
+            eprintln!("{r:?}");
+            assert_eq!(r.readings, 16);
+            let error = r.relative_error.unwrap();
+            assert!((1.2e-4..5e-4).contains(&error), "{r:?}");
+            // The on-axis beam is the lab's beam current; the mean within four of its errors.
+            assert!((r.current_a / beam_a - 1.0).abs() < 4.0 * error, "{r:?}");
+            each.push(r.current_a);
+        }
+        // Each reference its own draw of the noise: not three copies of one.
+        assert!(each[0] != each[1] && each[1] != each[2], "{each:?}");
+    };
+    tokio::time::timeout(Duration::from_secs(100), run)
+        .await
+        .expect("references within their bound");
+}

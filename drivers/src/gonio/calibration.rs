@@ -141,7 +141,7 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
     /// `readings` readings (at least one) with the sample slid out of the beam and the
     /// detector at `pose`, and the coarsest step they were read in; the sample goes back into
     /// the beam after.
-    async fn read_without_sample(
+    pub(super) async fn read_without_sample(
         &mut self,
         pose: DetectorPose,
         readings: usize,

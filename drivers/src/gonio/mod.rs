@@ -124,8 +124,14 @@ pub fn readable_first_pass(
 /// The unobstructed-beam reference.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BeamReference {
+    /// The mean of its readings.
     pub current_a: f64,
     pub monitor_lx: Option<f64>,
+    pub readings: usize,
+    /// The mean's standard error relative to the beam less the dark current, from the
+    /// readings' spread (none from one reading): the scale error of every reading taken
+    /// against it.
+    pub relative_error: Option<f64>,
 }
 
 /// One measured point, streamed as it is read.
@@ -245,6 +251,14 @@ pub struct GonioOptions {
     /// What the detector reads without light from the lamp, subtracted from every reading
     /// (the reference included).
     pub dark_current_a: f64,
+    /// How many readings of the unobstructed beam the reference is the mean of (at least one).
+    pub reference_readings: usize,
+}
+
+impl GonioOptions {
+    /// The reference's readings unless an instrument says otherwise: at a beam noise of 1e-3
+    /// the mean of 16 is a scale error of 2.5e-4 on every reading.
+    pub const REFERENCE_READINGS: usize = 16;
 }
 
 #[derive(Debug)]
@@ -329,28 +343,39 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
         }
     }
 
-    /// Slides the sample out, puts the detector in the beam and reads the reference current.
+    /// Slides the sample out, puts the detector in the beam and reads the reference current:
+    /// the mean of `options.reference_readings` readings. Every reading of the scan is divided
+    /// by it, so its noise is one scale error over the whole scan, which no number of readings
+    /// averages away; the mean of several takes it down by their square root.
     pub async fn measure_reference(&mut self) -> Result<BeamReference, ScanError> {
-        if let Some(s) = &self.axes.sample_slide {
-            s.axis.start_move(s.out_of_beam_mm).await?;
-            s.axis.wait().await?;
-        }
-        self.move_detector(THROUGH_BEAM).await?;
-        tokio::time::sleep(self.options.settle).await;
-        let current = self.detector.read_current().await?;
+        let (each, _) = self
+            .read_without_sample(THROUGH_BEAM, self.options.reference_readings)
+            .await?;
         let monitor_lx = self.monitor_lx().await?;
-        if let Some(s) = &self.axes.sample_slide {
-            s.axis.start_move(s.in_beam_mm).await?;
-            s.axis.wait().await?;
+        let n = each.len() as f64;
+        // About the first reading: readings that agree give it back to the last bit.
+        let current_a = each[0] + each.iter().map(|c| c - each[0]).sum::<f64>() / n;
+        if current_a <= 0.0 || !current_a.is_finite() {
+            return Err(ScanError::BadReference(current_a));
         }
-        if current.current_a <= 0.0 || !current.current_a.is_finite() {
-            return Err(ScanError::BadReference(current.current_a));
-        }
+        let beam = current_a - self.options.dark_current_a;
+        let relative_error = (each.len() > 1 && beam > 0.0).then(|| {
+            let variance = each.iter().map(|c| (c - current_a).powi(2)).sum::<f64>() / (n - 1.0);
+            (variance / n).sqrt() / beam
+        });
         let r = BeamReference {
-            current_a: current.current_a,
+            current_a,
             monitor_lx,
+            readings: each.len(),
+            relative_error,
         };
-        tracing::info!(current_a = r.current_a, monitor_lx = ?r.monitor_lx, "unobstructed-beam reference");
+        tracing::info!(
+            current_a = r.current_a,
+            monitor_lx = ?r.monitor_lx,
+            readings = r.readings,
+            relative_error = ?r.relative_error,
+            "unobstructed-beam reference"
+        );
         self.reference = Some(r);
         Ok(r)
     }

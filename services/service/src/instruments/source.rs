@@ -460,6 +460,7 @@ async fn connect_serial_gonio(
         settle: Duration::ZERO,
         detector_solid_angle_sr: f64::NAN,
         dark_current_a: 0.0,
+        reference_readings: GonioOptions::REFERENCE_READINGS,
     };
     let mut g = Goniophotometer::new(k, axes, detector, monitor, options);
     g.home().await?;
