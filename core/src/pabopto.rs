@@ -113,6 +113,10 @@ pub struct Calibration {
     /// reading's noise that scales with its value (`noise_relative`, what the fit's error
     /// estimate takes as the instrument's, `fit::uncertainty::NoiseModel::stated`).
     pub noise_relative: Option<f64>,
+    /// The relative standard error of the beam current the readings were divided by, if it
+    /// was measured (the mean of several readings): one scale error of every reading
+    /// (`reference_relative_error`, which the fit's error estimate adds to each total and patch).
+    pub reference_relative_error: Option<f64>,
 }
 
 impl Calibration {
@@ -169,6 +173,12 @@ impl Calibration {
         }
         if let Some(relative) = self.noise_relative.filter(|n| n.is_finite() && *n >= 0.0) {
             out.push(("noise_relative".into(), format!("{relative:e}")));
+        }
+        if let Some(e) = self
+            .reference_relative_error
+            .filter(|e| e.is_finite() && *e >= 0.0)
+        {
+            out.push(("reference_relative_error".into(), format!("{e:e}")));
         }
         out
     }

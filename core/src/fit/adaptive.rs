@@ -41,13 +41,15 @@ pub struct Steering {
 /// the negative readings, the relative part as the instrument states it (`stated_relative`: a
 /// calibration's beam noise) or, when nothing does, from the readings' cross-validation on
 /// each exit side ([`NoiseModel::estimated`]), which the curvature a coarse first pass leaves
-/// between its readings inflates.
+/// between its readings inflates. The beam reference's scale error is left out: no placement
+/// of readings lowers it, and a target below it would never be met.
 pub fn noise_of(readings: &[(Direction, f64)], stated_relative: Option<f64>) -> NoiseModel {
     let floor = super::noise_floor(readings.iter().map(|r| r.1));
     if let Some(relative) = stated_relative.filter(|r| r.is_finite() && *r >= 0.0) {
         return NoiseModel {
             relative,
             floor_per_sr: floor,
+            scale_relative: 0.0,
             stated: true,
         };
     }
@@ -265,6 +267,7 @@ mod tests {
         let noise = NoiseModel {
             relative: 0.0,
             floor_per_sr: 1e-4,
+            scale_relative: 0.0,
             stated: true,
         };
         let mut readings: Vec<(Direction, f64)> = ring_grid(15.0, Side::Front)
@@ -345,6 +348,7 @@ mod tests {
         let noise = NoiseModel {
             relative: 0.02,
             floor_per_sr: 1e-4,
+            scale_relative: 0.0,
             stated: true,
         };
         let readings: Vec<(Direction, f64)> = [Side::Front, Side::Back]

@@ -748,6 +748,14 @@ pub fn fit(
                     .collect();
                 uncertainty::NoiseModel::estimated(&misses, floor)
             });
+            let noise = uncertainty::NoiseModel {
+                scale_relative: first_scan
+                    .and_then(|s| {
+                        uncertainty::stated_noise(&s.metadata, "reference_relative_error")
+                    })
+                    .unwrap_or(0.0),
+                ..noise
+            };
             let basis = crate::klems::KlemsBasis::full();
             let cells = uncertainty::CellPatches::full(component.exit_side());
             let u: Vec<uncertainty::ScanUncertainty> = triangulations
@@ -814,6 +822,25 @@ pub fn fit(
             });
         }
         let klems_full = crate::klems::KlemsBasis::full();
+        let patch_mean = |k: usize, o: usize| -> f64 {
+            crate::klems::patch_quadrature(
+                &klems_full,
+                crate::klems::PatchIndex(o),
+                3,
+                component.exit_side(),
+            )
+            .iter()
+            .map(|(d, w)| w * built[k].value_at(component, scale, d))
+            .sum()
+        };
+        // The beam reference's error scales every reading of a scan alike: added after the
+        // pooling, which averages the readings' own noise and not a scale they share.
+        let reference_error = noise.map_or(0.0, |n| n.scale_relative);
+        if reference_error > 0.0 {
+            for (k, u) in scan_uncertainty.iter_mut().enumerate() {
+                u.add_scale_error(reference_error, built[k].total(), |o| patch_mean(k, o));
+            }
+        }
         let scan_reports: Vec<ScanReport> = built
             .iter()
             .zip(&coverages)
@@ -830,22 +857,8 @@ pub fn fit(
                 total_error_estimate: scan_uncertainty.get(k).map(|u| u.total_error(&klems_full)),
             })
             .collect();
-        let least_certain = uncertainty::least_certain(
-            &scan_uncertainty,
-            |k, o| {
-                crate::klems::patch_quadrature(
-                    &klems_full,
-                    crate::klems::PatchIndex(o),
-                    3,
-                    component.exit_side(),
-                )
-                .iter()
-                .map(|(d, w)| w * built[k].value_at(component, scale, d))
-                .sum()
-            },
-            &klems_full,
-            5,
-        );
+        let least_certain =
+            uncertainty::least_certain(&scan_uncertainty, patch_mean, &klems_full, 5);
         uncertainties.extend(scan_uncertainty);
         let negative_readings = readings
             .iter()

@@ -1058,10 +1058,13 @@ mod trees {
     }
 }
 
-/// A Lambertian read on a sparse grid, from seed to seed: how far its model's total scatters
-/// against the noise the fit estimates for it.
-#[test]
-fn the_totals_noise_counts_each_reading_once_over_the_patches_it_reaches() {
+/// Fits of a Lambertian (0.1 / sr) read on a sparse grid (six 15-degree rings) at a stated 2 %
+/// noise, `runs` draws from one stream; the readings of each draw also share one scale error
+/// of standard deviation `reference_error` (a beam reference that far off), which the scans
+/// state where it is not 0. Per draw: the model's total, the estimated noise of the total, the
+/// patches' noise in quadrature, and each patch's noise over its mean.
+type Draw = (f64, f64, f64, Vec<f64>);
+fn lambertian_draws(runs: usize, reference_error: f64) -> Vec<Draw> {
     // Normal deviates from a SplitMix64 stream (Box-Muller).
     let mut state = 7u64;
     let mut uniform = move || {
@@ -1076,9 +1079,9 @@ fn the_totals_noise_counts_each_reading_once_over_the_patches_it_reaches() {
         (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
     };
     let basis = KlemsBasis::full();
-    let (mut totals, mut estimated, mut in_quadrature) = (Vec::new(), 0.0, 0.0);
-    let runs = 40;
+    let mut draws = Vec::new();
     for _ in 0..runs {
+        let reference = 1.0 + reference_error * normal();
         let mut points = Vec::new();
         for k in 0..6 {
             let t = 7.5 + 15.0 * k as f64;
@@ -1087,10 +1090,20 @@ fn the_totals_noise_counts_each_reading_once_over_the_patches_it_reaches() {
                 points.push(ScanPoint {
                     theta_out_deg: 180.0 - t,
                     phi_out_deg: (j as f64 + 0.5) * 360.0 / n as f64,
-                    bsdf_per_sr: 0.1 * (1.0 + 0.02 * normal()),
+                    bsdf_per_sr: 0.1 * (1.0 + 0.02 * normal()) * reference,
                     xz_per_sr: None,
                 });
             }
+        }
+        let mut metadata = vec![
+            ("noise_relative".to_string(), "0.02".to_string()),
+            ("noise_floor_per_sr".to_string(), "0".to_string()),
+        ];
+        if reference_error > 0.0 {
+            metadata.push((
+                "reference_relative_error".into(),
+                format!("{reference_error:e}"),
+            ));
         }
         let scan = IncidentScan {
             component: Component::InteriorToExterior,
@@ -1099,10 +1112,7 @@ fn the_totals_noise_counts_each_reading_once_over_the_patches_it_reaches() {
             band: Default::default(),
             colorimetry: Colorimetry::CieY,
             points,
-            metadata: vec![
-                ("noise_relative".into(), "0.02".into()),
-                ("noise_floor_per_sr".into(), "0".into()),
-            ],
+            metadata,
             repairs: Repairs::default(),
             partial: false,
         };
@@ -1112,15 +1122,33 @@ fn the_totals_noise_counts_each_reading_once_over_the_patches_it_reaches() {
             .interpolant(Component::InteriorToExterior)
             .unwrap()
             .blend(&Direction::FRONT_NORMAL);
-        totals.push(b.residual_total + b.peak_fraction);
-        estimated += u.total_sigma as f64 / runs as f64;
-        in_quadrature +=
-            uncertainty::ScanUncertainty::patches_in_quadrature(&u.sigma_per_sr, &basis) as f64
-                / runs as f64;
+        // The patches' relative noise, against the model's 0.1 / sr everywhere.
+        let relative = u.sigma_per_sr.iter().map(|s| *s as f64 / 0.1).collect();
+        draws.push((
+            b.residual_total + b.peak_fraction,
+            u.total_sigma as f64,
+            uncertainty::ScanUncertainty::patches_in_quadrature(&u.sigma_per_sr, &basis) as f64,
+            relative,
+        ));
     }
-    let mean = totals.iter().sum::<f64>() / runs as f64;
-    let scatter =
-        (totals.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (runs - 1) as f64).sqrt();
+    draws
+}
+
+/// The draws' totals' standard deviation and the means of the estimates.
+fn scatter_and_estimates(draws: &[Draw]) -> (f64, f64, f64) {
+    let n = draws.len() as f64;
+    let mean = draws.iter().map(|d| d.0).sum::<f64>() / n;
+    let scatter = (draws.iter().map(|d| (d.0 - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let estimated = draws.iter().map(|d| d.1).sum::<f64>() / n;
+    let in_quadrature = draws.iter().map(|d| d.2).sum::<f64>() / n;
+    (scatter, estimated, in_quadrature)
+}
+
+/// A Lambertian read on a sparse grid, from seed to seed: how far its model's total scatters
+/// against the noise the fit estimates for it.
+#[test]
+fn the_totals_noise_counts_each_reading_once_over_the_patches_it_reaches() {
+    let (scatter, estimated, in_quadrature) = scatter_and_estimates(&lambertian_draws(40, 0.0));
     eprintln!(
         "total's noise: scatter {scatter:.3e}, estimated {estimated:.3e}, patches in quadrature {in_quadrature:.3e}"
     );
@@ -1133,4 +1161,35 @@ fn the_totals_noise_counts_each_reading_once_over_the_patches_it_reaches() {
         in_quadrature < 0.8 * scatter,
         "in quadrature {in_quadrature:.2e}, scatter {scatter:.2e}"
     );
+}
+
+/// The same Lambertian with every draw's readings divided by a beam reference off by 1 % (one
+/// standard deviation): its totals scatter by that 1 % on top of the readings' own noise, four
+/// times as much, and the estimate, told the reference's error, says so, in the totals and in
+/// each patch.
+#[test]
+fn a_stated_reference_error_scales_the_totals_and_the_patches_noise() {
+    let (with, without) = (lambertian_draws(40, 0.01), lambertian_draws(40, 0.0));
+    let (scatter, estimated, _) = scatter_and_estimates(&with);
+    let (scatter_without, ..) = scatter_and_estimates(&without);
+    eprintln!(
+        "total's noise with a 1 % reference: scatter {scatter:.3e}, estimated {estimated:.3e} \
+         (without it: scatter {scatter_without:.3e})"
+    );
+    assert!(
+        scatter > 3.0 * scatter_without,
+        "{scatter:.2e} against {scatter_without:.2e}"
+    );
+    assert!(
+        (estimated / scatter - 1.0).abs() < 0.3,
+        "estimated {estimated:.2e}, scatter {scatter:.2e}"
+    );
+    // Per patch, the mean variance over the draws grows by the reference's 1 % squared.
+    let mean_variance = |draws: &[Draw], o: usize| {
+        draws.iter().map(|d| d.3[o].powi(2)).sum::<f64>() / draws.len() as f64
+    };
+    for o in 0..with[0].3.len() {
+        let added = (mean_variance(&with, o) - mean_variance(&without, o)).sqrt();
+        assert!((added / 0.01 - 1.0).abs() < 0.1, "patch {o}: {added:.2e}");
+    }
 }

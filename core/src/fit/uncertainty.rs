@@ -18,6 +18,9 @@
 //! - **Noise** (a standard deviation): the instrument's noise model (relative and additive,
 //!   [`NoiseModel`]) carried through the interpolation: the patch mean is a weighted sum of the
 //!   readings, and its variance the sum of the squared weights times each reading's variance.
+//!   Every reading of a scan is divided by one beam reference, whose error (where the scans
+//!   state it) scales the patch and the total alike: it adds in quadrature, after the pooling
+//!   of folded scans, which share it.
 //!
 //! A fitted peak adds the difference between its flux and what it adds to the readings'
 //! integral, in the patch its direction falls into. The hemispherical total's error adds the
@@ -42,11 +45,16 @@ const UNRESOLVED_MISS: f64 = 0.5;
 /// Cells per side of the raster the patch means are taken on.
 const CELLS: usize = 128;
 
-/// An instrument's noise: a reading of true value f scatters by sqrt((relative f)^2 + floor^2).
+/// An instrument's noise: a reading of true value f scatters by sqrt((relative f)^2 + floor^2),
+/// and every reading of a scan shares one scale error, its beam reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct NoiseModel {
     pub relative: f64,
     pub floor_per_sr: f64,
+    /// The beam reference's relative standard error (`reference_relative_error` in the scans'
+    /// metadata; 0 where none is stated): every reading of a scan is divided by the reference,
+    /// so this scales a total and a patch's mean alike and no number of readings averages it.
+    pub scale_relative: f64,
     /// The relative part stated by the scans (`noise_relative` in their metadata: a virtual
     /// scan's, or a calibration's that read the beam several times), or estimated from the
     /// readings.
@@ -75,6 +83,7 @@ impl NoiseModel {
         Some(NoiseModel {
             relative: stated_noise(metadata, "noise_relative")?,
             floor_per_sr: stated_noise(metadata, "noise_floor_per_sr").unwrap_or(readings_floor),
+            scale_relative: stated_noise(metadata, "reference_relative_error").unwrap_or(0.0),
             stated: true,
         })
     }
@@ -98,6 +107,7 @@ impl NoiseModel {
         NoiseModel {
             relative,
             floor_per_sr,
+            scale_relative: 0.0,
             stated: false,
         }
     }
@@ -135,6 +145,24 @@ impl ScanUncertainty {
             .map(|(b, l)| *b as f64 * l)
             .sum();
         bias.hypot(self.total_sigma as f64)
+    }
+
+    /// Adds one scale error `relative` shared by every reading (the beam reference's) to the
+    /// noise of the hemispherical total `total` and of each patch's mean, `mean_per_sr(o)`, in
+    /// quadrature with the readings' own.
+    pub fn add_scale_error(
+        &mut self,
+        relative: f64,
+        total: f64,
+        mean_per_sr: impl Fn(usize) -> f64,
+    ) {
+        if relative.is_nan() || relative <= 0.0 {
+            return;
+        }
+        self.total_sigma = (self.total_sigma as f64).hypot(relative * total) as f32;
+        for (o, s) in self.sigma_per_sr.iter_mut().enumerate() {
+            *s = (*s as f64).hypot(relative * mean_per_sr(o)) as f32;
+        }
     }
 
     /// The patches' noise in quadrature: the total's noise as model files of version 3 kept

@@ -307,6 +307,7 @@ fn raw_currents_calibrate_to_the_bsdf_they_were_read_from() {
         detector_solid_angle_sr: 2.4e-4,
         dark_noise_a: None,
         noise_relative: None,
+        reference_relative_error: None,
     };
     cal.check().unwrap();
     // I = I_dark + (I_beam - I_dark) x Omega x BSDF x |cos theta_out|, in microamperes.
@@ -362,12 +363,14 @@ fn raw_currents_calibrate_to_the_bsdf_they_were_read_from() {
         "{meta:?}"
     );
     assert_eq!(floor.floor_per_sr, 0.0);
-    // So does the beam's relative noise, which the fit's error estimate takes as stated.
+    // So do the beam's relative noise and the reference's error, which the fit's error
+    // estimate takes as stated.
     let meta = read_pabopto_calibrated(
         &reflection,
         Path::new("raw.txt"),
         &Calibration {
             noise_relative: Some(1.2e-3),
+            reference_relative_error: Some(3e-4),
             ..noisy.clone()
         },
     )
@@ -376,6 +379,7 @@ fn raw_currents_calibrate_to_the_bsdf_they_were_read_from() {
     .metadata;
     let stated = crate::fit::uncertainty::NoiseModel::stated(&meta, 1e-4).unwrap();
     assert!((stated.relative - 1.2e-3).abs() < 1e-15 && stated.floor_per_sr == 1e-4);
+    assert_eq!(stated.scale_relative, 3e-4);
     // Written out, it is a DSF file that names its calibration and reads back the same.
     let mut out = Vec::new();
     write_pabopto(None, &s, ValueFormat::Dsf, &mut out).unwrap();

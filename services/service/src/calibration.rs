@@ -54,6 +54,13 @@ pub struct Calibration {
     /// metadata). None from a single beam reading, or where the beam was not read.
     #[serde(default)]
     pub beam_noise_relative: Option<f64>,
+    /// The relative standard error of the beam current the readings are divided by, the mean
+    /// of several readings: one scale error shared by every reading, which the fit's error
+    /// estimate adds to each total and patch (`reference_relative_error` in the scans'
+    /// metadata). A calibration scan's is its own beam's; a BSDF scan's is the largest of its
+    /// runs' references (each run measures the beam again). None where it was not measured.
+    #[serde(default)]
+    pub reference_relative_error: Option<f64>,
     pub detector_solid_angle_sr: f64,
     /// How the solid angle was found, in words.
     pub solid_angle_from: String,
@@ -99,6 +106,8 @@ impl Calibration {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationReadings {
     pub beam_current_a: f64,
+    /// The beam current's relative standard error (the mean of several readings).
+    pub beam_relative_error: Option<f64>,
     pub dark_current_a: f64,
     pub dark_noise_a: Option<f64>,
     pub beam_noise_relative: Option<f64>,
@@ -134,6 +143,7 @@ pub fn stated(
         dark_current_a: 0.0,
         dark_noise_a: None,
         beam_noise_relative: None,
+        reference_relative_error: None,
         detector_solid_angle_sr: sr,
         solid_angle_from: from.into(),
         standard: None,
@@ -217,6 +227,7 @@ pub fn from_readings(
         dark_current_a: r.dark_current_a,
         dark_noise_a: r.dark_noise_a,
         beam_noise_relative: r.beam_noise_relative,
+        reference_relative_error: r.beam_relative_error,
         detector_solid_angle_sr: sr,
         solid_angle_from: from,
         standard: plan.standard.clone(),
@@ -444,6 +455,7 @@ mod tests {
         let omega = 2.4e-4;
         let r = CalibrationReadings {
             beam_current_a: 1e-5,
+            beam_relative_error: Some(2.6e-4),
             dark_current_a: 1e-10,
             dark_noise_a: Some(2e-14),
             beam_noise_relative: Some(1.1e-3),
@@ -461,15 +473,24 @@ mod tests {
         assert_eq!(Calibration::from_json(&c.to_json()), Some(c.clone()));
         assert_eq!(c.dark_noise_a, Some(2e-14));
         assert_eq!(c.beam_noise_relative, Some(1.1e-3));
+        assert_eq!(c.reference_relative_error, Some(2.6e-4));
         // A record written before the dark noise and the beam's noise were kept still reads,
         // without them.
         let mut older = c.to_json();
         older.as_object_mut().unwrap().remove("dark_noise_a");
         older.as_object_mut().unwrap().remove("beam_noise_relative");
+        older
+            .as_object_mut()
+            .unwrap()
+            .remove("reference_relative_error");
         let older = Calibration::from_json(&older).unwrap();
         assert_eq!(
-            (older.dark_noise_a, older.beam_noise_relative),
-            (None, None)
+            (
+                older.dark_noise_a,
+                older.beam_noise_relative,
+                older.reference_relative_error
+            ),
+            (None, None, None)
         );
         // No standard and nothing stated: it says what is missing.
         let bare = CalibrationPlan {

@@ -339,8 +339,8 @@ pub fn calibration_name(c: &serde_json::Value) -> String {
 
 /// The calibration a scan's readings were normalised with, as pab-opto's calibration header
 /// lines (`calibration`, `beam_current_a`, `dark_current_a`, `detector_solid_angle_sr`, and the
-/// dark noise and the beam's relative noise where they were measured), which the fit keeps in
-/// the model's metadata.
+/// dark noise, the beam's relative noise and the reference's error where they were measured),
+/// which the fit keeps in the model's metadata.
 fn calibration_metadata(scan: &gonio_store::ScanRecord) -> Vec<(String, String)> {
     let Some(c) = &scan.calibration else {
         return Vec::new();
@@ -354,12 +354,17 @@ fn calibration_metadata(scan: &gonio_store::ScanRecord) -> Vec<(String, String)>
             detector_solid_angle_sr: sr,
             dark_noise_a: num("dark_noise_a"),
             noise_relative: num("beam_noise_relative"),
+            reference_relative_error: num("reference_relative_error"),
         }
         .metadata();
     }
     // Stated in gonio.toml: no beam of its own.
     let mut out = vec![("calibration".to_string(), calibration_name(c))];
-    for key in ["dark_current_a", "detector_solid_angle_sr"] {
+    for key in [
+        "dark_current_a",
+        "detector_solid_angle_sr",
+        "reference_relative_error",
+    ] {
         if let Some(v) = num(key) {
             out.push((key.to_string(), format!("{v:e}")));
         }

@@ -268,6 +268,7 @@ pub fn scan_sample_timed(
             let noise = NoiseModel {
                 relative: scan.noise_relative,
                 floor_per_sr: scan.noise_floor_per_sr,
+                scale_relative: 0.0,
                 stated: true,
             };
             let mut tried: Vec<Direction> = Vec::new();

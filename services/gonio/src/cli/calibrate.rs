@@ -82,6 +82,7 @@ fn from_scan_record(path: &std::path::Path) -> anyhow::Result<Calibration> {
         detector_solid_angle_sr: num("detector_solid_angle_sr")?,
         dark_noise_a: c["dark_noise_a"].as_f64(),
         noise_relative: c["beam_noise_relative"].as_f64(),
+        reference_relative_error: c["reference_relative_error"].as_f64(),
     })
 }
 
@@ -95,6 +96,7 @@ pub fn run(args: CalibrateArgs, out: Output) -> anyhow::Result<ExitCode> {
             detector_solid_angle_sr: args.detector_solid_angle_sr.unwrap_or(f64::NAN),
             dark_noise_a: args.dark_noise_a,
             noise_relative: args.noise_relative,
+            reference_relative_error: None,
         },
     };
     if let Err(why) = cal.check() {

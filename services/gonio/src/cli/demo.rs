@@ -234,13 +234,14 @@ async fn demo(a: &DemoArgs, dir: &Path, out: Output) -> anyhow::Result<bool> {
             out,
             "scan {scan_id} ({band}): {points} points at {} incidences on the simulated goniophotometer, \
              calibrated by scan {} (detector {:.4e} sr from the standard, spread {:.2} %; dark {:.2e} A; \
-             beam noise {:.3} %)",
+             beam noise {:.3} %; its beam reference +/- {:.3} %)",
             incident.len(),
             scan["calibration_scan_id"],
             cal["detector_solid_angle_sr"].as_f64().unwrap_or(f64::NAN),
             100.0 * cal["standard_spread"].as_f64().unwrap_or(f64::NAN),
             cal["dark_current_a"].as_f64().unwrap_or(f64::NAN),
             100.0 * cal["beam_noise_relative"].as_f64().unwrap_or(f64::NAN),
+            100.0 * cal["reference_relative_error"].as_f64().unwrap_or(f64::NAN),
         );
         scans_done.push(scan);
     }

@@ -185,6 +185,13 @@ pub fn run(args: FitArgs, out: Output) -> anyhow::Result<ExitCode> {
                     "estimated from the readings"
                 }
             );
+            if n.scale_relative > 0.0 {
+                say!(
+                    out,
+                    "  beam reference: +/- {:.3} % of every reading (stated by the scans)",
+                    100.0 * n.scale_relative
+                );
+            }
         }
         say!(
             out,

@@ -807,6 +807,12 @@ fn the_demo_runs_from_nothing_and_its_files_verify_offline_and_tampering_fails()
         .and_then(|v| v.parse::<f64>().ok())
         .unwrap_or(f64::NAN);
     assert!(relative > 0.6e-3 && relative < 1.5e-3, "{model_meta}");
+    // And so is the error of the beam reference each scan's readings were divided by.
+    let reference = model_meta["reference_relative_error"]
+        .as_str()
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(f64::NAN);
+    assert!((1.5e-4..4e-4).contains(&reference), "{model_meta}");
     let ok = run(args(&xml, &cert));
     assert_eq!(
         ok.status.code(),

@@ -520,6 +520,16 @@ async fn a_serial_goniophotometer_is_calibrated_by_a_calibration_scan_and_refuse
             assert!(c["total"].as_f64().unwrap() < 1.0, "{c}");
         }
         assert_eq!(scan["calibration"]["calibration_scan_id"], cal_id, "{scan}");
+        // Its readings are divided by its own run's beam reference, the mean of sixteen
+        // readings: a quarter of the lab's 1e-3 (sixteen know it to about 18 %).
+        let reference = scan["calibration"]["reference_relative_error"]
+            .as_f64()
+            .unwrap_or(f64::NAN);
+        assert!(
+            (1.5e-4..4e-4).contains(&reference),
+            "{}",
+            scan["calibration"]
+        );
         let data = op.get(&format!("/v1/scans/{id}/data")).await.unwrap();
         let mut errors: Vec<f64> = Vec::new();
         for p in data["bsdf_points"].as_array().unwrap() {

@@ -11,6 +11,7 @@ use crate::calibration::{Calibration, KnownDetector};
 use crate::events::EventHub;
 use crate::plan::{BsdfPlan, CalibrationPlan, MeterLogPlan, PlanSpec};
 use futures::FutureExt;
+use gonio_drivers::gonio::BeamReference;
 use gonio_store::{
     BsdfPoint, ChunkPoints, Claim, Control, MeterReading, ScanState, Store, StoreError, now_ms,
 };
@@ -317,17 +318,40 @@ async fn calibration_of(
     claim: &Claim,
     config: &InstrumentConfig,
 ) -> Result<Calibration, End> {
-    let cal = crate::calibration::resolve(run.store, config, &claim.scan, plan.band, simulated)
+    crate::calibration::resolve(run.store, config, &claim.scan, plan.band, simulated)
         .await
-        .map_err(End::Fault)?;
-    if claim.scan.calibration.is_none() {
+        .map_err(End::Fault)
+}
+
+/// Writes on the scan the calibration it is normalised with, when its first run has taken the
+/// beam reference, and again when a later run's reference is less certain: the scan keeps the
+/// largest of its runs' reference errors (a calibration scan's own, which the first run
+/// resolved, is not this scan's beam).
+async fn record_calibration(
+    run: &Run<'_>,
+    claim: &Claim,
+    mut cal: Calibration,
+    reference: &BeamReference,
+) -> Result<(), End> {
+    let first = claim.scan.calibration.is_none();
+    let stored = if first {
+        None
+    } else {
+        cal.reference_relative_error
+    };
+    let largest = match (stored, reference.relative_error) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        (a, b) => a.or(b),
+    };
+    if first || largest != stored {
+        cal.reference_relative_error = largest;
         run.store
             .set_calibration(run.scan, run.run, cal.calibration_scan_id, &cal.to_json())
             .await
             .map_err(End::from)?;
-        tracing::info!(calibration = %cal.name(), "scan calibrated");
+        tracing::info!(calibration = %cal.name(), reference_relative_error = ?largest, "scan calibrated");
     }
-    Ok(cal)
+    Ok(())
 }
 
 /// A BSDF scan's run; when its last incident direction is stored, what the readings say of
@@ -413,8 +437,12 @@ async fn measure_bsdf<S: ScanSource>(
         Ok(c) => c,
         Err(end) => return end,
     };
-    if let Err(e) = src.prepare(&cal).await {
-        return End::Fault(format!("preparing: {e}"));
+    let reference = match src.prepare(&cal).await {
+        Ok(r) => r,
+        Err(e) => return End::Fault(format!("preparing: {e}")),
+    };
+    if let Err(end) = record_calibration(run, claim, cal, &reference).await {
+        return end;
     }
     // The points still to come after a commit: the current direction's planned exits not yet
     // visited (it adds its peaks' patches and steered batches as it goes, and an exit the

@@ -9,7 +9,7 @@ use super::{InstrumentConfig, InstrumentKind};
 use crate::calibration::{Calibration, CalibrationReadings, KnownDetector};
 use crate::plan::{BsdfPlan, CalibrationPlan};
 use gonio_drivers::exchange::ExchangeTiming;
-use gonio_drivers::gonio::{ScanError, ScanEvent};
+use gonio_drivers::gonio::{BeamReference, ScanError, ScanEvent};
 use gonio_drivers::instrument::{Detector, LuminanceMeter, MotionAxis, Photometer};
 use gonio_drivers::ls100::Ls100;
 use gonio_drivers::t10a::T10a;
@@ -36,12 +36,13 @@ pub enum SourceFault {
 /// A goniophotometer as the service drives it.
 pub trait ScanSource: Send {
     /// Ready to measure with `calibration`'s dark current and solid angle: axes homed, the
-    /// unobstructed-beam reference taken. Run at the start of every run (a resumed run
-    /// re-establishes its state; physical steps are not idempotent).
+    /// unobstructed-beam reference taken, which it gives back (the run's readings are divided
+    /// by it). Run at the start of every run (a resumed run re-establishes its state; physical
+    /// steps are not idempotent).
     fn prepare(
         &mut self,
         calibration: &Calibration,
-    ) -> impl Future<Output = Result<(), SourceFault>> + Send;
+    ) -> impl Future<Output = Result<BeamReference, SourceFault>> + Send;
     /// A calibration: the beam, the mean and spread of `plan.dark_readings` dark readings, the
     /// relative spread of `plan.beam_readings` readings of the beam and,
     /// with a standard mounted, its readings at normal incidence.
@@ -178,13 +179,12 @@ where
     D: Detector + Sync,
     P: Photometer + Sync,
 {
-    async fn prepare(&mut self, calibration: &Calibration) -> Result<(), SourceFault> {
+    async fn prepare(&mut self, calibration: &Calibration) -> Result<BeamReference, SourceFault> {
         self.noise_relative = calibration.beam_noise_relative;
         self.gonio.options.detector_solid_angle_sr = calibration.detector_solid_angle_sr;
         self.gonio.options.dark_current_a = calibration.dark_current_a;
         self.gonio.home().await?;
-        self.gonio.measure_reference().await?;
-        Ok(())
+        Ok(self.gonio.measure_reference().await?)
     }
 
     async fn calibrate(
@@ -222,6 +222,7 @@ where
         };
         Ok(CalibrationReadings {
             beam_current_a: beam.current_a,
+            beam_relative_error: beam.relative_error,
             dark_current_a: dark.current_a,
             dark_noise_a: dark.noise_a,
             beam_noise_relative: beam_noise.map(|n| n.relative),
