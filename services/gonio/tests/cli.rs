@@ -268,6 +268,8 @@ fn calibrate_turns_raw_currents_into_the_bsdf_they_measured_and_names_the_calibr
         &omega.to_string(),
         "--name",
         "beam scan 2026-12-20",
+        "--reference-relative-error",
+        "2.5e-4",
     ]);
     assert_eq!(
         out.status.code(),
@@ -277,6 +279,7 @@ fn calibrate_turns_raw_currents_into_the_bsdf_they_measured_and_names_the_calibr
     );
     let text = std::fs::read_to_string(out_dir.join("tf_030.txt")).unwrap();
     assert!(text.contains("#calibration beam scan 2026-12-20"), "{text}");
+    assert!(text.contains("#reference_relative_error 2.5e-4"), "{text}");
     let back = gonio_core::pabopto::read_pabopto(&text, Path::new("tf_030.txt"))
         .unwrap()
         .scan;
@@ -304,7 +307,8 @@ fn calibrate_turns_raw_currents_into_the_bsdf_they_measured_and_names_the_calibr
     let record = serde_json::json!({"id": 7, "kind": "calibration", "calibration": {
         "source": "calibration_scan", "calibration_scan_id": 7, "instrument_id": "gonio-lab",
         "band": "Visible", "beam_current_a": beam, "dark_current_a": dark,
-        "detector_solid_angle_sr": omega, "beam_noise_relative": 1.5e-3}});
+        "detector_solid_angle_sr": omega, "beam_noise_relative": 1.5e-3,
+        "reference_relative_error": 3e-4}});
     let record_path = dir.join("calibration-scan-7.json");
     std::fs::write(&record_path, record.to_string()).unwrap();
     let from_scan = dir.join("from-scan");
@@ -334,9 +338,10 @@ fn calibrate_turns_raw_currents_into_the_bsdf_they_measured_and_names_the_calibr
             .collect()
     };
     assert_eq!(numbers(&again), numbers(&text));
-    // The beam's relative noise the calibration scan measured goes along, for the fit's error
-    // estimate to take as the instrument's.
+    // The beam's relative noise and its mean's error the calibration scan measured go along,
+    // for the fit's error estimate to take as the instrument's.
     assert!(again.contains("#noise_relative 1.5e-3"), "{again}");
+    assert!(again.contains("#reference_relative_error 3e-4"), "{again}");
     assert!(!text.contains("noise_relative"), "{text}");
     // A calibration that cannot be (the beam below the dark current) is refused.
     let bad = gonio(&[

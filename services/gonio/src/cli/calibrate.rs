@@ -41,6 +41,11 @@ pub struct CalibrateArgs {
     /// their mean): the fit's error estimate takes it as the instrument's.
     #[arg(long)]
     noise_relative: Option<f64>,
+    /// The beam current's relative standard error (a mean of n beam readings: their standard
+    /// deviation over the mean, over root n): one scale error of every reading, which the
+    /// fit's error estimate adds to each total and patch.
+    #[arg(long)]
+    reference_relative_error: Option<f64>,
     /// The detector's solid angle seen from the sample, in steradians.
     #[arg(long, required_unless_present = "from_scan")]
     detector_solid_angle_sr: Option<f64>,
@@ -96,7 +101,7 @@ pub fn run(args: CalibrateArgs, out: Output) -> anyhow::Result<ExitCode> {
             detector_solid_angle_sr: args.detector_solid_angle_sr.unwrap_or(f64::NAN),
             dark_noise_a: args.dark_noise_a,
             noise_relative: args.noise_relative,
-            reference_relative_error: None,
+            reference_relative_error: args.reference_relative_error,
         },
     };
     if let Err(why) = cal.check() {
