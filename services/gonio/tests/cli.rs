@@ -280,6 +280,20 @@ fn calibrate_turns_raw_currents_into_the_bsdf_they_measured_and_names_the_calibr
     let text = std::fs::read_to_string(out_dir.join("tf_030.txt")).unwrap();
     assert!(text.contains("#calibration beam scan 2026-12-20"), "{text}");
     assert!(text.contains("#reference_relative_error 2.5e-4"), "{text}");
+    // The fit takes the reference's error into its estimate and says so.
+    let model = dir.join("tf_030.model.json");
+    let fitted = gonio(&[
+        "fit",
+        "-o",
+        model.to_str().unwrap(),
+        out_dir.join("tf_030.txt").to_str().unwrap(),
+    ]);
+    let said = String::from_utf8_lossy(&fitted.stdout);
+    assert!(
+        said.contains("beam reference: +/- 0.025 % of every reading"),
+        "{said}{}",
+        String::from_utf8_lossy(&fitted.stderr)
+    );
     let back = gonio_core::pabopto::read_pabopto(&text, Path::new("tf_030.txt"))
         .unwrap()
         .scan;
