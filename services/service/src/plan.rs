@@ -7,6 +7,7 @@
 //! standard), which the BSDF scans after it reference; and a meter log (a photometer or
 //! luminance meter read every `interval_ms` for `duration_s`).
 
+use gonio_drivers::gonio::GonioOptions;
 use gonio_drivers::gonio::kinematics::{Kinematics, from_angles_deg};
 use gonio_drivers::gonio::scan::{self, Adaptive, Coverage, Refinement, ScanPlan};
 use serde::{Deserialize, Serialize};
@@ -23,6 +24,9 @@ pub const MIN_STEP_DEG: f64 = 0.5;
 pub const MIN_REFINEMENT_STEP_DEG: f64 = 0.05;
 /// The most readings one meter log may take.
 pub const MAX_METER_READINGS: u64 = 1_000_000;
+/// The beam reference's readings at the start of a goniophotometer's run (the drivers' default,
+/// which the service's instruments take).
+const REFERENCE_READINGS: usize = GonioOptions::REFERENCE_READINGS;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -584,7 +588,9 @@ impl PlanSpec {
                 let unreachable = points.saturating_sub(readable);
                 let refinement = p.refinement_points_max();
                 let adaptive = p.adaptive_points_max();
-                let first = (points - unreachable.min(points)) as f64 * seconds_per_point;
+                // The beam reference's readings, then the first pass's readable exits.
+                let first = (REFERENCE_READINGS + points - unreachable.min(points)) as f64
+                    * seconds_per_point;
                 DryRun {
                     kind: "bsdf".into(),
                     point_count: points,
@@ -602,10 +608,11 @@ impl PlanSpec {
             PlanSpec::Calibration(p) => {
                 // The reference, the dark readings and the beam's again, then the standard's
                 // points.
-                let t =
-                    (1 + p.dark_readings as usize + p.beam_readings as usize + p.standard_points())
-                        as f64
-                        * seconds_per_point;
+                let t = (REFERENCE_READINGS
+                    + p.dark_readings as usize
+                    + p.beam_readings as usize
+                    + p.standard_points()) as f64
+                    * seconds_per_point;
                 DryRun {
                     kind: "calibration".into(),
                     point_count: p.standard_points(),
@@ -699,7 +706,9 @@ mod tests {
             scan::first_pass(Coverage::Sphere, 10.0).len() + 2
         );
         assert!(d.violations.is_empty());
-        assert!(d.estimate_s > 0.0);
+        // The beam reference's readings and the readable exits, each the instrument's time.
+        let readable = d.point_count - d.unreachable_points;
+        assert_eq!(d.estimate_s, (REFERENCE_READINGS + readable) as f64 * 0.5);
     }
 
     #[test]
