@@ -90,16 +90,12 @@ pub struct BeamNoise {
 /// meter's step on their range; `None` from fewer than two readings or a beam not above the
 /// dark current.
 pub fn beam_noise(currents: &[f64], dark: &DarkCurrent, resolution_a: f64) -> Option<BeamNoise> {
-    if currents.len() < 2 {
-        return None;
-    }
-    let n = currents.len() as f64;
-    let mean = currents.iter().sum::<f64>() / n;
+    let (mean, variance) = mean_and_variance(currents);
+    let variance = variance?;
     let beam = mean - dark.current_a;
     if !(beam > 0.0 && beam.is_finite()) {
         return None;
     }
-    let variance = currents.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1.0);
     // What a reading of nothing carries, and the rounding to the beam range's step: neither
     // grows with the light.
     let additive = dark.noise_a.unwrap_or(0.0).powi(2) + resolution_a.powi(2) / 12.0;
@@ -108,6 +104,16 @@ pub fn beam_noise(currents: &[f64], dark: &DarkCurrent, resolution_a: f64) -> Op
         relative: (variance - additive).max(0.0).sqrt() / beam,
         readings: currents.len(),
     })
+}
+
+/// The mean of repeated readings (at least one) and their sample variance (none from one). The
+/// mean is taken about the first reading: readings that agree give it back to the last bit.
+pub(super) fn mean_and_variance(each: &[f64]) -> (f64, Option<f64>) {
+    let n = each.len() as f64;
+    let mean = each[0] + each.iter().map(|c| c - each[0]).sum::<f64>() / n;
+    let variance =
+        (each.len() > 1).then(|| each.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1.0));
+    (mean, variance)
 }
 
 /// The median estimate from a standard of reflectance `reflectance`; `None` without readings.
@@ -170,14 +176,10 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
     /// turned away from it, their mean and spread. The sample goes back into the beam after.
     pub async fn measure_dark(&mut self, readings: usize) -> Result<DarkCurrent, ScanError> {
         let (each, resolution) = self.read_without_sample(DARK_POSE, readings).await?;
-        let n = each.len() as f64;
-        let mean = each.iter().sum::<f64>() / n;
+        let (mean, variance) = mean_and_variance(&each);
         // A quiet detector's readings can all round to one step: the step's own uncertainty
         // (uniform, step / sqrt 12) is then what a reading of nothing carries.
-        let noise = (each.len() > 1).then(|| {
-            let spread = (each.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
-            spread.hypot(resolution / 12f64.sqrt())
-        });
+        let noise = variance.map(|v| v.sqrt().hypot(resolution / 12f64.sqrt()));
         tracing::info!(dark_current_a = mean, dark_noise_a = ?noise, readings, "dark current");
         Ok(DarkCurrent {
             current_a: mean,

@@ -352,17 +352,14 @@ impl<A: MotionAxis, D: Detector, P: Photometer> Goniophotometer<A, D, P> {
             .read_without_sample(THROUGH_BEAM, self.options.reference_readings)
             .await?;
         let monitor_lx = self.monitor_lx().await?;
-        let n = each.len() as f64;
-        // About the first reading: readings that agree give it back to the last bit.
-        let current_a = each[0] + each.iter().map(|c| c - each[0]).sum::<f64>() / n;
+        let (current_a, variance) = calibration::mean_and_variance(&each);
         if current_a <= 0.0 || !current_a.is_finite() {
             return Err(ScanError::BadReference(current_a));
         }
         let beam = current_a - self.options.dark_current_a;
-        let relative_error = (each.len() > 1 && beam > 0.0).then(|| {
-            let variance = each.iter().map(|c| (c - current_a).powi(2)).sum::<f64>() / (n - 1.0);
-            (variance / n).sqrt() / beam
-        });
+        let relative_error = variance
+            .filter(|_| beam > 0.0)
+            .map(|v| (v / each.len() as f64).sqrt() / beam);
         let r = BeamReference {
             current_a,
             monitor_lx,
