@@ -746,16 +746,12 @@ pub fn fit(
                         uncertainty::misses(tri, 2).into_iter().zip(values)
                     })
                     .collect();
-                uncertainty::NoiseModel::estimated(&misses, floor)
+                uncertainty::NoiseModel {
+                    scale_relative: first_scan
+                        .map_or(0.0, |s| uncertainty::NoiseModel::stated_scale(&s.metadata)),
+                    ..uncertainty::NoiseModel::estimated(&misses, floor)
+                }
             });
-            let noise = uncertainty::NoiseModel {
-                scale_relative: first_scan
-                    .and_then(|s| {
-                        uncertainty::stated_noise(&s.metadata, "reference_relative_error")
-                    })
-                    .unwrap_or(0.0),
-                ..noise
-            };
             let basis = crate::klems::KlemsBasis::full();
             let cells = uncertainty::CellPatches::full(component.exit_side());
             let u: Vec<uncertainty::ScanUncertainty> = triangulations
@@ -822,16 +818,41 @@ pub fn fit(
             });
         }
         let klems_full = crate::klems::KlemsBasis::full();
-        let patch_mean = |k: usize, o: usize| -> f64 {
-            crate::klems::patch_quadrature(
-                &klems_full,
-                crate::klems::PatchIndex(o),
-                3,
-                component.exit_side(),
-            )
+        // A patch's model mean: the residual by quadrature over the patch, a peak by the share
+        // of its Gaussian in the patch, as the Klems table takes it (a quadrature's few points
+        // miss a sub-degree peak, or land on its centre).
+        let quadrature: Vec<Vec<(Direction, f64)>> = (0..klems_full.len())
+            .map(|o| {
+                let patch = crate::klems::PatchIndex(o);
+                crate::klems::patch_quadrature(&klems_full, patch, 3, component.exit_side())
+            })
+            .collect();
+        let peak_shares: Vec<Vec<(usize, f64)>> = built
             .iter()
-            .map(|(d, w)| w * built[k].value_at(component, scale, d))
-            .sum()
+            .map(|m| {
+                let mut shares = Vec::new();
+                if let Some(p) = m.peak {
+                    let s = specular(component, &m.incident);
+                    let side = component.exit_side();
+                    crate::klems::peak_fractions(&klems_full, &s, p.sigma_rad, side, &mut shares);
+                    for (_, f) in &mut shares {
+                        *f *= p.fraction;
+                    }
+                }
+                shares
+            })
+            .collect();
+        let lambdas = klems_full.lambdas_sr();
+        let patch_mean = |k: usize, o: usize| -> f64 {
+            let residual: f64 = quadrature[o]
+                .iter()
+                .map(|(d, w)| w * built[k].residual_at(scale, d))
+                .sum();
+            let peak = peak_shares[k]
+                .iter()
+                .find(|(p, _)| *p == o)
+                .map_or(0.0, |(_, flux)| flux / lambdas[o]);
+            residual + peak
         };
         // The beam reference's error scales every reading of a scan alike: added after the
         // pooling, which averages the readings' own noise and not a scale they share.

@@ -1193,3 +1193,45 @@ fn a_stated_reference_error_scales_the_totals_and_the_patches_noise() {
         assert!((added / 0.01 - 1.0).abs() < 0.1, "patch {o}: {added:.2e}");
     }
 }
+
+/// The reference's error at a sub-degree peak (sigma 0.85 degrees, through the weave at 0 and
+/// 30 degrees): the peak's patch gains 1 % of its mean, the peak's flux there counted whole;
+/// a few quadrature points over the patch would miss the peak or land on its centre.
+#[test]
+fn a_reference_error_scales_a_peaks_patch_by_the_flux_it_holds() {
+    let basis = KlemsBasis::full();
+    for theta in [0.0, 30.0] {
+        let inc = Direction::from_angles_deg(theta, 0.0).unwrap();
+        let plain = scan(
+            Component::InteriorToExterior,
+            theta,
+            0.0,
+            &fabric,
+            Some(inc.through()),
+        );
+        let mut stated = plain.clone();
+        stated
+            .metadata
+            .push(("reference_relative_error".into(), "0.01".into()));
+        let (with, _) = fit(&set(vec![stated]), &FitSettings::default()).unwrap();
+        let (without, _) = fit(&set(vec![plain]), &FitSettings::default()).unwrap();
+        let o = basis.exit_patch(&inc.through()).0;
+        let sigma = |m: &Model| m.uncertainty[0].sigma_per_sr[o] as f64;
+        let added = (sigma(&with).powi(2) - sigma(&without).powi(2)).sqrt();
+        // The sample's own mean over the patch, on a quadrature fine beside the peak.
+        let truth: f64 =
+            crate::klems::patch_quadrature(&basis, crate::klems::PatchIndex(o), 40, Side::Back)
+                .iter()
+                .map(|(d, w)| w * fabric(&inc, d))
+                .sum();
+        eprintln!(
+            "theta {theta}: patch {o}, added {added:.4e} /sr, 1 % of the mean {:.4e}",
+            0.01 * truth
+        );
+        assert!(
+            (added / (0.01 * truth) - 1.0).abs() < 0.1,
+            "theta {theta}: added {added:.3e} against {:.3e}",
+            0.01 * truth
+        );
+    }
+}

@@ -83,9 +83,15 @@ impl NoiseModel {
         Some(NoiseModel {
             relative: stated_noise(metadata, "noise_relative")?,
             floor_per_sr: stated_noise(metadata, "noise_floor_per_sr").unwrap_or(readings_floor),
-            scale_relative: stated_noise(metadata, "reference_relative_error").unwrap_or(0.0),
+            scale_relative: NoiseModel::stated_scale(metadata),
             stated: true,
         })
+    }
+
+    /// The beam reference's error the scans' metadata states (`reference_relative_error`), 0
+    /// where none is: a scale error whether the rest of the noise is stated or estimated.
+    pub fn stated_scale(metadata: &[(String, String)]) -> f64 {
+        stated_noise(metadata, "reference_relative_error").unwrap_or(0.0)
     }
 
     /// Estimated from cross-validation misses (d, reading) and the noise floor: the floor is the

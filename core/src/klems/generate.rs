@@ -130,7 +130,7 @@ fn patch_points(
 }
 
 /// Exit-patch fractions of a Gaussian peak of width `sigma` (rad) at `s` on `side`.
-fn peak_fractions(
+pub fn peak_fractions(
     basis: &KlemsBasis,
     s: &Direction,
     sigma: f64,

@@ -7,5 +7,5 @@ mod matrix;
 
 pub use basis::{BasisError, KlemsBasis, KlemsKind, PatchIndex, Ring};
 pub(crate) use generate::gauss_legendre;
-pub use generate::{KlemsSettings, KlemsStats, generate_klems, patch_quadrature};
+pub use generate::{KlemsSettings, KlemsStats, generate_klems, patch_quadrature, peak_fractions};
 pub use matrix::KlemsMatrix;
