@@ -3,19 +3,25 @@
 //! (5-degree first pass, 31 x 31 refinement): readings, instrument time (the virtual scan's
 //! time model) and the errors of the Klems tables and the k = 6 trees against the truth, with
 //! the lab's noise and without it (the same exits, read exactly); error against instrument
-//! time for both plans; and a scene profile's incidences scanned adaptively.
+//! time for both plans; a scene profile's incidences scanned adaptively; and the fewest
+//! readings any placement needs to reach the fixed plan's noise, with what reading them costs.
 
 use gonio_core::component::Component;
 use gonio_core::fit::adaptive::STEERED_POINT_COST;
+use gonio_core::fit::grid::from_disk;
 use gonio_core::fit::{FitSettings, Model, fit};
 use gonio_core::geom::{Direction, Side};
 use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, generate_klems};
 use gonio_core::measure::MeasurementSet;
 use gonio_core::scene::{PlanSettings, Scene, propose_plan};
 use gonio_core::ttree::{TensorTree, TreeSettings, generate_tree};
-use gonio_drivers::gonio::scan::{Adaptive, Refinement};
+use gonio_drivers::gonio::kinematics::from_angles_deg;
+use gonio_drivers::gonio::scan::{
+    Adaptive, Refinement, first_pass_samples, in_region, refinement_pass,
+};
 use gonio_sim::virtual_sample::plan::{
-    SET_NAMES, ScanTime, VirtualScan, named_set, scan_sample_timed,
+    DETECTOR_DEG_PER_S, SECONDS_PER_INCIDENCE, SECONDS_PER_READING, SET_NAMES, ScanTime,
+    VirtualScan, named_set, scan_sample_timed,
 };
 use gonio_sim::virtual_sample::truth::{
     score_klems, score_totals, true_klems, true_total, true_totals_at_incidences,
@@ -463,5 +469,160 @@ fn error_against_instrument_time_for_both_plans() {
     }
     for c in costs {
         eprintln!("{c}");
+    }
+}
+
+/// Per side, what the noise alone asks of any placement: `integral` of |cos theta| times the
+/// reading's noise (`sqrt(v)`, v = (relative f)^2 + floor^2) over the exit hemisphere, and
+/// `root` of the square root of that integrand, on a 600 x 600 equal-area raster of what the
+/// detector reads (the beam's spot resolved: 0.27-degree cells).
+struct NoiseIntegrals {
+    integral: f64,
+    root: f64,
+}
+
+fn noise_integrals(
+    sample: &RollerShadeFabric,
+    c: Component,
+    inc: &Direction,
+    noise: impl Fn(f64) -> f64,
+) -> NoiseIntegrals {
+    const N: usize = 600;
+    let w = 2.0 / N as f64;
+    let (mut integral, mut root) = (0.0, 0.0);
+    for j in 0..N {
+        let v = -1.0 + (j as f64 + 0.5) * w;
+        for i in 0..N {
+            let u = -1.0 + (i as f64 + 0.5) * w;
+            let r2 = u * u + v * v;
+            if r2 > 1.0 {
+                continue;
+            }
+            let exit = from_disk(u, v, c.exit_side());
+            // Equal-area cells of 2 w^2 sr; |cos theta| is 1 - r^2 on this disk.
+            let g = (1.0 - r2) * noise(sample.measured_per_sr(c, inc, &exit)).sqrt();
+            integral += g;
+            root += g.sqrt();
+        }
+    }
+    let cell = 2.0 * w * w;
+    NoiseIntegrals {
+        integral: integral * cell,
+        root: root * cell,
+    }
+}
+
+/// The fewest readings any placement needs to reach the fixed plan's noise in each total, and
+/// what reading them costs. A total estimated linearly from readings (as the fit's interpolant
+/// and quadrature estimate it) weighs reading i by w_i, about |cos theta| over the readings'
+/// density there; whatever the placement, sum w_i sqrt(v_i) is then the integral of
+/// |cos theta| sqrt(v), so by Cauchy-Schwarz n readings leave a variance sum w_i^2 v_i of at
+/// least that integral squared over n, reached with readings as dense as |cos theta| sqrt(v).
+/// Reaching the fixed plan's variance V (its own quadrature's: the first pass outside the
+/// refined square and the square's samples, as `hemispherical_total` weighs them) takes at
+/// least integral^2 / V readings. Read at 0.5 s each, with the detector's shortest path
+/// through points of that density estimated as 0.7124 sqrt(n) times the integral of
+/// sqrt(density / n) (Beardwood-Halton-Hammersley, random points; a lattice's path is about
+/// 1 / 0.7124 longer), against half the fixed plan's readings and time.
+#[test]
+fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
+    eprintln!(
+        "| set | incidence | fixed readings tf / rf | fixed sd of the total tf / rf | fewest readings tf / rf | fewest / half the fixed readings | fewest: read, + path (estimate) / half the fixed time |"
+    );
+    eprintln!("|---|---|---|---|---|---:|---|");
+    let mut summary = Vec::new();
+    for name in SET_NAMES {
+        let (sample, fixed) = named_set(name, COMPONENTS.to_vec()).unwrap();
+        let (rel, floor) = (fixed.noise_relative, fixed.noise_floor_per_sr);
+        let noise = |f: f64| (rel * f).powi(2) + floor * floor;
+        let refinement = fixed.plan.refinement.clone().unwrap();
+        // Sums over the set's incidences: fewest readings, half the fixed ones; reading time,
+        // path time (estimate), half the fixed time.
+        let (mut fewest, mut half, mut read_s, mut path_s, mut half_s) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(t, p) in &fixed.plan.incident {
+            let inc = Direction::from_angles_deg(t, p).unwrap();
+            let exact = |e: &nalgebra::UnitVector3<f64>| {
+                let d = Direction::from_xyz(e.x, e.y, e.z)?;
+                let c = component_between(&inc, &d)?;
+                let k = COMPONENTS.iter().position(|x| *x == c)?;
+                (d.abs_cos_theta() >= 1e-3).then(|| (k, sample.measured_per_sr(c, &inc, &d)))
+            };
+            let samples = first_pass_samples(&fixed.plan, from_angles_deg(t, p));
+            let first: Vec<_> = samples
+                .iter()
+                .filter_map(|s| exact(&s.exit).map(|(_, f)| (s.exit, f)))
+                .collect();
+            let pass = refinement_pass(&fixed.plan, &first).unwrap();
+            let (mut n, mut variance) = ([0usize; 2], [0.0f64; 2]);
+            let refined = pass.patches.iter().flatten().map(|s| (s, true));
+            for (s, in_square) in samples.iter().map(|s| (s, false)).chain(refined) {
+                let Some((k, f)) = exact(&s.exit) else {
+                    continue;
+                };
+                n[k] += 1;
+                let replaced = !in_square
+                    && pass
+                        .peaks
+                        .iter()
+                        .any(|c| in_region(*c, s.exit, &refinement));
+                if !replaced {
+                    variance[k] += (s.exit.z.abs() * s.solid_angle_sr).powi(2) * noise(f);
+                }
+            }
+            let mut need = [0.0; 2];
+            let mut path_deg = 0.0;
+            for (k, &c) in COMPONENTS.iter().enumerate() {
+                let m = noise_integrals(&sample, c, &inc, noise);
+                need[k] = m.integral * m.integral / variance[k];
+                // The fixed plan is one placement: it cannot need fewer than the bound.
+                assert!(
+                    need[k] <= n[k] as f64,
+                    "{name} {t} {p} {c:?}: {} > {}",
+                    need[k],
+                    n[k]
+                );
+                // Density n g / integral over the side, g = |cos| sqrt(v).
+                path_deg += 0.7124 * (need[k] / m.integral).sqrt() * m.root;
+            }
+            let mut one = fixed.clone();
+            one.plan.incident = vec![(t, p)];
+            let fixed_s = scan_sample_timed(&sample, &one).1.seconds;
+            let reading = SECONDS_PER_INCIDENCE + SECONDS_PER_READING * (need[0] + need[1]);
+            let path = path_deg.to_degrees() / DETECTOR_DEG_PER_S;
+            fewest += need[0] + need[1];
+            half += (n[0] + n[1]) as f64 / 2.0;
+            read_s += reading;
+            path_s += path;
+            half_s += fixed_s / 2.0;
+            if fixed.plan.incident.len() <= 6 {
+                eprintln!(
+                    "| {name} | {t:.0}, {p:.0} | {} / {} | {:.5} / {:.5} | {:.0} / {:.0} | {:.2} | {:.0} s, {:.0} s / {:.0} s |",
+                    n[0],
+                    n[1],
+                    variance[0].sqrt(),
+                    variance[1].sqrt(),
+                    need[0],
+                    need[1],
+                    (need[0] + need[1]) / ((n[0] + n[1]) as f64 / 2.0),
+                    reading,
+                    reading + path,
+                    fixed_s / 2.0
+                );
+            }
+        }
+        summary.push(format!(
+            "| {name} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            fewest / half,
+            read_s / half_s,
+            (read_s + path_s) / half_s,
+            (read_s + path_s / 0.7124) / half_s
+        ));
+    }
+    eprintln!(
+        "| set | fewest / half the fixed readings | reading them / half the fixed time | with the path through random points | through a lattice |"
+    );
+    eprintln!("|---|---:|---:|---:|---:|");
+    for s in summary {
+        eprintln!("{s}");
     }
 }
