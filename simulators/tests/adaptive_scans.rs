@@ -8,7 +8,6 @@
 
 use gonio_core::component::Component;
 use gonio_core::fit::adaptive::STEERED_POINT_COST;
-use gonio_core::fit::grid::from_disk;
 use gonio_core::fit::{FitSettings, Model, fit};
 use gonio_core::geom::{Direction, Side};
 use gonio_core::klems::{KlemsBasis, KlemsMatrix, KlemsSettings, generate_klems};
@@ -24,7 +23,7 @@ use gonio_sim::virtual_sample::plan::{
     VirtualScan, named_set, scan_sample_timed,
 };
 use gonio_sim::virtual_sample::truth::{
-    score_klems, score_totals, true_klems, true_total, true_totals_at_incidences,
+    equal_area_raster, score_klems, score_totals, true_klems, true_total, true_totals_at_incidences,
 };
 use gonio_sim::virtual_sample::*;
 
@@ -487,28 +486,15 @@ fn noise_integrals(
     inc: &Direction,
     noise: impl Fn(f64) -> f64,
 ) -> NoiseIntegrals {
-    const N: usize = 600;
-    let w = 2.0 / N as f64;
     let (mut integral, mut root) = (0.0, 0.0);
-    for j in 0..N {
-        let v = -1.0 + (j as f64 + 0.5) * w;
-        for i in 0..N {
-            let u = -1.0 + (i as f64 + 0.5) * w;
-            let r2 = u * u + v * v;
-            if r2 > 1.0 {
-                continue;
-            }
-            let exit = from_disk(u, v, c.exit_side());
-            // Equal-area cells of 2 w^2 sr; |cos theta| is 1 - r^2 on this disk.
-            let g = (1.0 - r2) * noise(sample.measured_per_sr(c, inc, &exit)).sqrt();
-            integral += g;
-            root += g.sqrt();
-        }
-    }
-    let cell = 2.0 * w * w;
+    let cell_sr = equal_area_raster(600, c.exit_side(), |exit, cos| {
+        let g = cos * noise(sample.measured_per_sr(c, inc, exit)).sqrt();
+        integral += g;
+        root += g.sqrt();
+    });
     NoiseIntegrals {
-        integral: integral * cell,
-        root: root * cell,
+        integral: integral * cell_sr,
+        root: root * cell_sr,
     }
 }
 

@@ -10,22 +10,30 @@ use serde::Serialize;
 /// Directional-hemispherical total of a component: the delta's flux plus the smooth part
 /// integrated on a 400 x 400 equal-area raster (about 0.3 degree cells).
 pub fn true_total(sample: &dyn AnalyticBsdf, c: Component, incident: &Direction) -> f64 {
-    const N: usize = 400;
-    let w = 2.0 / N as f64;
     let mut sum = 0.0;
-    for j in 0..N {
+    let cell_sr = equal_area_raster(400, c.exit_side(), |exit, cos| {
+        sum += sample.smooth_per_sr(c, incident, exit) * cos;
+    });
+    sum * cell_sr + sample.specular_fraction(c, incident)
+}
+
+/// Visits the cells of an `n` x `n` raster of the equal-area disk that fall in it, over the
+/// hemisphere of `side`: each cell's centre and |cos theta| there (1 - r^2 on this disk).
+/// Returns the cells' common solid angle, sr.
+pub fn equal_area_raster(n: usize, side: Side, mut visit: impl FnMut(&Direction, f64)) -> f64 {
+    let w = 2.0 / n as f64;
+    for j in 0..n {
         let v = -1.0 + (j as f64 + 0.5) * w;
-        for i in 0..N {
+        for i in 0..n {
             let u = -1.0 + (i as f64 + 0.5) * w;
             let r2 = u * u + v * v;
             if r2 > 1.0 {
                 continue;
             }
-            let exit = from_disk(u, v, c.exit_side());
-            sum += sample.smooth_per_sr(c, incident, &exit) * (1.0 - r2);
+            visit(&from_disk(u, v, side), 1.0 - r2);
         }
     }
-    sum * 2.0 * w * w + sample.specular_fraction(c, incident)
+    2.0 * w * w
 }
 
 /// Hemispherical totals for one incident direction: the integral of BSDF x |cos theta_out| over
