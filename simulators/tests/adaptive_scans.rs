@@ -474,10 +474,12 @@ fn error_against_instrument_time_for_both_plans() {
 /// Per side, what the noise alone asks of any placement: `integral` of |cos theta| times the
 /// reading's noise (`sqrt(v)`, v = (relative f)^2 + floor^2) over the exit hemisphere, and
 /// `root` of the square root of that integrand, on a 600 x 600 equal-area raster of what the
-/// detector reads (the beam's spot resolved: 0.27-degree cells).
+/// detector reads (the beam's spot resolved: 0.27-degree cells); `inside` the part of
+/// `integral` over the exits `within` says.
 struct NoiseIntegrals {
     integral: f64,
     root: f64,
+    inside: f64,
 }
 
 fn noise_integrals(
@@ -485,16 +487,21 @@ fn noise_integrals(
     c: Component,
     inc: &Direction,
     noise: impl Fn(f64) -> f64,
+    within: impl Fn(&Direction) -> bool,
 ) -> NoiseIntegrals {
-    let (mut integral, mut root) = (0.0, 0.0);
+    let (mut integral, mut root, mut inside) = (0.0, 0.0, 0.0);
     let cell_sr = equal_area_raster(600, c.exit_side(), |exit, cos| {
         let g = cos * noise(sample.measured_per_sr(c, inc, exit)).sqrt();
         integral += g;
         root += g.sqrt();
+        if within(exit) {
+            inside += g;
+        }
     });
     NoiseIntegrals {
         integral: integral * cell_sr,
         root: root * cell_sr,
+        inside: inside * cell_sr,
     }
 }
 
@@ -509,13 +516,14 @@ fn noise_integrals(
 /// least integral^2 / V readings. Read at 0.5 s each, with the detector's shortest path
 /// through points of that density estimated as 0.7124 sqrt(n) times the integral of
 /// sqrt(density / n) (Beardwood-Halton-Hammersley, random points; a lattice's path is about
-/// 1 / 0.7124 longer), against half the fixed plan's readings and time.
+/// 1 / 0.7124 longer), against half the fixed plan's readings and time; and how many of the
+/// fewest lie in the fixed plan's refined squares, against the squares' readings.
 #[test]
 fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
     eprintln!(
-        "| set | incidence | fixed readings tf / rf | fixed sd of the total tf / rf | fewest readings tf / rf | fewest / half the fixed readings | fewest: read, + path (estimate) / half the fixed time |"
+        "| set | incidence | fixed readings tf / rf | fixed sd of the total tf / rf | fewest readings tf / rf | in the refined squares: fixed, fewest | fewest / half the fixed readings | fewest: read, + path (estimate) / half the fixed time |"
     );
-    eprintln!("|---|---|---|---|---|---:|---|");
+    eprintln!("|---|---|---|---|---|---|---:|---|");
     let mut summary = Vec::new();
     for name in SET_NAMES {
         let (sample, fixed) = named_set(name, COMPONENTS.to_vec()).unwrap();
@@ -539,13 +547,14 @@ fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
                 .filter_map(|s| exact(&s.exit).map(|(_, f)| (s.exit, f)))
                 .collect();
             let pass = refinement_pass(&fixed.plan, &first).unwrap();
-            let (mut n, mut variance) = ([0usize; 2], [0.0f64; 2]);
+            let (mut n, mut in_squares, mut variance) = ([0usize; 2], [0usize; 2], [0.0f64; 2]);
             let refined = pass.patches.iter().flatten().map(|s| (s, true));
             for (s, in_square) in samples.iter().map(|s| (s, false)).chain(refined) {
                 let Some((k, f)) = exact(&s.exit) else {
                     continue;
                 };
                 n[k] += 1;
+                in_squares[k] += usize::from(in_square);
                 let replaced = !in_square
                     && pass
                         .peaks
@@ -555,11 +564,16 @@ fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
                     variance[k] += (s.exit.z.abs() * s.solid_angle_sr).powi(2) * noise(f);
                 }
             }
-            let mut need = [0.0; 2];
+            let (mut need, mut need_in_squares) = ([0.0; 2], [0.0; 2]);
             let mut path_deg = 0.0;
             for (k, &c) in COMPONENTS.iter().enumerate() {
-                let m = noise_integrals(&sample, c, &inc, noise);
+                let in_a_square = |d: &Direction| {
+                    let d = nalgebra::UnitVector3::new_normalize(d.vector());
+                    pass.peaks.iter().any(|c| in_region(*c, d, &refinement))
+                };
+                let m = noise_integrals(&sample, c, &inc, noise, in_a_square);
                 need[k] = m.integral * m.integral / variance[k];
+                need_in_squares[k] = need[k] * m.inside / m.integral;
                 // The fixed plan is one placement: it cannot need fewer than the bound.
                 assert!(
                     need[k] <= n[k] as f64,
@@ -582,13 +596,17 @@ fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
             half_s += fixed_s / 2.0;
             if fixed.plan.incident.len() <= 6 {
                 eprintln!(
-                    "| {name} | {t:.0}, {p:.0} | {} / {} | {:.5} / {:.5} | {:.0} / {:.0} | {:.2} | {:.0} s, {:.0} s / {:.0} s |",
+                    "| {name} | {t:.0}, {p:.0} | {} / {} | {:.5} / {:.5} | {:.0} / {:.0} | {} / {}, {:.0} / {:.0} | {:.2} | {:.0} s, {:.0} s / {:.0} s |",
                     n[0],
                     n[1],
                     variance[0].sqrt(),
                     variance[1].sqrt(),
                     need[0],
                     need[1],
+                    in_squares[0],
+                    in_squares[1],
+                    need_in_squares[0],
+                    need_in_squares[1],
                     (need[0] + need[1]) / ((n[0] + n[1]) as f64 / 2.0),
                     reading,
                     reading + path,
