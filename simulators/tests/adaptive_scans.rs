@@ -505,6 +505,10 @@ fn noise_integrals(
     }
 }
 
+/// Beardwood-Halton-Hammersley: the shortest path through n random points of density rho is
+/// about this times the integral of sqrt(rho) (a square lattice's path: 1.0 times).
+const RANDOM_PATH_CONSTANT: f64 = 0.7124;
+
 /// The fewest readings any placement needs to reach the fixed plan's noise in each total, and
 /// what reading them costs. A total estimated linearly from readings (as the fit's interpolant
 /// and quadrature estimate it) weighs reading i by w_i, about |cos theta| over the readings'
@@ -547,6 +551,9 @@ fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
                 .filter_map(|s| exact(&s.exit).map(|(_, f)| (s.exit, f)))
                 .collect();
             let pass = refinement_pass(&fixed.plan, &first).unwrap();
+            let in_a_square = |d: nalgebra::UnitVector3<f64>| {
+                pass.peaks.iter().any(|c| in_region(*c, d, &refinement))
+            };
             let (mut n, mut in_squares, mut variance) = ([0usize; 2], [0usize; 2], [0.0f64; 2]);
             let refined = pass.patches.iter().flatten().map(|s| (s, true));
             for (s, in_square) in samples.iter().map(|s| (s, false)).chain(refined) {
@@ -555,23 +562,17 @@ fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
                 };
                 n[k] += 1;
                 in_squares[k] += usize::from(in_square);
-                let replaced = !in_square
-                    && pass
-                        .peaks
-                        .iter()
-                        .any(|c| in_region(*c, s.exit, &refinement));
-                if !replaced {
+                // A first-pass cell inside a square is replaced by the square's samples.
+                if in_square || !in_a_square(s.exit) {
                     variance[k] += (s.exit.z.abs() * s.solid_angle_sr).powi(2) * noise(f);
                 }
             }
             let (mut need, mut need_in_squares) = ([0.0; 2], [0.0; 2]);
             let mut path_deg = 0.0;
             for (k, &c) in COMPONENTS.iter().enumerate() {
-                let in_a_square = |d: &Direction| {
-                    let d = nalgebra::UnitVector3::new_normalize(d.vector());
-                    pass.peaks.iter().any(|c| in_region(*c, d, &refinement))
-                };
-                let m = noise_integrals(&sample, c, &inc, noise, in_a_square);
+                let m = noise_integrals(&sample, c, &inc, noise, |d| {
+                    in_a_square(nalgebra::UnitVector3::new_normalize(d.vector()))
+                });
                 need[k] = m.integral * m.integral / variance[k];
                 need_in_squares[k] = need[k] * m.inside / m.integral;
                 // The fixed plan is one placement: it cannot need fewer than the bound.
@@ -582,7 +583,7 @@ fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
                     n[k]
                 );
                 // Density n g / integral over the side, g = |cos| sqrt(v).
-                path_deg += 0.7124 * (need[k] / m.integral).sqrt() * m.root;
+                path_deg += RANDOM_PATH_CONSTANT * (need[k] / m.integral).sqrt() * m.root;
             }
             let mut one = fixed.clone();
             one.plan.incident = vec![(t, p)];
@@ -619,7 +620,7 @@ fn the_fewest_readings_any_placement_needs_for_the_fixed_plans_noise() {
             fewest / half,
             read_s / half_s,
             (read_s + path_s) / half_s,
-            (read_s + path_s / 0.7124) / half_s
+            (read_s + path_s / RANDOM_PATH_CONSTANT) / half_s
         ));
     }
     eprintln!(
